@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Create or refresh the project's virtual environment (.venv) on a machine with
+# nothing but Python 3.11: the pinned wheels of requirements.txt, then the four
+# workspace packages in editable mode. Does nothing when .venv is up to date.
+# Usage: scripts/bootstrap.sh        (sourced by demo.sh and test.sh)
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${THEODOLITE_VENV:-$root/.venv}"
+python="${PYTHON:-python3.11}"
+command -v "$python" >/dev/null 2>&1 || python=python3
+
+stamp="$venv/.bootstrap-stamp"
+want="$(cat "$root/requirements.txt" "$root"/src/*/setup.py "$root/tools/ament_setup.py" | sha256sum | cut -d' ' -f1)"
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
+  exit 0
+fi
+
+echo "bootstrap: setting up $venv" >&2
+[ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
+"$venv/bin/python" -m pip install -q --upgrade pip
+"$venv/bin/python" -m pip install -q -r "$root/requirements.txt"
+# --no-build-isolation: build with the pinned setuptools above, offline.
+pkgs=()
+for p in theodolite_common theodolite_plant adrc_controller pso_tuner; do pkgs+=(-e "$root/src/$p"); done
+"$venv/bin/python" -m pip install -q --no-deps --no-build-isolation "${pkgs[@]}"
+echo "$want" > "$stamp"
+echo "bootstrap: done" >&2

@@ -1,0 +1,167 @@
+"""Controller configuration: one schema for every gain (name, default, description,
+unit, range), a frozen dataclass validated as a whole, and the flat gain array the
+JIT-compiled step reads. Defaults are the paper's conventional ADRC (model.md S4).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from theodolite_common.schema import ParameterError, ParamSpec, Schema
+from theodolite_common.units import MODEL_UNITS, model_per_rad
+
+from . import eso, nlsef, ntsm
+
+LAWS = ("nlsef", "ntsm")
+REFERENCE_MODES = ("topic", "step", "ramp")
+
+_A = "model angle unit (deg in paper units, rad in si)"
+
+SCHEMA = Schema(
+    [
+        ParamSpec("model_units", "paper", "angle unit the gains act on", "", choices=MODEL_UNITS),
+        ParamSpec("law", "nlsef", "control law: nlsef (ADRC) or ntsm (sliding mode)", "",
+                  choices=LAWS),
+        ParamSpec("eso", "nonlinear", "ESO: nonlinear (fal, beta1..3) or linear (omega_o)", "",
+                  choices=eso.ESO_KINDS),
+        ParamSpec("r", 16.0, "TD speed factor (max profile acceleration)", f"{_A}/s^2",
+                  lo=0.0, lo_open=True),
+        ParamSpec("h0", 0.001, "TD filter factor", "s", lo=0.0, lo_open=True),
+        ParamSpec("beta1", 40.0, "nonlinear ESO gain beta1", "1/s", lo=0.0, lo_open=True),
+        ParamSpec("beta2", 1000.0, "nonlinear ESO gain beta2", "1/s^2 (on fal)", lo=0.0,
+                  lo_open=True),
+        ParamSpec("beta3", 8000.0, "nonlinear ESO gain beta3", "1/s^3 (on fal)", lo=0.0,
+                  lo_open=True),
+        ParamSpec("omega_o", 15.0, "linear ESO bandwidth omega0 (beta = 3w, 3w^2, w^3)",
+                  "rad/s", lo=0.0, lo_open=True),
+        ParamSpec("kp", 25.0, "NLSEF proportional gain (unused if omega_c > 0)", "1/s^2",
+                  lo=0.0),
+        ParamSpec("kd", 10.0, "NLSEF derivative gain (unused if omega_c > 0)", "1/s", lo=0.0),
+        ParamSpec("omega_c", 0.0, "NLSEF bandwidth: kp = wc^2, kd = 2wc; 0 uses kp, kd",
+                  "rad/s", lo=0.0),
+        ParamSpec("alpha1", 0.75, "fal exponent on the angle error", "", lo=0.0, hi=2.0,
+                  lo_open=True),
+        ParamSpec("alpha2", 1.25, "fal exponent on the rate error", "", lo=0.0, hi=2.0,
+                  lo_open=True),
+        ParamSpec("delta", 0.2, "fal linear zone half-width", _A, lo=0.0, lo_open=True),
+        ParamSpec("b0", 1.7, "control gain estimate b0", f"{_A}/s^2/V", lo=0.0, lo_open=True),
+        ParamSpec("ntsm_beta", 5.0, "NTSM surface gain beta", "", lo=0.0, lo_open=True),
+        ParamSpec("ntsm_p", 5, "NTSM exponent numerator p (odd, q < p < 2q)", "", lo=1, hi=99,
+                  integer=True),
+        ParamSpec("ntsm_q", 3, "NTSM exponent denominator q (odd)", "", lo=1, hi=99,
+                  integer=True),
+        ParamSpec("ntsm_k", 10.0, "NTSM proportional reaching gain k", "1/s^2", lo=0.0),
+        ParamSpec("ntsm_lg", 0.78, "NTSM disturbance bound lg", f"{_A}/s^2", lo=0.0),
+        ParamSpec("ntsm_eta", 0.2, "NTSM switching margin eta", f"{_A}/s^2", lo=0.0),
+        ParamSpec("ntsm_phi", 0.0, "NTSM boundary layer width (0 = pure sign)", _A, lo=0.0),
+        ParamSpec("voltage_limit", 9.0, "output limit |u| <= voltage_limit", "V", lo=0.0,
+                  lo_open=True),
+        ParamSpec("sample_time", 0.001, "control period T", "s", lo=1e-4, hi=0.1),
+        ParamSpec("feedback_timeout", 0.02, "encoder age beyond which the output is 0 V", "s",
+                  lo=0.0, lo_open=True),
+        ParamSpec("reference_mode", "topic", "reference source: topic, or a step/ramp profile "
+                  "evaluated on the controller clock from the last reset", "",
+                  choices=REFERENCE_MODES),
+        ParamSpec("reference_target", 0.0, "profile target angle", "rad"),
+        ParamSpec("reference_rate", 0.0, "ramp rate towards the target (ramp mode)", "rad/s",
+                  lo=0.0),
+    ]
+)
+
+# Index of each entry of the flat gain array the JIT-compiled step reads.
+(G_LAW, G_LINEAR, G_R, G_H0, G_B1, G_B2, G_B3, G_KP, G_KD, G_A1, G_A2, G_DELTA, G_B0,
+ G_NB, G_P, G_Q, G_K, G_LG, G_ETA, G_PHI, G_UMAX, G_H, G_MPR) = range(23)
+N_GAINS = 23
+LAW_CODE = {name: i for i, name in enumerate(LAWS)}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Every controller setting, checked as a whole when made."""
+
+    model_units: str = "paper"
+    law: str = "nlsef"
+    eso: str = "nonlinear"
+    r: float = 16.0
+    h0: float = 0.001
+    beta1: float = 40.0
+    beta2: float = 1000.0
+    beta3: float = 8000.0
+    omega_o: float = 15.0
+    kp: float = 25.0
+    kd: float = 10.0
+    omega_c: float = 0.0
+    alpha1: float = 0.75
+    alpha2: float = 1.25
+    delta: float = 0.2
+    b0: float = 1.7
+    ntsm_beta: float = 5.0
+    ntsm_p: int = 5
+    ntsm_q: int = 3
+    ntsm_k: float = 10.0
+    ntsm_lg: float = 0.78
+    ntsm_eta: float = 0.2
+    ntsm_phi: float = 0.0
+    voltage_limit: float = 9.0
+    sample_time: float = 0.001
+    feedback_timeout: float = 0.02
+    reference_mode: str = "topic"
+    reference_target: float = 0.0
+    reference_rate: float = 0.0
+
+    def __post_init__(self):
+        values = dataclasses.asdict(self)
+        unlimited = math.isinf(self.voltage_limit) and self.voltage_limit > 0
+        if unlimited:  # allowed in the core (unlimited sweeps), not through ROS
+            values.pop("voltage_limit")
+        for name, value in SCHEMA.check(values).items():
+            object.__setattr__(self, name, value)
+        try:
+            ntsm.check_exponents(self.ntsm_p, self.ntsm_q)
+        except ValueError as err:
+            raise ParameterError(str(err)) from None
+        if self.reference_mode == "ramp" and self.reference_rate <= 0:
+            raise ParameterError("reference_rate must be > 0 in ramp mode")
+
+    @classmethod
+    def from_values(cls, values: dict) -> ControllerConfig:
+        return cls(**values)
+
+    def replace(self, **changes) -> ControllerConfig:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def beta(self) -> tuple[float, float, float]:
+        """ESO gains in force: beta1..3, or from omega_o for the linear ESO."""
+        if self.eso == "linear":
+            return eso.bandwidth_gains(self.omega_o)
+        return self.beta1, self.beta2, self.beta3
+
+    @property
+    def kp_kd(self) -> tuple[float, float]:
+        if self.omega_c > 0:
+            return nlsef.bandwidth_gains(self.omega_c)
+        return self.kp, self.kd
+
+    def observer_stable(self) -> bool:
+        """Routh-Hurwitz on the ESO's (small-signal) gains (model.md "Tuning")."""
+        return eso.hurwitz_stable(self.beta, self.delta, self.eso)
+
+    def gains(self) -> np.ndarray:
+        g = np.zeros(N_GAINS)
+        g[G_LAW] = LAW_CODE[self.law]
+        g[G_LINEAR] = 1.0 if self.eso == "linear" else 0.0
+        g[G_R], g[G_H0] = self.r, self.h0
+        g[G_B1], g[G_B2], g[G_B3] = self.beta
+        g[G_KP], g[G_KD] = self.kp_kd
+        g[G_A1], g[G_A2], g[G_DELTA], g[G_B0] = self.alpha1, self.alpha2, self.delta, self.b0
+        g[G_NB], g[G_P], g[G_Q] = self.ntsm_beta, self.ntsm_p, self.ntsm_q
+        g[G_K], g[G_LG], g[G_ETA], g[G_PHI] = (
+            self.ntsm_k, self.ntsm_lg, self.ntsm_eta, self.ntsm_phi)
+        g[G_UMAX] = self.voltage_limit
+        g[G_H] = self.sample_time
+        g[G_MPR] = model_per_rad(self.model_units)
+        return g

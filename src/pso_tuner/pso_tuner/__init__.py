@@ -1,0 +1,1 @@
+"""Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the theodolite servo."""

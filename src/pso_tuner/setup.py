@@ -1,0 +1,22 @@
+"""ament_python package pso_tuner; tools/ament_setup.py explains the install layout."""
+
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[1] / "tools"))
+import ament_setup  # noqa: E402
+
+ament_setup.package(
+    "pso_tuner",
+    "Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the theodolite servo.",
+    HERE,
+    nodes={"tuner": "theodolite-tuner"},  # `ros2 run pso_tuner <key>` runs console script <value>
+    scripts={
+        "theodolite-tuner": "pso_tuner.tuner_node:main",
+        "theodolite-record": "pso_tuner.record:main",
+        "theodolite-bag": "pso_tuner.bag_tool:main",
+        "theodolite-reproduce": "pso_tuner.reproduce:main",
+        "theodolite-demo": "pso_tuner.demo:main",
+    },
+)

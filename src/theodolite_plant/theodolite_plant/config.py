@@ -1,0 +1,151 @@
+"""Plant configuration: Table 1 of the paper as one schema and a frozen dataclass.
+
+The schema is the single declaration of every plant parameter (name, default,
+description, unit, range); the plant node declares its ROS parameters from it, and
+:func:`PlantConfig.from_values` validates a whole set with the same rules.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from theodolite_common.schema import ParameterError, ParamSpec, Schema
+from theodolite_common.units import MODEL_UNITS, model_per_rad
+
+FRICTION_MODELS = ("stick", "slide")
+SAMPLE_TIME = 0.001  # s, the loop's 1 kHz (model.md "Units")
+
+_M = "model angle unit (deg in paper units, rad in si)"
+
+SCHEMA = Schema(
+    [
+        ParamSpec("model_units", "paper", "angle unit of the model equations", "",
+                  choices=MODEL_UNITS),
+        ParamSpec("friction", "stick", "friction model: stick (Karnopp stiction) or slide "
+                  "(Stribeck curve with sgn(0)=0, no stick test)", "", choices=FRICTION_MODELS),
+        ParamSpec("U0", 9.0, "driver voltage limit |u| <= U0", "V", lo=0.0, lo_open=True),
+        ParamSpec("ra", 2.76, "armature resistance", "ohm", lo=0.0, lo_open=True),
+        ParamSpec("kT", 1.2, "torque coefficient", "N*m/A", lo=0.0, lo_open=True),
+        ParamSpec("kv", 0.2, "viscous friction coefficient", "N*m*s/rad", lo=0.0),
+        ParamSpec("ke", 0.7, "back-EMF coefficient", "V*s/rad", lo=0.0),
+        ParamSpec("J", 0.2, "total inertia", "kg*m^2", lo=0.0, lo_open=True),
+        ParamSpec("fc", 2.0, "Coulomb friction torque", "N*m", lo=0.0),
+        ParamSpec("fs", 2.6, "stiction (breakaway) torque, >= fc", "N*m", lo=0.0),
+        ParamSpec("omega_s", 0.06, "Stribeck velocity", f"{_M}/s", lo=0.0, lo_open=True),
+        ParamSpec("ripple_amplitude", 0.154, "cogging/ripple torque amplitude A", "N*m", lo=0.0),
+        ParamSpec("ripple_teeth", 79, "tooth-slot number N (ripple periods per revolution)", "",
+                  lo=0, hi=100000, integer=True),
+        ParamSpec("ripple_phase", 0.0, "ripple phase", "rad"),
+        ParamSpec("load_torque", 0.0, "constant load torque", "N*m"),
+        ParamSpec("load_step_time", 0.0, "time of the load step", "s", lo=0.0),
+        ParamSpec("load_step_torque", 0.0, "load torque added from load_step_time on", "N*m"),
+        ParamSpec("load_sine_amplitude", 0.0, "amplitude of a sinusoidal load", "N*m", lo=0.0),
+        ParamSpec("load_sine_frequency", 0.0, "frequency of the sinusoidal load", "Hz", lo=0.0),
+        ParamSpec("load_sine_phase", 0.0, "phase of the sinusoidal load", "rad"),
+        ParamSpec("substeps", 4, "integration sub-steps per 1 ms sample", "", lo=1, hi=1000,
+                  integer=True),
+        ParamSpec("encoder_cpr", 2**23, "encoder counts per revolution (0 = ideal)", "",
+                  lo=0, hi=2**40, integer=True),
+        ParamSpec("encoder_noise", 0.0, "standard deviation of Gaussian angle noise", "rad",
+                  lo=0.0),
+        ParamSpec("noise_seed", 0, "seed of the encoder noise generator", "", lo=0,
+                  hi=2**62, integer=True),
+    ]
+)
+
+# Index of each coefficient in the flat array the JIT-compiled model reads.
+(P_A, P_B, P_J, P_KT, P_RA, P_KE, P_KV, P_FC, P_FS, P_WS, P_RIPA, P_RIPN, P_RIPPHI,
+ P_RAD, P_U0, P_STICK, P_L0, P_LSTEP_T, P_LSTEP, P_LSIN_A, P_LSIN_W, P_LSIN_PHI,
+ P_SUBSTEPS, P_H) = range(24)
+N_COEFFS = 24
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Every plant parameter; defaults are Table 1 of the paper (model.md)."""
+
+    model_units: str = "paper"
+    friction: str = "stick"
+    U0: float = 9.0
+    ra: float = 2.76
+    kT: float = 1.2
+    kv: float = 0.2
+    ke: float = 0.7
+    J: float = 0.2
+    fc: float = 2.0
+    fs: float = 2.6
+    omega_s: float = 0.06
+    ripple_amplitude: float = 0.154
+    ripple_teeth: int = 79
+    ripple_phase: float = 0.0
+    load_torque: float = 0.0
+    load_step_time: float = 0.0
+    load_step_torque: float = 0.0
+    load_sine_amplitude: float = 0.0
+    load_sine_frequency: float = 0.0
+    load_sine_phase: float = 0.0
+    substeps: int = 4
+    encoder_cpr: int = 2**23
+    encoder_noise: float = 0.0
+    noise_seed: int = 0
+    sample_time: float = SAMPLE_TIME
+
+    def __post_init__(self):
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        values.pop("sample_time")
+        checked = SCHEMA.check(values)
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+        if self.fs < self.fc:
+            raise ParameterError(f"fs ({self.fs:g} N*m) must be >= fc ({self.fc:g} N*m)")
+        if not (math.isfinite(self.sample_time) and self.sample_time > 0):
+            raise ParameterError(f"sample_time must be > 0, got {self.sample_time}")
+
+    @classmethod
+    def from_values(cls, values: dict) -> PlantConfig:
+        return cls(**values)
+
+    def replace(self, **changes) -> PlantConfig:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def a(self) -> float:
+        """Velocity coefficient of dx2/dt = a*x2 + b*u - T/J (1/s)."""
+        return -(self.ke * self.kT / (self.ra * self.J) + self.kv / self.J)
+
+    @property
+    def b(self) -> float:
+        """Voltage gain of dx2/dt (model angle unit per s^2 per V)."""
+        return self.kT / (self.ra * self.J)
+
+    @property
+    def model_per_rad(self) -> float:
+        return model_per_rad(self.model_units)
+
+    @property
+    def encoder_resolution(self) -> float:
+        """One encoder count in rad (0 for an ideal encoder)."""
+        return 0.0 if self.encoder_cpr == 0 else 2.0 * math.pi / self.encoder_cpr
+
+    def coeffs(self) -> np.ndarray:
+        """The flat coefficient array of the JIT-compiled model."""
+        c = np.zeros(N_COEFFS)
+        c[P_A], c[P_B], c[P_J] = self.a, self.b, self.J
+        c[P_KT], c[P_RA], c[P_KE], c[P_KV] = self.kT, self.ra, self.ke, self.kv
+        c[P_FC], c[P_FS], c[P_WS] = self.fc, self.fs, self.omega_s
+        c[P_RIPA], c[P_RIPN], c[P_RIPPHI] = (
+            self.ripple_amplitude, self.ripple_teeth, self.ripple_phase)
+        c[P_RAD] = 1.0 / self.model_per_rad
+        c[P_U0] = self.U0
+        c[P_STICK] = 1.0 if self.friction == "stick" else 0.0
+        c[P_L0], c[P_LSTEP_T], c[P_LSTEP] = (
+            self.load_torque, self.load_step_time, self.load_step_torque)
+        c[P_LSIN_A], c[P_LSIN_W], c[P_LSIN_PHI] = (
+            self.load_sine_amplitude, 2.0 * math.pi * self.load_sine_frequency,
+            self.load_sine_phase)
+        c[P_SUBSTEPS] = self.substeps
+        c[P_H] = self.sample_time
+        return c
