@@ -85,7 +85,6 @@ def package(name: str, description: str, here: Path, nodes=None, scripts=None):
         maintainer="theodolite-servo maintainers",
         description=description,
         license="Apache-2.0",
-        tests_require=["pytest"],
         entry_points={"console_scripts": console_scripts(scripts or {})},
         cmdclass={"editable_wheel": EditableWheel},
     )

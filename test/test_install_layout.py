@@ -1,0 +1,82 @@
+"""The install layout that upstream `ros2 run <pkg> <exe>` needs, in real installs.
+
+ros2cli cannot be installed here, so this checks what `ros2 run` uses: the package is
+found by ament_index_python under AMENT_PREFIX_PATH, `<prefix>/lib/<pkg>` holds one
+executable per node (ros2pkg's get_executable_paths), and running one starts the node
+(it appears in the ROS graph). Both `pip install` and `pip install -e`.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import procutil
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = {
+    "theodolite_plant": ["plant"],
+    "adrc_controller": ["controller"],
+    "pso_tuner": ["tuner"],
+    "theodolite_common": [],
+}
+
+
+def _pip_install(prefix: Path, pkg: str, editable: bool):
+    cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+           "--prefix", str(prefix)]
+    cmd += ["-e", str(ROOT / "src" / pkg)] if editable else [str(ROOT / "src" / pkg)]
+    subprocess.run(cmd, check=True, cwd=prefix, capture_output=True)
+
+
+@pytest.fixture(scope="module", params=["normal", "editable"])
+def prefix(request, tmp_path_factory):
+    prefix = tmp_path_factory.mktemp(f"prefix-{request.param}")
+    for pkg in PACKAGES:
+        _pip_install(prefix, pkg, request.param == "editable")
+    return prefix
+
+
+def _executables(prefix: Path, pkg: str) -> list[str]:
+    """ros2pkg.api.get_executable_paths, with the index lookup ros2 run does first."""
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
+    found = subprocess.run(
+        [sys.executable, "-c",
+         f"from ament_index_python.packages import get_package_prefix as g; print(g({pkg!r}))"],
+        env=env, check=True, capture_output=True, text=True).stdout.strip()
+    assert Path(found) == prefix
+    base = prefix / "lib" / pkg
+    return sorted(p.name for p in base.iterdir() if p.is_file() and os.access(p, os.X_OK))
+
+
+@pytest.mark.parametrize("pkg", list(PACKAGES))
+def test_layout(prefix, pkg):
+    marker = prefix / "share/ament_index/resource_index/packages" / pkg
+    assert marker.is_file()
+    assert (prefix / "share" / pkg / "package.xml").read_text().count(f"<name>{pkg}</name>") == 1
+    if PACKAGES[pkg]:
+        assert _executables(prefix, pkg) == sorted(PACKAGES[pkg])
+
+
+def _site_packages(prefix: Path) -> str:
+    rel = Path(sysconfig.get_path("purelib")).relative_to(sys.prefix)
+    return str(prefix / rel)
+
+
+@pytest.mark.parametrize("pkg,exe", [(p, e) for p, es in PACKAGES.items() for e in es])
+def test_executable_starts_node(prefix, pkg, exe, ros_graph):
+    name = f"layout_probe_{exe}_{os.getpid()}"
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=_site_packages(prefix))
+    proc = subprocess.Popen([str(prefix / "lib" / pkg / exe), "--ros-args", "-r",
+                             f"__node:={name}"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        up = procutil.wait_until(
+            lambda: proc.poll() is not None or name in ros_graph.node_names(), 60.0, 0.2)
+        assert up and proc.poll() is None, proc.stderr.read1().decode()
+    finally:
+        ros_graph.stop(proc)
