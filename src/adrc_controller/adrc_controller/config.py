@@ -59,7 +59,10 @@ SCHEMA = Schema(
         ParamSpec("ntsm_phi", 0.0, "NTSM boundary layer width (0 = pure sign)", _A, lo=0.0),
         ParamSpec("voltage_limit", 9.0, "output limit |u| <= voltage_limit", "V", lo=0.0,
                   lo_open=True),
-        ParamSpec("sample_time", 0.001, "control period T", "s", lo=1e-4, hi=0.1),
+        # read-only: the period is the plant's, fixed when the node starts (the timer and
+        # the discrete gains are built on it)
+        ParamSpec("sample_time", 0.001, "control period T (the plant's sample time)", "s",
+                  lo=1e-4, hi=0.1, read_only=True),
         ParamSpec("feedback_timeout", 0.02, "encoder age beyond which the output is 0 V", "s",
                   lo=0.0, lo_open=True),
         ParamSpec("reference_mode", "topic", "reference source: topic, or a step/ramp profile "

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 from theodolite_common.units import MODEL_UNITS, model_per_rad
 
@@ -22,10 +23,17 @@ _M = "model angle unit (deg in paper units, rad in si)"
 
 SCHEMA = Schema(
     [
-        ParamSpec("model_units", "paper", "angle unit of the model equations", "",
-                  choices=MODEL_UNITS),
-        ParamSpec("friction", "stick", "friction model: stick (Karnopp stiction) or slide "
-                  "(Stribeck curve with sgn(0)=0, no stick test)", "", choices=FRICTION_MODELS),
+        ParamSpec(
+            "model_units", "paper", "angle unit of the model equations", "", choices=MODEL_UNITS
+        ),
+        ParamSpec(
+            "friction",
+            "stick",
+            "friction model: stick (Karnopp stiction) or slide "
+            "(Stribeck curve with sgn(0)=0, no stick test)",
+            "",
+            choices=FRICTION_MODELS,
+        ),
         ParamSpec("U0", 9.0, "driver voltage limit |u| <= U0", "V", lo=0.0, lo_open=True),
         ParamSpec("ra", 2.76, "armature resistance", "ohm", lo=0.0, lo_open=True),
         ParamSpec("kT", 1.2, "torque coefficient", "N*m/A", lo=0.0, lo_open=True),
@@ -36,8 +44,15 @@ SCHEMA = Schema(
         ParamSpec("fs", 2.6, "stiction (breakaway) torque, >= fc", "N*m", lo=0.0),
         ParamSpec("omega_s", 0.06, "Stribeck velocity", f"{_M}/s", lo=0.0, lo_open=True),
         ParamSpec("ripple_amplitude", 0.154, "cogging/ripple torque amplitude A", "N*m", lo=0.0),
-        ParamSpec("ripple_teeth", 79, "tooth-slot number N (ripple periods per revolution)", "",
-                  lo=0, hi=100000, integer=True),
+        ParamSpec(
+            "ripple_teeth",
+            79,
+            "tooth-slot number N (ripple periods per revolution)",
+            "",
+            lo=0,
+            hi=100000,
+            integer=True,
+        ),
         ParamSpec("ripple_phase", 0.0, "ripple phase", "rad"),
         ParamSpec("load_torque", 0.0, "constant load torque", "N*m"),
         ParamSpec("load_step_time", 0.0, "time of the load step", "s", lo=0.0),
@@ -45,21 +60,39 @@ SCHEMA = Schema(
         ParamSpec("load_sine_amplitude", 0.0, "amplitude of a sinusoidal load", "N*m", lo=0.0),
         ParamSpec("load_sine_frequency", 0.0, "frequency of the sinusoidal load", "Hz", lo=0.0),
         ParamSpec("load_sine_phase", 0.0, "phase of the sinusoidal load", "rad"),
-        ParamSpec("substeps", 4, "integration sub-steps per 1 ms sample", "", lo=1, hi=1000,
-                  integer=True),
-        ParamSpec("encoder_cpr", 2**23, "encoder counts per revolution (0 = ideal)", "",
-                  lo=0, hi=2**40, integer=True),
-        ParamSpec("encoder_noise", 0.0, "standard deviation of Gaussian angle noise", "rad",
-                  lo=0.0),
-        ParamSpec("noise_seed", 0, "seed of the encoder noise generator", "", lo=0,
-                  hi=2**62, integer=True),
+        # 16: slide's sgn(0) = 0 at breakaway makes its error first order in the sub-step;
+        # stick and frictionless runs would converge with 1 (test_model.py measures both)
+        ParamSpec(
+            "substeps",
+            16,
+            "RK4 integration sub-steps per 1 ms sample",
+            "",
+            lo=1,
+            hi=1000,
+            integer=True,
+        ),
+        ParamSpec(
+            "encoder_cpr",
+            2**23,
+            "encoder counts per revolution (0 = ideal)",
+            "",
+            lo=0,
+            hi=2**40,
+            integer=True,
+        ),
+        ParamSpec(
+            "encoder_noise", 0.0, "standard deviation of Gaussian angle noise", "rad", lo=0.0
+        ),
+        ParamSpec(
+            "noise_seed", 0, "seed of the encoder noise generator", "", lo=0, hi=2**62, integer=True
+        ),
     ]
 )
 
 # Index of each coefficient in the flat array the JIT-compiled model reads.
 (P_A, P_B, P_J, P_KT, P_RA, P_KE, P_KV, P_FC, P_FS, P_WS, P_RIPA, P_RIPN, P_RIPPHI,
  P_RAD, P_U0, P_STICK, P_L0, P_LSTEP_T, P_LSTEP, P_LSIN_A, P_LSIN_W, P_LSIN_PHI,
- P_SUBSTEPS, P_H) = range(24)
+ P_SUBSTEPS, P_H) = range(24)  # fmt: skip
 N_COEFFS = 24
 
 
@@ -87,7 +120,7 @@ class PlantConfig:
     load_sine_amplitude: float = 0.0
     load_sine_frequency: float = 0.0
     load_sine_phase: float = 0.0
-    substeps: int = 4
+    substeps: int = 16
     encoder_cpr: int = 2**23
     encoder_noise: float = 0.0
     noise_seed: int = 0
@@ -137,15 +170,23 @@ class PlantConfig:
         c[P_KT], c[P_RA], c[P_KE], c[P_KV] = self.kT, self.ra, self.ke, self.kv
         c[P_FC], c[P_FS], c[P_WS] = self.fc, self.fs, self.omega_s
         c[P_RIPA], c[P_RIPN], c[P_RIPPHI] = (
-            self.ripple_amplitude, self.ripple_teeth, self.ripple_phase)
+            self.ripple_amplitude,
+            self.ripple_teeth,
+            self.ripple_phase,
+        )
         c[P_RAD] = 1.0 / self.model_per_rad
         c[P_U0] = self.U0
         c[P_STICK] = 1.0 if self.friction == "stick" else 0.0
         c[P_L0], c[P_LSTEP_T], c[P_LSTEP] = (
-            self.load_torque, self.load_step_time, self.load_step_torque)
+            self.load_torque,
+            self.load_step_time,
+            self.load_step_torque,
+        )
         c[P_LSIN_A], c[P_LSIN_W], c[P_LSIN_PHI] = (
-            self.load_sine_amplitude, 2.0 * math.pi * self.load_sine_frequency,
-            self.load_sine_phase)
+            self.load_sine_amplitude,
+            2.0 * math.pi * self.load_sine_frequency,
+            self.load_sine_phase,
+        )
         c[P_SUBSTEPS] = self.substeps
         c[P_H] = self.sample_time
         return c

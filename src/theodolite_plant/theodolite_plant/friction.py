@@ -9,8 +9,21 @@ import math
 from numba import njit
 
 from .config import (
-    P_FC, P_FS, P_KT, P_L0, P_LSIN_A, P_LSIN_PHI, P_LSIN_W, P_LSTEP, P_LSTEP_T, P_RA,
-    P_RAD, P_RIPA, P_RIPN, P_RIPPHI, P_WS,
+    P_FC,
+    P_FS,
+    P_KT,
+    P_L0,
+    P_LSIN_A,
+    P_LSIN_PHI,
+    P_LSIN_W,
+    P_LSTEP,
+    P_LSTEP_T,
+    P_RA,
+    P_RAD,
+    P_RIPA,
+    P_RIPN,
+    P_RIPPHI,
+    P_WS,
 )
 
 

@@ -22,11 +22,27 @@ import numpy as np
 from numba import njit
 
 from .config import (
-    P_A, P_B, P_FS, P_H, P_J, P_KE, P_KT, P_KV, P_RA, P_RAD, P_STICK, P_SUBSTEPS, P_U0,
+    P_A,
+    P_B,
+    P_FS,
+    P_H,
+    P_J,
+    P_KE,
+    P_KT,
+    P_KV,
+    P_RA,
+    P_RAD,
+    P_STICK,
+    P_SUBSTEPS,
+    P_U0,
     PlantConfig,
 )
 from .friction import (
-    drive_torque_at_rest, load_torque, ripple_torque, sgn, stribeck_magnitude,
+    drive_torque_at_rest,
+    load_torque,
+    ripple_torque,
+    sgn,
+    stribeck_magnitude,
 )
 
 _MAX_EVENTS = 4  # reversals handled inside one sub-step; more would be numerical noise
@@ -73,7 +89,7 @@ def _substep_stick(x1, x2, u, t, dt, c):
             return n1, n2
         # w reversed inside the step: end it where w = 0 (regula falsi on the fraction)
         lo, hi, wlo, whi = 0.0, 1.0, x2, n2
-        tau = 1.0
+        tau, m1 = 1.0, n1
         for _ in range(3):
             tau = lo + (hi - lo) * wlo / (wlo - whi) if wlo != whi else 0.5 * (lo + hi)
             m1, m2 = _rk4(x1, x2, u, t, tau * remaining, d, c)
@@ -81,7 +97,6 @@ def _substep_stick(x1, x2, u, t, dt, c):
                 lo, wlo = tau, m2
             else:
                 hi, whi = tau, m2
-        m1, _ = _rk4(x1, x2, u, t, tau * remaining, d, c)
         x1, x2 = m1, 0.0
         t += tau * remaining
         remaining -= tau * remaining
@@ -157,7 +172,14 @@ def friction_torque(x1, x2, u, t, c):
 
 
 TRUTH_FIELDS = (
-    "t", "theta", "omega", "u_applied", "T_motor", "T_viscous", "T_friction", "T_ripple",
+    "t",
+    "theta",
+    "omega",
+    "u_applied",
+    "T_motor",
+    "T_viscous",
+    "T_friction",
+    "T_ripple",
     "T_load",
 )
 
@@ -194,6 +216,7 @@ class Plant:
         self.config = config or PlantConfig()
         self.n = n
         self.x = np.zeros((n, 2))
+        self._x0 = self.x[0]  # a view, kept so the single-plant path allocates nothing
         self._applied = np.zeros(n)
         self.reconfigure(self.config)
         self.reset(angle)
@@ -208,6 +231,7 @@ class Plant:
             self._rng = np.random.default_rng(config.noise_seed)
         self.config = config
         self._c = config.coeffs()
+        self._resolution = config.encoder_resolution
 
     def reset(self, angle: float = 0.0):
         """At rest at ``angle`` (rad), time 0, last applied voltage 0."""
@@ -234,7 +258,7 @@ class Plant:
         All plants of a batch see the same noise draw (common random numbers), and
         one draw per sample, so a batch of one reproduces any other batch's noise.
         """
-        noise = self._rng.normal(0.0, self.config.encoder_noise) if self.config.encoder_noise else 0.0
+        noise = self._noise()
         res = self.config.encoder_resolution
         theta, omega = np.empty(self.n), np.empty(self.n)
         for i in range(self.n):
@@ -247,6 +271,30 @@ class Plant:
         for i in range(self.n):
             truth_sample(self.x[i, 0], self.x[i, 1], self._applied[i], self.t, self._c, out[i])
         return {name: out[:, j] for j, name in enumerate(TRUTH_FIELDS)}
+
+    def _noise(self) -> float:
+        sd = self.config.encoder_noise
+        return self._rng.normal(0.0, sd) if sd else 0.0
+
+    # A batch of one without per-call allocations, for a 1 kHz node loop. The same JIT
+    # functions as step/measure/truth, so the numbers are identical to theirs.
+
+    def step_one(self, u: float) -> float:
+        """Batch of one: apply command ``u`` (V) for one sample; return the applied V."""
+        if self.n != 1:
+            raise ValueError(f"step_one needs a batch of one, this one has {self.n}")
+        applied = plant_sample(self._x0, u, self.k * self.config.sample_time, self._c)
+        self._applied[0] = applied
+        self.k += 1
+        return applied
+
+    def measure_one(self) -> tuple[float, float]:
+        """Batch of one: encoder angle (rad) and velocity (rad/s); one noise draw."""
+        return encoder_reading(self._x0[0], self._x0[1], self._noise(), self._resolution, self._c)
+
+    def truth_into(self, out: np.ndarray) -> None:
+        """Batch of one: ground truth into ``out`` (float64[len(TRUTH_FIELDS)])."""
+        truth_sample(self._x0[0], self._x0[1], self._applied[0], self.t, self._c, out)
 
 
 def noise_sequence(config: PlantConfig, n_samples: int) -> np.ndarray:

@@ -1,0 +1,254 @@
+"""The ``controller`` node: ADRC / NTSM-ADRC at 1 kHz on the encoder (docs/graph.md).
+
+Timing. A timer of period ``sample_time`` on the node's clock: the system clock, or
+/clock with ``use_sim_time``. rcl timers are deadline based (the next call is the last
+deadline plus one period, skipping whole periods if late), so the rate does not drift
+on the wall clock and a tick never accumulates sleep error. Each tick answers the
+encoder sample that has not been answered yet; if there is none, the tick stays open
+and the sample is answered the moment it arrives. Every distinct sample (stamp,
+episode) gets exactly one command: duplicates are ignored, and a sample that arrives
+while the one before is still unanswered first gets that one answered. The numbers a
+run produces therefore do not depend on callback order, which is what makes lockstep
+(the plant waits for the answer before integrating on) deterministic. Two more cases
+answer a sample on arrival: the first sample of an episode (the timer's phase need
+not match the new episode's stamps), and a republished sample that is still
+unanswered (the lockstep plant waiting for us: liveness if a /clock update was lost).
+
+Episodes. An episode starts at ``~/reset`` (at the next sample) or when the encoder's
+episode number (header.frame_id) changes. At its first sample the TD and ESO restart
+at rest at the measured angle, and the profile clock starts: the reference at a sample
+is evaluated at t = k*T, k = (stamp - stamp of the episode's first sample)/T rounded:
+the sample index on the time base of the encoder stamps (the controller's /clock in
+lockstep, the shared system clock in realtime), so the profile is exactly reproducible
+and equals the offline simulator's. ``ramp`` starts from the angle
+measured at that first sample. ``topic`` uses the latest ``reference`` message, and
+holds the start angle until one has arrived.
+
+Reconfiguration. Parameters come from :data:`config.SCHEMA` through ParameterGuard:
+a change (one or an atomic set) is checked as a whole and refused with the reason,
+old gains kept. An accepted set is one ControllerConfig object that the next tick
+swaps in with Controller.configure (state kept: bumpless), so it is never half
+applied. ``sample_time`` is read-only: the period is the plant's and is set at start.
+
+Safety. A sample older than ``feedback_timeout`` (clock now - stamp) makes the output
+0 V, with one log line, at every tick until fresh samples return. The controller is
+frozen meanwhile: the ESO does not step with stale data and the TD waits with it.
+The ESO's input is set to the 0 V actually sent, and on resumption z1 and z2 are
+re-seeded from the returning sample (angle, and velocity if the encoder reports it),
+because the shaft may have coasted while nobody watched; z3 (the load estimate) is
+kept, being the best guess of a disturbance that outlasts a dropout.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+from theodolite_common import qos
+from theodolite_common.node_main import run
+from theodolite_common.ros_params import ParameterGuard
+
+from .config import G_MPR, LAW_CODE, SCHEMA, ControllerConfig
+from .controller import N_STATE, S_U, S_Z1, S_Z2, STATE_FIELDS, Controller, controller_step
+from .reference import reference_at
+
+JOINT = "vertical_axis"
+#: controller_state layout (docs/graph.md): data[i] is FIELDS[i]
+FIELDS = ("t", "y", "ref") + STATE_FIELDS + ("law", "stamp")
+_F_T, _F_Y, _F_REF = 0, 1, 2
+_F_S0 = 3  # the controller state vector, in STATE_FIELDS order
+_F_LAW, _F_STAMP = _F_S0 + N_STATE, _F_S0 + N_STATE + 1
+
+
+def _stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("controller", **kwargs)
+        self._guard = ParameterGuard(self, SCHEMA, ControllerConfig.from_values, self._accepted)
+        self._config: ControllerConfig = self._guard.built
+        self._ctl = Controller(self._config)
+        self._S = self._ctl.S[0]  # a view: the state controller_step updates in place
+        self._gains = self._ctl.G[0]
+
+        # the newest sample, and what has been answered
+        self._y = 0.0
+        self._w = math.nan
+        self._stamp = -1
+        self._episode: str | None = None
+        self._answered: tuple[int, str] | None = None
+        self._tick_open = False
+
+        # episode / profile
+        self._run_episode: str | None = None  # episode number the state belongs to
+        self._restart = True  # begin an episode at the next sample
+        self._t0 = 0
+        self._y0 = 0.0
+        self._ref_topic: float | None = None
+
+        self._outage = False
+        self._outage_since = 0
+        self.outages = 0  # how many times the feedback timed out (for tests and status)
+
+        self._u_msg = Float64()
+        self._state_msg = Float64MultiArray()
+        self._state_msg.layout.dim = [
+            MultiArrayDimension(label=",".join(FIELDS), size=len(FIELDS), stride=len(FIELDS))
+        ]
+        self._state_msg.data = array.array("d", bytes(8 * len(FIELDS)))
+
+        self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
+        self._pub_state = self.create_publisher(Float64MultiArray, "controller_state",
+                                                qos.DIAGNOSTIC)
+        self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+        self.create_subscription(Float64, "reference", self._on_reference, qos.LATCHED)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._period_ns = round(self._config.sample_time * 1e9)
+        self._timer = self.create_timer(self._config.sample_time, self._on_tick)
+
+    # ---------------------------------------------------------------- parameters
+
+    def _accepted(self, config: ControllerConfig, changes: dict):
+        # ParameterGuard holds it as .built; the next tick swaps it in (see _answer)
+        self.get_logger().info(f"accepted {changes}; in force from the next tick")
+
+    @property
+    def config(self) -> ControllerConfig:
+        """The configuration in force (an accepted change becomes it at the next tick)."""
+        return self._config
+
+    # ---------------------------------------------------------------- inputs
+
+    def _on_reference(self, msg: Float64):
+        if math.isfinite(msg.data):
+            self._ref_topic = msg.data
+        else:
+            self.get_logger().warning(f"ignored a non-finite reference ({msg.data})")
+
+    def _on_reset(self, request, response):
+        self._restart = True
+        response.success = True
+        response.message = "TD and ESO cleared and the profile clock restarted at the next sample"
+        return response
+
+    def _on_encoder(self, msg: JointState):
+        stamp = _stamp_ns(msg.header.stamp)
+        episode = msg.header.frame_id
+        if stamp == self._stamp and episode == self._episode:
+            # a republished sample: the lockstep plant is waiting for its answer
+            if self._answered != (stamp, episode):
+                self._answer()
+            return
+        if self._episode is not None and self._answered != (self._stamp, self._episode):
+            # the one before has not been answered yet: answer it first, every sample gets
+            # its command (in lockstep this happens around a plant reset, whose protocol
+            # discards exactly the answer to the old episode's last sample)
+            self._answer()
+        names = msg.name
+        i = 0 if not names or names[0] == JOINT else names.index(JOINT)
+        self._y = msg.position[i]
+        self._w = msg.velocity[i] if len(msg.velocity) > i else math.nan
+        first = episode != self._episode
+        self._stamp, self._episode = stamp, episode
+        if self._tick_open or first:
+            self._answer()
+
+    # ---------------------------------------------------------------- the loop
+
+    def _on_tick(self):
+        if self._episode is None:
+            return  # no sample yet: nothing to answer (a command now would be a stray one)
+        if self._answered != (self._stamp, self._episode):
+            self._answer()
+            return
+        self._tick_open = True  # completed when the sample arrives
+        if self._stale():
+            self._enter_outage()  # and 0 V at every tick while the encoder is silent
+
+    def _stale(self) -> bool:
+        age = self.get_clock().now().nanoseconds - self._stamp
+        return age > self._config.feedback_timeout * 1e9
+
+    def _answer(self):
+        """One sample: swap in accepted gains, then control (or 0 V if stale)."""
+        self._tick_open = False
+        self._answered = (self._stamp, self._episode)
+        built = self._guard.built
+        if built is not self._config:
+            self._ctl.configure(built)
+            self._config = built
+            self._gains = self._ctl.G[0]
+        if self._stale():
+            self._enter_outage()
+            return
+        if self._outage:
+            self._leave_outage()
+        if self._restart or self._episode != self._run_episode:
+            self._begin_episode()
+        cfg = self._config
+        # episode time k*T, k the sample index from the stamps: formed exactly as the
+        # offline batch simulator forms it, so a profile matches it bit for bit
+        t = round((self._stamp - self._t0) / self._period_ns) * cfg.sample_time
+        y = self._y
+        if cfg.reference_mode == "topic":
+            ref = self._y0 if self._ref_topic is None else self._ref_topic
+        else:
+            ref = reference_at(cfg.reference_mode, t, cfg.reference_target, cfg.reference_rate,
+                               self._y0)
+        u = controller_step(self._S, self._gains, y, ref)
+        self._u_msg.data = u
+        self._pub_u.publish(self._u_msg)
+        d = self._state_msg.data
+        d[_F_T], d[_F_Y], d[_F_REF] = t, y, ref
+        for j, value in enumerate(self._S.tolist()):
+            d[_F_S0 + j] = value
+        d[_F_LAW] = LAW_CODE[cfg.law]
+        d[_F_STAMP] = self._stamp * 1e-9
+        self._pub_state.publish(self._state_msg)
+
+    def _begin_episode(self):
+        self._restart = False
+        self._run_episode = self._episode
+        self._t0 = self._stamp
+        self._y0 = self._y
+        self._ctl.reset(self._y)
+
+    def _enter_outage(self):
+        self._S[S_U] = 0.0  # what the ESO will see as applied when control resumes
+        self._u_msg.data = 0.0
+        self._pub_u.publish(self._u_msg)
+        if not self._outage:
+            self._outage = True
+            self.outages += 1
+            self._outage_since = self._stamp
+            age = (self.get_clock().now().nanoseconds - self._stamp) * 1e-9
+            self.get_logger().error(
+                f"encoder sample is {age * 1e3:.1f} ms old (feedback_timeout "
+                f"{self._config.feedback_timeout * 1e3:g} ms): output 0 V, controller frozen")
+
+    def _leave_outage(self):
+        self._outage = False
+        k = self._gains[G_MPR]
+        self._S[S_Z1] = self._y * k
+        self._S[S_Z2] = self._w * k if math.isfinite(self._w) else 0.0
+        gap = (self._stamp - self._outage_since) * 1e-9
+        self.get_logger().info(f"encoder samples back after {gap:.3f} s: control resumes")
+
+    def shutdown(self):
+        """0 V on the way out, so that the motor does not keep the last command."""
+        self._u_msg.data = 0.0
+        self._pub_u.publish(self._u_msg)
+
+
+def main(args=None) -> int:
+    return run(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,161 @@
+"""Rebuild a valid bag from an MCAP file whose writer died (SIGKILL, power loss).
+
+Such a file has no summary and no footer, so indexed readers (``rosbags``,
+``ros2 bag``, mcap's seeking reader) refuse it, and its directory has no
+metadata.yaml. A streaming read from the start still finds every record that was
+written completely: the header, schemas, channels and every chunk finished before
+the end. The writer finishes a chunk at least every flush interval (0.5 s by
+default), so only the last chunk, the last fraction of a second, is missing.
+
+The recovered messages are written, unchanged (same bytes, log and publish times,
+channel QoS and type hash), to a new MCAP through :class:`BagWriter`, which adds the
+summary, footer, closing ``rosbag2`` metadata record and metadata.yaml. In place, the
+damaged file is kept beside it as ``<name>.mcap.damaged`` unless ``keep=False``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from mcap.records import Channel, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from .qos import parse_qos_yaml
+from .schemas import MessageSchema
+from .writer import BagWriter
+
+
+@dataclass
+class RecoverReport:
+    bag: Path
+    messages: int = 0
+    reached_footer: bool = True  # False for a file whose writer died (the usual case)
+    stopped_by: str = ""  # what ended the stream read before a footer
+    last_log_ns: int = 0
+    counts: dict = field(default_factory=dict)
+    damaged_copy: Path | None = None
+
+
+def find_mcap(path: Path) -> tuple[Path, Path]:
+    """(bag directory, its .mcap) for a bag directory or an .mcap inside one."""
+    path = Path(path)
+    if path.is_file():
+        return path.parent, path
+    candidates = sorted(path.glob("*.mcap"))
+    if not candidates:
+        raise FileNotFoundError(f"{path}: no .mcap file to recover")
+    preferred = path / f"{path.name}_0.mcap"
+    return path, preferred if preferred in candidates else candidates[0]
+
+
+def _records(path: Path, report: RecoverReport):
+    """Stream the complete records of ``path``; stop quietly at the first broken one."""
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f, validate_crcs=True).records:
+                yield record
+        except Exception as err:  # noqa: BLE001 (any failure is the truncated tail)
+            report.reached_footer = False
+            report.stopped_by = f"{type(err).__name__}: {err}".strip()
+
+
+def _custom_data(record: Metadata) -> dict:
+    try:
+        info = yaml.safe_load(record.metadata.get("serialized_metadata", "")) or {}
+        info = info.get("rosbag2_bagfile_information", info)
+        return dict(info.get("custom_data") or {})
+    except (yaml.YAMLError, AttributeError):
+        return {}
+
+
+def rewrite(src: Path, out_dir: Path, mcap_file: str | None = None) -> RecoverReport:
+    """Copy every complete message of ``src`` into a new bag at ``out_dir``."""
+    report = RecoverReport(bag=out_dir)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, int] = {}  # source channel id -> new channel id
+    writer = None
+    custom = {}
+    try:
+        for rec in _records(src, report):
+            if isinstance(rec, Header):
+                if rec.profile != "ros2":
+                    raise ValueError(f"{src}: profile {rec.profile!r}, not a ROS 2 bag")
+            elif isinstance(rec, Metadata) and rec.name == "rosbag2":
+                custom = _custom_data(rec)
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                if writer is None:
+                    writer = BagWriter(out_dir, custom_data=custom, background_flush=False,
+                                       mcap_file=mcap_file)
+                sch = schemas.get(rec.schema_id)
+                schema = MessageSchema(
+                    sch.name if sch else "", sch.encoding if sch else "",
+                    sch.data.decode("utf-8", "replace") if sch else "",
+                    rec.metadata.get("topic_type_hash", ""),
+                )
+                channels[rec.id] = writer.add_topic(
+                    rec.topic, schema.name, parse_qos_yaml(rec.metadata.get("offered_qos_profiles", "")),
+                    schema.type_hash, schema=schema)
+            elif isinstance(rec, Message):
+                new = channels.get(rec.channel_id)
+                if new is None:
+                    continue  # its channel record was lost with a chunk: undecodable
+                writer.write(new, rec.data, rec.log_time, rec.publish_time)
+                report.messages += 1
+                report.last_log_ns = max(report.last_log_ns, rec.log_time)
+        if writer is None:
+            writer = BagWriter(out_dir, custom_data=custom, background_flush=False,
+                               mcap_file=mcap_file)
+        writer.set_custom_data("recovered_from", src.name)
+    finally:
+        if writer is not None:
+            writer.close()
+    report.counts = {t.name: t.count for t in writer.topics.values()}
+    return report
+
+
+def recover(path, output=None, keep: bool = True) -> RecoverReport:
+    """Recover the bag at ``path`` (directory or its .mcap) in place, or into ``output``.
+
+    In place: the rebuilt file takes the damaged file's name, the damaged file is kept
+    as ``.mcap.damaged`` (``keep=False`` deletes it), and metadata.yaml is (re)written.
+    """
+    bag_dir, src = find_mcap(Path(path))
+    if output is not None:
+        return rewrite(src, Path(output))
+    # build in a scratch directory on the same file system, then move into place
+    scratch = Path(tempfile.mkdtemp(prefix=".recover-", dir=bag_dir))
+    try:
+        report = rewrite(src, scratch / bag_dir.name, mcap_file=src.name)
+        damaged = src.with_name(src.name + ".damaged")
+        os.replace(src, damaged)
+        os.replace(scratch / bag_dir.name / src.name, src)
+        os.replace(scratch / bag_dir.name / "metadata.yaml", bag_dir / "metadata.yaml")
+        if keep:
+            report.damaged_copy = damaged
+        else:
+            damaged.unlink()
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    report.bag = bag_dir
+    return report
+
+
+def is_complete(path) -> bool:
+    """True if the bag has metadata.yaml and its .mcap ends with a valid footer."""
+    from mcap.reader import make_reader
+
+    bag_dir, src = find_mcap(Path(path))
+    if not (bag_dir / "metadata.yaml").exists():
+        return False
+    try:
+        with open(src, "rb") as f:
+            return make_reader(f).get_summary() is not None
+    except Exception:  # noqa: BLE001
+        return False

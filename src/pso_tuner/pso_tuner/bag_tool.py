@@ -1,0 +1,255 @@
+"""``theodolite-bag``: inspect rosbag2 MCAP bags offline (no ROS graph needed).
+
+    theodolite-bag info BAG                     topics, types, counts, rates, episodes
+    theodolite-bag metrics BAG                  the simulator's metrics per episode
+    theodolite-bag plot BAG -o out.png          angle, error, voltage, velocity, z3 vs truth
+    theodolite-bag export BAG -o out.csv        episode samples (or --topic T) as CSV
+    theodolite-bag recover BAG                  rebuild a bag whose recorder was killed
+
+BAG is a bag directory or a bare ``.mcap``. Works for this project's bags and any
+rosbag2 MCAP bag with these message types (docs/graph.md); episodes come from the
+tuner's markers, else from the plant's episode numbers, else the whole bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+
+def _episodes(args):
+    from .bag.episodes import episodes
+    from .bag.streams import load
+
+    rec = load(args.bag, args.prefix)
+    eps = episodes(rec, args.prefix)
+    if getattr(args, "episode", None):
+        wanted = set(args.episode)
+        eps = [ep for ep in eps if ep.index in wanted or ep.name in wanted]
+        if not eps:
+            raise SystemExit(f"theodolite-bag: no episode {sorted(wanted)} in {args.bag}")
+    return rec, eps
+
+
+# -- info ----------------------------------------------------------------------------
+
+
+def topic_spans(bag) -> dict[str, tuple[int, int, int]]:
+    """topic -> (count, first log ns, last log ns), from one pass without decoding."""
+    spans = {}
+    for topic, _type, log, _data in bag.raw():
+        n, a, b = spans.get(topic, (0, log, log))
+        spans[topic] = (n + 1, min(a, log), max(b, log))
+    return spans
+
+
+def info(args) -> dict:
+    from .bag.reader import Bag
+
+    with Bag(args.bag) as bag:
+        spans = topic_spans(bag)
+        topics = [
+            {
+                "name": t.name, "type": t.type, "count": spans.get(t.name, (0,))[0],
+                "rate_hz": _rate(spans.get(t.name)),
+            }
+            for t in bag.topics
+        ]
+        start, end = bag.start_ns, bag.end_ns
+        count = sum(t["count"] for t in topics)
+    _, eps = _episodes(args)
+    out = {
+        "bag": str(args.bag), "messages": count,
+        "start_ns": start if count else 0,
+        "duration_s": (end - start) * 1e-9 if count else 0.0,
+        "topics": topics,
+        "episodes": [
+            {
+                "index": ep.index, "name": ep.name, "plant_episode": ep.plant_episode,
+                "start_s": (ep.start_ns - start) * 1e-9, "duration_s": _dur(ep),
+                "samples": ep.n,
+                "gains": (ep.start_marker or {}).get("gains"),
+            }
+            for ep in eps
+        ],
+    }
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+        return out
+    print(f"bag:       {args.bag}")
+    print(f"messages:  {count}")
+    print(f"duration:  {out['duration_s']:.3f} s")
+    width = max((len(t["name"]) for t in topics), default=5)
+    twidth = max((len(t["type"]) for t in topics), default=4)
+    print("topics:")
+    for t in topics:
+        rate = "" if t["rate_hz"] is None else f"{t['rate_hz']:9.1f} Hz"
+        print(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:8d} msgs {rate}")
+    print(f"episodes:  {len(eps)}")
+    for e in out["episodes"]:
+        print(f"  [{e['index']}] {e['name']}: plant episode {e['plant_episode']}, "
+              f"starts {e['start_s']:.3f} s, {e['duration_s']:.3f} s, {e['samples']} samples")
+    return out
+
+
+def _rate(span):
+    if not span or span[0] < 2 or span[2] <= span[1]:
+        return None
+    return (span[0] - 1) / ((span[2] - span[1]) * 1e-9)
+
+
+def _dur(ep) -> float:
+    t = ep.data.get("t")
+    if t is not None and len(t) > 1:
+        return float(t[-1] - t[0])
+    return (ep.end_ns - ep.start_ns) * 1e-9
+
+
+# -- metrics -------------------------------------------------------------------------
+
+
+def metrics_cmd(args) -> list[dict]:
+    from . import metrics as m
+    from .bag.episodes import episode_metrics
+
+    _, eps = _episodes(args)
+    rows = []
+    for ep in eps:
+        row = {"episode": ep.index, "name": ep.name, "plant_episode": ep.plant_episode,
+               "samples": ep.n}
+        try:
+            values = episode_metrics(ep)
+        except ValueError as err:
+            row["error"] = str(err)
+        else:
+            row.update(m.in_degrees(values) if args.deg else values)
+        reported = (ep.end_marker or {}).get("itae")
+        if reported is not None:
+            row["marker_itae"] = math.degrees(reported) if args.deg else reported
+        rows.append(row)
+    if args.json:
+        print(json.dumps(rows, indent=2, default=float))
+        return rows
+    units = dict(m.UNITS)
+    if args.deg:
+        units = {k: v.replace("rad", "deg") for k, v in units.items()}
+    for row in rows:
+        print(f"[{row['episode']}] {row['name']} (plant episode {row['plant_episode']}, "
+              f"{row['samples']} samples)")
+        if "error" in row:
+            print(f"    {row['error']}")
+        for key, value in row.items():
+            if key in units or key == "marker_itae":
+                unit = units.get(key, units["itae"])
+                print(f"    {key:<20} {value:12.6g} {unit}")
+    return rows
+
+
+# -- plot, export, recover -----------------------------------------------------------
+
+
+def plot_cmd(args) -> list[Path]:
+    from .bag.plot import plot_episodes
+
+    _, eps = _episodes(args)
+    out = args.output or Path(Path(args.bag).name + ".png")
+    files = plot_episodes(eps, out, overlay=args.overlay, deg=not args.rad)
+    for f in files:
+        print(f)
+    return files
+
+
+def export_cmd(args) -> int:
+    from .bag.export import episodes_csv, topic_csv
+    from .bag.reader import Bag
+
+    out = args.output or Path(Path(args.bag).name + ".csv")
+    if args.topic:
+        with Bag(args.bag) as bag:
+            n = topic_csv(bag, args.topic, out)
+    else:
+        _, eps = _episodes(args)
+        n = episodes_csv(eps, out)
+    print(f"{out}: {n} rows")
+    return n
+
+
+def recover_cmd(args):
+    from .bag.recover import is_complete, recover
+
+    if args.output is None and is_complete(args.bag) and not args.force:
+        print(f"{args.bag} is complete; nothing to recover (--force rebuilds it anyway)")
+        return None
+    rep = recover(args.bag, args.output, keep=not args.delete_damaged)
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(rep.counts.items()))
+    print(f"recovered {rep.messages} messages into {rep.bag}: {counts}")
+    if rep.last_log_ns:
+        print(f"last message received at {rep.last_log_ns} ns")
+    if rep.damaged_copy is not None:
+        print(f"the damaged file is kept as {rep.damaged_copy}")
+    return rep
+
+
+# -- command line --------------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="theodolite-bag", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=__doc__.split("\n\n", 1)[1])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def cmd(name, func, help_):
+        s = sub.add_parser(name, help=help_)
+        s.add_argument("bag", type=Path, help="bag directory or .mcap file")
+        s.set_defaults(func=func)
+        if name != "recover":
+            s.add_argument("--prefix", default="",
+                           help="only topics under this namespace (one rig of several)")
+        if name in ("metrics", "plot", "export"):
+            s.add_argument("-e", "--episode", type=_episode_key, action="append",
+                           help="episode index or name (repeatable; default all)")
+        return s
+
+    s = cmd("info", info, "topics, types, counts, rates, duration, episodes")
+    s.add_argument("--json", action="store_true")
+    s = cmd("metrics", metrics_cmd, "per-episode metrics (same code as the simulator)")
+    s.add_argument("--json", action="store_true")
+    s.add_argument("--deg", action="store_true", help="angles in degrees (default SI)")
+    s = cmd("plot", plot_cmd, "PNG per episode, or --overlay")
+    s.add_argument("-o", "--output", type=Path, help="PNG file (default BAGNAME.png)")
+    s.add_argument("--overlay", action="store_true", help="all episodes on one figure")
+    s.add_argument("--rad", action="store_true", help="angles in rad (default deg)")
+    s = cmd("export", export_cmd, "CSV of the episodes' samples, or of one --topic")
+    s.add_argument("-o", "--output", type=Path, help="CSV file (default BAGNAME.csv)")
+    s.add_argument("--topic", help="export this topic's messages, flattened, instead")
+    s = cmd("recover", recover_cmd, "rebuild a bag left by a killed recorder")
+    s.add_argument("-o", "--output", type=Path,
+                   help="write the recovered bag here (default: in place)")
+    s.add_argument("--delete-damaged", action="store_true",
+                   help="in place: do not keep the damaged file as .mcap.damaged")
+    s.add_argument("--force", action="store_true", help="rebuild even a complete bag")
+    return p
+
+
+def _episode_key(text: str):
+    return int(text) if text.isdigit() else text
+
+
+def main(argv=None) -> int:
+    from .bag.reader import BagError
+
+    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        args.func(args)
+    except (BagError, FileNotFoundError, ValueError) as err:
+        print(f"theodolite-bag: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Episodes on the live graph, seen from a client node: set the controller's gains
+atomically through its parameter service, reset the plant, and collect what the loop
+publishes until the episode has its samples (docs/graph.md "Episode protocol").
+
+Used by the tuner node, the demo and the integration tests. Call the blocking methods
+from a thread other than the one spinning the node's executor.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from theodolite_common import qos
+
+
+def _wait(predicate, timeout: float, period: float = 0.01) -> bool:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(period)
+    return True
+
+
+class EpisodeError(RuntimeError):
+    """An episode could not be run (service missing, refused, timed out)."""
+
+
+def parameter(name: str, value) -> Parameter:
+    """An rcl_interfaces Parameter for a Python value (bool, int, float, str)."""
+    v = ParameterValue()
+    if isinstance(value, bool):
+        v.type, v.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, value
+    elif isinstance(value, float):
+        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, value
+    elif isinstance(value, str):
+        v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+    else:
+        raise TypeError(f"parameter {name}: unsupported value {value!r}")
+    return Parameter(name=name, value=v)
+
+
+def labelled(msg: Float64MultiArray) -> tuple[str, ...]:
+    """Field names of a Float64MultiArray laid out as docs/graph.md describes."""
+    return tuple(msg.layout.dim[0].label.split(","))
+
+
+@dataclass
+class Episode:
+    """One episode as the graph published it, SI, sample-aligned by encoder stamp."""
+
+    episode: int
+    stamp: np.ndarray  # s, encoder sample time
+    y: np.ndarray  # rad, encoder angle
+    omega: np.ndarray  # rad/s, encoder velocity
+    state: dict[str, np.ndarray]  # controller_state fields, per sample
+
+    @property
+    def t(self) -> np.ndarray:
+        """Episode time of each sample (s)."""
+        return self.stamp - self.stamp[0]
+
+
+class _Collector:
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.reset(-1, 0)
+
+    def reset(self, episode: int, n: int):
+        self.episode, self.n = episode, n
+        self.encoder: dict[int, tuple[float, float]] = {}
+        self.state: dict[int, tuple[float, ...]] = {}
+        self.done = threading.Event()
+
+
+class EpisodeClient:
+    """Drives episodes of the controller named ``controller`` on plant ``plant``."""
+
+    def __init__(self, node: Node, controller: str = "controller", plant: str = "plant",
+                 timeout: float = 10.0):
+        self.node = node
+        self.timeout = timeout
+        self._params = node.create_client(
+            SetParametersAtomically, f"{controller}/set_parameters_atomically")
+        self._reset = node.create_client(Trigger, f"{plant}/reset")
+        self._c = _Collector()
+        self.state_fields: tuple[str, ...] = ()
+        self.last_episode = -1
+        node.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+        node.create_subscription(Float64MultiArray, "controller_state", self._on_state,
+                                 qos.DIAGNOSTIC)
+
+    # --- callbacks (executor thread) ---------------------------------------------
+    def _on_encoder(self, msg: JointState):
+        ep = int(msg.header.frame_id or -1)
+        self.last_episode = ep
+        c = self._c
+        if ep != c.episode:
+            return
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with c.lock:
+            if len(c.encoder) < c.n:
+                c.encoder.setdefault(ns, (msg.position[0], msg.velocity[0]))
+
+    def _on_state(self, msg: Float64MultiArray):
+        if not self.state_fields:
+            self.state_fields = labelled(msg)
+        c = self._c
+        ns = round(msg.data[self.state_fields.index("stamp")] * 1e9)
+        with c.lock:
+            if ns in c.encoder and ns not in c.state:
+                c.state[ns] = tuple(msg.data)
+                if len(c.state) >= c.n:
+                    c.done.set()
+
+    # --- blocking calls (worker thread) ------------------------------------------
+    def _call(self, client, request):
+        if not client.wait_for_service(timeout_sec=self.timeout):
+            raise EpisodeError(f"service {client.srv_name} not available")
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(self.timeout):
+            raise EpisodeError(f"service {client.srv_name} did not answer")
+        return future.result()
+
+    def set_gains(self, values: dict) -> tuple[bool, str]:
+        """Set ``values`` on the controller as one atomic set; (accepted, reason)."""
+        req = SetParametersAtomically.Request(
+            parameters=[parameter(k, v) for k, v in values.items()])
+        result = self._call(self._params, req).result
+        return result.successful, result.reason
+
+    def run(self, n_samples: int, timeout: float | None = None) -> Episode:
+        """Reset the plant and collect the first ``n_samples`` of the new episode."""
+        c = self._c
+        if not _wait(lambda: self.last_episode >= 0, self.timeout):
+            raise EpisodeError("no encoder sample from the plant")
+        with c.lock:
+            # the plant numbers its episodes; a reset starts number last + 1
+            c.reset(self.last_episode + 1, n_samples)
+        res = self._call(self._reset, Trigger.Request())
+        if not res.success:
+            raise EpisodeError(f"plant reset refused: {res.message}")
+        if not c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01):
+            raise EpisodeError(
+                f"episode {c.episode}: {len(c.state)} of {n_samples} samples arrived in time")
+        with c.lock:
+            stamps = sorted(c.state)[:n_samples]
+            enc = np.array([c.encoder[s] for s in stamps])
+            st = np.array([c.state[s] for s in stamps])
+        return Episode(
+            episode=c.episode,
+            stamp=np.array(stamps) * 1e-9,
+            y=enc[:, 0],
+            omega=enc[:, 1],
+            state={name: st[:, i] for i, name in enumerate(self.state_fields)},
+        )

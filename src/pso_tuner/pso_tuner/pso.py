@@ -1,0 +1,265 @@
+"""Global-best particle swarm optimisation with inertia (paper §5, eqs. 22-24).
+
+``v <- w v + c1 r1 (P - l) + c2 r2 (G - l)``, ``l <- l + v``, with ``r1, r2 ~ U[0, 1]``
+drawn per particle and dimension, velocities clamped to a fraction of each dimension's
+range and positions clipped to the bounds (model.md "Tuning"). One seeded numpy
+Generator draws everything, and the fitness is deterministic, so a seed fixes the run.
+
+:func:`minimize` is the bare optimiser on any batch fitness; :class:`EpisodeFitness`
+scores controller gain vectors by the ITAE of simulated episodes (the batch
+simulator's fast path), with the observer-stability screening model.md asks for:
+a linear ESO that fails Routh-Hurwitz (``b1 b2 > b3``) scores worst without an
+episode; for the nonlinear ESO the small-signal test only counts and warns.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from adrc_controller.config import (
+    G_B0, G_B1, G_B2, G_B3, G_DELTA, G_ETA, G_K, G_KD, G_KP, G_LG, G_LINEAR, G_NB, G_R,
+    ControllerConfig,
+)  # fmt: skip
+from adrc_controller.eso import hurwitz_stable
+
+from . import sim
+
+#: Gains a particle dimension can write straight into the kernel's gain row.
+GAIN_INDEX = {
+    "beta1": G_B1, "beta2": G_B2, "beta3": G_B3, "kp": G_KP, "kd": G_KD, "r": G_R,
+    "b0": G_B0, "ntsm_beta": G_NB, "ntsm_k": G_K, "ntsm_lg": G_LG, "ntsm_eta": G_ETA,
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PSOSettings:
+    """The optimiser's settings; the defaults are the paper's (model.md "Tuning")."""
+
+    iterations: int = 250  # G: swarm evaluations
+    particles: int = 30  # m
+    inertia: float = 0.6  # omega
+    c1: float = 1.5  # pull towards the particle's own best
+    c2: float = 1.5  # pull towards the swarm's best
+    parameters: tuple[str, ...] = ("beta1", "beta2", "beta3")  # D = 3, the ESO gains
+    lower: tuple[float, ...] = (1.0, 1.0, 1.0)
+    upper: tuple[float, ...] = (200.0, 5000.0, 20000.0)
+    velocity_fraction: float = 0.2  # |v_d| <= this share of (upper_d - lower_d)
+    seed: int = 0
+    screen: bool = True  # skip linear-ESO candidates that fail Routh-Hurwitz
+    # stop an episode once it is sure to score worse than the particle's own best: the
+    # swarm's moves are unchanged (exact), only that particle's score is then a bound
+    prune: bool = True
+
+    def __post_init__(self):
+        object.__setattr__(self, "parameters", tuple(self.parameters))
+        object.__setattr__(self, "lower", tuple(float(x) for x in self.lower))
+        object.__setattr__(self, "upper", tuple(float(x) for x in self.upper))
+        d = len(self.parameters)
+        if d == 0 or len(self.lower) != d or len(self.upper) != d:
+            raise ValueError("parameters, lower and upper need the same, non-zero length")
+        if not all(lo < hi for lo, hi in zip(self.lower, self.upper, strict=True)):
+            raise ValueError(f"every lower bound must be below its upper bound: {self}")
+        if self.iterations < 1 or self.particles < 1:
+            raise ValueError("iterations and particles must be >= 1")
+        if not 0 < self.velocity_fraction <= 1:
+            raise ValueError("velocity_fraction must be in (0, 1]")
+
+    @property
+    def dimensions(self) -> int:
+        return len(self.parameters)
+
+    def replace(self, **changes) -> PSOSettings:
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+@dataclass
+class PSOResult:
+    """Outcome of :func:`minimize`.
+
+    ``history[g]`` is the swarm's best fitness after iteration ``g`` (the paper's
+    Fig. 9); ``fitness[g]`` and ``positions[g]`` every particle's score and place at it
+    (with pruning, a score above the particle's previous best may be a lower bound).
+    """
+
+    best: np.ndarray
+    best_fitness: float
+    history: np.ndarray
+    fitness: np.ndarray
+    positions: np.ndarray
+    settings: PSOSettings
+    wall_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    def best_values(self) -> dict[str, float]:
+        return dict(zip(self.settings.parameters, self.best.tolist(), strict=True))
+
+
+def minimize(
+    fitness: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    settings: PSOSettings | None = None,
+    progress: bool = True,
+    desc: str = "PSO",
+) -> PSOResult:
+    """Minimise ``fitness(positions, bound)`` (m x D, m -> m scores) by global-best PSO.
+
+    ``bound[i]`` is particle ``i``'s best score so far (inf without pruning, and in the
+    first iteration): where the true score exceeds it, ``fitness`` may return any value
+    above it instead (a lower bound), since only "better than the bound or not" enters
+    the updates. Non-finite scores count as the worst. A tqdm bar on stderr shows the
+    iterations and the best fitness so far (``progress=False`` hides it).
+    """
+    from tqdm import tqdm
+
+    s = settings or PSOSettings()
+    rng = np.random.default_rng(s.seed)
+    lo, hi = np.array(s.lower), np.array(s.upper)
+    vmax = s.velocity_fraction * (hi - lo)
+    m, d, n_iter = s.particles, s.dimensions, s.iterations
+
+    pos = lo + rng.random((m, d)) * (hi - lo)
+    vel = rng.uniform(-vmax, vmax, (m, d))
+    pbest, pbest_f = pos.copy(), np.full(m, math.inf)
+    gbest, gbest_f = pos[0].copy(), math.inf
+    history = np.empty(n_iter)
+    all_f, all_pos = np.empty((n_iter, m)), np.empty((n_iter, m, d))
+
+    start = time.perf_counter()
+    with tqdm(total=n_iter, desc=desc, file=sys.stderr, disable=not progress,
+              dynamic_ncols=True, leave=False) as bar:  # fmt: skip
+        for it in range(n_iter):
+            if it:
+                r1, r2 = rng.random((m, d)), rng.random((m, d))
+                vel = s.inertia * vel + s.c1 * r1 * (pbest - pos) + s.c2 * r2 * (gbest - pos)
+                vel = np.clip(vel, -vmax, vmax)
+                pos = np.clip(pos + vel, lo, hi)
+            bound = pbest_f.copy() if s.prune else np.full(m, math.inf)
+            f = np.asarray(fitness(pos, bound), dtype=float)
+            if f.shape != (m,):
+                raise ValueError(f"fitness returned shape {f.shape}, expected ({m},)")
+            f = np.where(np.isfinite(f), f, math.inf)
+            better = f < pbest_f
+            pbest[better], pbest_f[better] = pos[better], f[better]
+            j = int(np.argmin(pbest_f))
+            if pbest_f[j] < gbest_f:
+                gbest, gbest_f = pbest[j].copy(), float(pbest_f[j])
+            history[it] = gbest_f
+            all_f[it], all_pos[it] = f, pos
+            bar.update(1)
+            bar.set_postfix_str(f"best W={gbest_f:.4g}", refresh=False)
+    return PSOResult(best=gbest, best_fitness=gbest_f, history=history, fitness=all_f,
+                     positions=all_pos, settings=s,
+                     wall_time=time.perf_counter() - start)  # fmt: skip
+
+
+def eso_gains_of(row: np.ndarray) -> tuple[float, float, float]:
+    return float(row[G_B1]), float(row[G_B2]), float(row[G_B3])
+
+
+def observer_check(row: np.ndarray) -> tuple[bool, bool]:
+    """(is the ESO linear, does it pass Routh-Hurwitz) for one gain row.
+
+    Nonlinear ESOs are tested on fal's small-signal gains (model.md "Tuning").
+    """
+    linear = row[G_LINEAR] != 0.0
+    kind = "linear" if linear else "nonlinear"
+    return linear, hurwitz_stable(eso_gains_of(row), float(row[G_DELTA]), kind)
+
+
+class EpisodeFitness:
+    """ITAE of one simulated episode per particle, for PSO over controller gains.
+
+    ``batch`` (from :func:`sim.make_batch`) is the episode every particle runs; its
+    gain rows are the base the particle's dimensions ``parameters`` overwrite. Counts
+    episodes simulated, candidates screened out (linear ESO, Routh-Hurwitz fails)
+    and nonlinear-ESO candidates that fail the small-signal test (only counted).
+    """
+
+    def __init__(self, batch: sim.Batch, parameters: Sequence[str], base: ControllerConfig,
+                 screen: bool = True):  # fmt: skip
+        self.batch = batch
+        self.parameters = tuple(parameters)
+        self.base = base
+        self.screen = screen
+        self.base_gains = base.gains()
+        self.simulated = 0
+        self.screened = 0
+        self.small_signal_unstable = 0
+        self.samples = 0  # closed-loop samples simulated (fewer than episodes x length
+        # when pruning stops episodes early)
+
+    def gain_rows(self, pos: np.ndarray) -> np.ndarray:
+        """One kernel gain row per particle position (m x D)."""
+        G = np.tile(self.base_gains, (pos.shape[0], 1))
+        direct = all(p in GAIN_INDEX for p in self.parameters)
+        for i, row in enumerate(pos):
+            if direct:  # the fast way: write the gains into the row
+                for name, value in zip(self.parameters, row, strict=True):
+                    G[i, GAIN_INDEX[name]] = value
+            else:  # derived gains (omega_o, omega_c, ...): let the config compute them
+                values = dict(zip(self.parameters, row.tolist(), strict=True))
+                G[i] = self.base.replace(**values).gains()
+        return G
+
+    def __call__(self, pos: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
+        G = self.gain_rows(pos)
+        active = np.ones(G.shape[0], dtype=np.bool_)
+        for i in range(G.shape[0]):
+            linear, stable = observer_check(G[i])
+            if linear and not stable and self.screen:
+                active[i] = False
+            elif not linear and not stable:
+                self.small_signal_unstable += 1
+        self.screened += int(np.sum(~active))
+        self.simulated += int(np.sum(active))
+        self.batch.G = np.ascontiguousarray(G)
+        W, used = sim.run_itae(self.batch, active, bound, return_used=True)
+        self.samples += int(np.sum(used))
+        return W
+
+
+def tune(
+    plant,
+    base: ControllerConfig,
+    reference: np.ndarray,
+    settings: PSOSettings | None = None,
+    progress: bool = True,
+    initial_angle: float = 0.0,
+    desc: str = "PSO",
+) -> PSOResult:
+    """PSO over ``settings.parameters`` of ``base`` on one episode of ``reference``.
+
+    ``plant``: a PlantConfig; ``reference`` (rad) sets the episode length. The result's
+    ``info`` holds the counts of :class:`EpisodeFitness`, the tuned config (None for
+    beta1..3 of a linear ESO, which has no such fields) and gain row, whether
+    its observer passes the stability test, and the fitness units (rad s^2).
+    """
+    s = settings or PSOSettings()
+    batch = sim.make_batch(plant, np.tile(base.gains(), (s.particles, 1)), reference,
+                           initial_angle=initial_angle)  # fmt: skip
+    fit = EpisodeFitness(batch, s.parameters, base, screen=s.screen)
+    result = minimize(fit, s, progress=progress, desc=desc)
+    best_row = fit.gain_rows(result.best[None, :])[0]
+    linear, stable = observer_check(best_row)
+    # A linear ESO takes its gains from omega_o, so tuned beta1..3 have no config form.
+    betas_on_linear = linear and any(p.startswith("beta") for p in s.parameters)
+    tuned = None if betas_on_linear else base.replace(**result.best_values())
+    result.info.update(
+        simulated=fit.simulated, screened=fit.screened, samples=fit.samples,
+        samples_full=fit.simulated * batch.n_samples,
+        small_signal_unstable=fit.small_signal_unstable, config=tuned, gains=best_row,
+        observer_stable=stable, fitness_unit="rad*s^2",
+    )  # fmt: skip
+    if not stable and not linear:
+        warnings.warn(
+            f"PSO's best ESO gains {eso_gains_of(best_row)} fail the small-signal "
+            "Routh-Hurwitz test (fal gains near 0): the observer may limit-cycle or drift "
+            "in episodes longer than the tuning one", RuntimeWarning, stacklevel=2)  # fmt: skip
+    return result

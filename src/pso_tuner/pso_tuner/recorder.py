@@ -1,0 +1,331 @@
+"""Record topics of a live ROS graph into a rosbag2 MCAP bag, raw.
+
+Each topic gets a raw subscription (``create_subscription(..., raw=True)``) whose
+callback takes ``(msg, info)``: rclpy 7.1 then hands over the CDR ``bytes`` and a
+dict with ``source_timestamp``, ``received_timestamp`` (ns since the epoch),
+``publication_sequence_number`` and ``reception_sequence_number``. The bytes go
+straight into the bag (log time = received, publish time = source), never
+deserialised, which is what keeps several 1 kHz topics cheap in Python.
+
+Topics are subscribed once the graph shows a publisher, with the QoS the publishers
+offer (rosbag2's rule: reliable only if every publisher is, transient-local only if
+every publisher is), so a latched ``reference`` is recorded too. ``/parameter_events``
+is always recorded.
+
+Episode markers: :meth:`Recorder.mark` writes a ``std_msgs/String`` whose data is a
+JSON object (``{"label": ..., "wall_time_ns": ..., **data}``) into the bag on
+``/tuner/episode`` and also publishes it there, so other recorders see it. The
+recorder does not subscribe to its own marker topic (its marks are already in the bag).
+:meth:`Recorder.snapshot_parameters` writes every node's current parameters as
+``rcl_interfaces/ParameterEvent`` messages on ``/recorder/parameter_snapshot``, so a
+bag started after the nodes still says which plant and gains it shows.
+
+Markers are serialised here (rclpy's serialize_message is exact for a String); the
+snapshot events are published and recorded back from the wire, see
+:meth:`Recorder.snapshot_parameters` for why.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import re
+import time
+from collections.abc import Iterable
+from contextlib import suppress
+from dataclasses import dataclass
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.serialization import serialize_message
+
+from .bag.writer import BagWriter
+
+EPISODE_TOPIC = "/tuner/episode"
+SNAPSHOT_TOPIC = "/recorder/parameter_snapshot"
+PARAMETER_EVENTS = "/parameter_events"
+MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the Python message class (needed for the type support)."""
+    pkg, sub, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+
+
+def subscription_qos(offered, depth: int) -> QoSProfile:
+    """rosbag2's adaptation: match every publisher, lose nothing they would deliver.
+
+    The depth is large because the executor can stall for tens of ms on a loaded
+    machine and a 1 kHz stream must not overflow the reader's queue meanwhile.
+    """
+    offered = list(offered)
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    if not offered:
+        reliable = True  # nothing to adapt to: this project's streams are all reliable
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def is_hidden(topic: str) -> bool:
+    return any(part.startswith("_") for part in topic.split("/"))
+
+
+@dataclass
+class TopicStats:
+    count: int = 0
+    gaps: int = 0  # missing publication sequence numbers (meaningful with one publisher)
+    last_seq: int = -1
+
+
+class _Sink:
+    """The raw callback of one topic: a callable object with the (msg, info) signature."""
+
+    __slots__ = ("write", "channel", "stats")
+
+    def __init__(self, writer: BagWriter, channel: int, stats: TopicStats):
+        self.write = writer.write
+        self.channel = channel
+        self.stats = stats
+
+    def __call__(self, msg, info):
+        received = info["received_timestamp"] or time.time_ns()
+        self.write(self.channel, msg, received, info["source_timestamp"] or received)
+        st = self.stats
+        st.count += 1
+        seq = info["publication_sequence_number"]
+        if seq is not None:
+            if st.last_seq >= 0 and seq > st.last_seq + 1:
+                st.gaps += seq - st.last_seq - 1
+            st.last_seq = seq
+
+
+class Recorder:
+    """Records ``topics`` (or every topic with ``all_topics``) of the graph ``node`` sees.
+
+    ``bag`` is a :class:`BagWriter` or a path for a new bag. Topic names may be
+    relative; they are resolved against ``node`` like its own subscriptions.
+    ``exclude`` is a regular expression of absolute topic names never recorded.
+    Call :meth:`close` (or use as a context manager) to finish the bag.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        bag,
+        topics: Iterable[str] = (),
+        *,
+        all_topics: bool = False,
+        include_hidden: bool = False,
+        exclude: str | None = None,
+        marker_topic: str = EPISODE_TOPIC,
+        publish_markers: bool = True,
+        depth: int = 1000,
+        discovery_period: float = 0.25,
+        callback_group=None,
+        writer_options: dict | None = None,
+    ):
+        self.node = node
+        self.writer = bag if isinstance(bag, BagWriter) else BagWriter(
+            Path(bag), **(writer_options or {}))
+        self.all_topics = all_topics
+        self.include_hidden = include_hidden
+        self._exclude = re.compile(exclude) if exclude else None
+        self.depth = depth
+        self._cbg = callback_group
+        self.marker_topic = node.resolve_topic_name(marker_topic)
+        self.wanted = {node.resolve_topic_name(t) for t in topics} | {PARAMETER_EVENTS}
+        self.stats: dict[str, TopicStats] = {}
+        self._subs = {}
+        self._episode = -1
+        self._closed = False
+        self._marker_pub = None
+        if publish_markers:
+            self._marker_pub = node.create_publisher(
+                message_class("std_msgs/msg/String"), self.marker_topic, MARKER_QOS)
+        self._pending_snapshots = []
+        self._snapshot_pub = None
+        self.discover()
+        self._timer = node.create_timer(discovery_period, self.discover,
+                                        callback_group=callback_group)
+
+    # -- subscriptions -------------------------------------------------------------
+
+    def _want(self, topic: str) -> bool:
+        if topic == self.marker_topic:
+            return False  # our own marks are written directly
+        if self._exclude is not None and self._exclude.search(topic):
+            return False
+        if topic in self.wanted:
+            return True
+        return self.all_topics and (self.include_hidden or not is_hidden(topic))
+
+    def discover(self) -> None:
+        """Subscribe to every wanted topic that has appeared in the graph."""
+        if self._closed:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._subs or not self._want(topic):
+                continue
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue  # only subscribers so far: wait for a publisher's QoS
+            type_name = types[0]
+            if len(types) > 1:
+                self.node.get_logger().warning(
+                    f"{topic} has several types {types}; recording {type_name}")
+            self._subscribe(topic, type_name, infos)
+
+    def _subscribe(self, topic: str, type_name: str, infos) -> None:
+        try:
+            cls = message_class(type_name)
+        except (ImportError, AttributeError, ValueError):
+            self.node.get_logger().warning(f"cannot record {topic}: type {type_name} unknown here")
+            self._subs[topic] = None  # do not retry every period
+            return
+        offered = [i.qos_profile for i in infos if i.topic_type == type_name]
+        hashes = [str(i.topic_type_hash) for i in infos if i.topic_type == type_name]
+        type_hash = next((h for h in hashes if h.startswith("RIHS")), None)
+        channel = self.writer.add_topic(topic, type_name, offered, type_hash)
+        stats = self.stats.setdefault(topic, TopicStats())
+        self._subs[topic] = self.node.create_subscription(
+            cls, topic, _Sink(self.writer, channel, stats),
+            subscription_qos(offered, self.depth), raw=True, callback_group=self._cbg)
+
+    # -- markers -------------------------------------------------------------------
+
+    def mark(self, label: str, data: dict | None = None) -> dict:
+        """Write an episode marker (JSON in a std_msgs/String) into the bag; return it."""
+        now = time.time_ns()
+        payload = {"label": str(label), "wall_time_ns": now,
+                   "ros_time_ns": self.node.get_clock().now().nanoseconds}
+        payload.update(data or {})
+        msg = message_class("std_msgs/msg/String")(data=json.dumps(payload, default=_jsonable))
+        qos = [MARKER_QOS] if self._marker_pub is not None else []
+        channel = self.writer.add_topic(self.marker_topic, "std_msgs/msg/String", qos)
+        self.writer.write(channel, serialize_message(msg), now, now)
+        if self._marker_pub is not None:
+            self._marker_pub.publish(msg)
+        return payload
+
+    def start_episode(self, candidate=None, gains: dict | None = None, **extra) -> int:
+        """Mark the start of a tuning episode; returns its number (0, 1, ...)."""
+        self._episode += 1
+        self.mark("episode_start", {"episode": self._episode, "candidate": candidate,
+                                    "gains": dict(gains or {}), **extra})
+        return self._episode
+
+    def end_episode(self, **extra) -> None:
+        """Mark the end of the current episode (``extra``: e.g. fitness, status)."""
+        self.mark("episode_end", {"episode": self._episode, **extra})
+
+    # -- parameter snapshot ----------------------------------------------------------
+
+    def snapshot_parameters(self, nodes: Iterable[str] | None = None) -> None:
+        """Ask each node (fully qualified names; default: all but this one) for all its
+        parameters and write the answers as ParameterEvents. Asynchronous: answers are
+        written as they arrive while the executor spins; a node that never answers is
+        skipped."""
+        from rcl_interfaces.srv import GetParameters, ListParameters
+
+        from rcl_interfaces.msg import ParameterEvent
+
+        if self._snapshot_pub is None:
+            # Published and recorded through our own raw subscription, not serialised
+            # here: rclpy's serialize_message pads empty float64[]/int64[] sequences
+            # (104 bytes for a ParameterEvent the wire carries in 96), which the rosbags
+            # reader refuses as a size mismatch. Wire bytes are what every reader takes.
+            self._snapshot_pub = self.node.create_publisher(
+                ParameterEvent, SNAPSHOT_TOPIC, MARKER_QOS)
+            if SNAPSHOT_TOPIC not in self._subs:
+                self._subscribe(SNAPSHOT_TOPIC, "rcl_interfaces/msg/ParameterEvent",
+                                self.node.get_publishers_info_by_topic(SNAPSHOT_TOPIC))
+        me = self.node.get_fully_qualified_name()
+        if nodes is None:
+            nodes = [f"{ns.rstrip('/')}/{name}"
+                     for name, ns in self.node.get_node_names_and_namespaces()]
+        for fqn in sorted(set(nodes) - {me}):
+            lister = self.node.create_client(ListParameters, f"{fqn}/list_parameters")
+            getter = self.node.create_client(GetParameters, f"{fqn}/get_parameters")
+            self._pending_snapshots.append((lister, getter))
+            # never block the executor (recording goes on meanwhile): a node whose
+            # services are not discovered yet is skipped
+            if not lister.service_is_ready():
+                continue
+            req = ListParameters.Request()
+            fut = lister.call_async(req)
+            fut.add_done_callback(lambda f, fqn=fqn, g=getter: self._got_names(fqn, g, f))
+
+    def _got_names(self, fqn, getter, future):
+        from rcl_interfaces.srv import GetParameters
+
+        if self._closed or future.result() is None:
+            return
+        names = list(future.result().result.names)
+        if not names:
+            return
+        fut = getter.call_async(GetParameters.Request(names=names))
+        fut.add_done_callback(lambda f: self._got_values(fqn, names, f))
+
+    def _got_values(self, fqn, names, future):
+        from rcl_interfaces.msg import Parameter, ParameterEvent
+
+        if self._closed or future.result() is None:
+            return
+        event = ParameterEvent(node=fqn)
+        event.stamp.sec, event.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+        event.new_parameters = [Parameter(name=n, value=v)
+                                for n, v in zip(names, future.result().values, strict=False)]
+        self._snapshot_pub.publish(event)
+
+    # -- closing -------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Finish the bag first (the part that matters), then drop the ROS entities."""
+        if self._closed:
+            return
+        self._closed = True
+        self.writer.close()
+        with suppress(Exception):
+            self.node.destroy_timer(self._timer)
+        for sub in self._subs.values():
+            if sub is not None:
+                with suppress(Exception):
+                    self.node.destroy_subscription(sub)
+        for clients in self._pending_snapshots:
+            for client in clients:
+                with suppress(Exception):
+                    self.node.destroy_client(client)
+        for pub in (self._marker_pub, self._snapshot_pub):
+            if pub is not None:
+                with suppress(Exception):
+                    self.node.destroy_publisher(pub)
+
+    def summary(self) -> dict[str, dict]:
+        return {t: {"count": s.count, "gaps": s.gaps} for t, s in sorted(self.stats.items())}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _jsonable(value):
+    """numpy scalars/arrays and other odd values in marker payloads."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return str(value)

@@ -1,0 +1,309 @@
+"""Scenarios: a plant, one or more controllers, a reference and a duration, from TOML.
+
+The files speak the units people use: physical angles in degrees (keys ending
+``_deg``) and rates in degrees per second (``_deg_s``); they are converted to SI here,
+and everything past :func:`load` is SI (model.md "Units"). Controller gains carry no
+suffix: they act on the model's own angle unit (``model_units``), whichever it is.
+
+File layout (see ``scenarios/S1.toml`` .. ``S4.toml``)::
+
+    id, title, figure, model_units, duration (s), voltage_limit (V; inf = none)
+    [reference]   mode = "step" | "ramp", target_deg, rate_deg_s, initial_deg
+    [plant]       any PlantConfig field (angles with _deg)
+    [controller]  any ControllerConfig field shared by every candidate
+    [[candidates]] key, label, and the fields that differ from [controller]
+    [sweep]       parameter, values, label ("... {value:g}"): one candidate per value
+    [pso]         PSOSettings fields, plus tune (candidate key), duration, long_duration
+    [variants]    lists of model_units, friction, voltage_limit the reproduction runs
+
+:func:`load` takes a packaged name (``S1``) or a path to a user's own file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from adrc_controller.config import ControllerConfig
+from adrc_controller.reference import reference_at
+from theodolite_plant.config import PlantConfig
+
+from . import sim
+from .pso import PSOSettings
+
+#: Driver limit given to the plant when a variant runs "without a limit" (PlantConfig
+#: needs a finite U0); far above any voltage these laws command.
+NO_LIMIT_U0 = 1e9
+VARIANT_KEYS = ("model_units", "friction", "voltage_limit")
+_TOP_KEYS = {"id", "title", "figure", "description", "model_units", "duration",
+             "voltage_limit", "reference", "plant", "controller", "candidates", "sweep", "pso",
+             "variants"}  # fmt: skip
+_PSO_EXTRA = ("tune", "duration", "long_duration")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names the file and the entry."""
+
+
+def to_si(table: dict, where: str = "") -> dict:
+    """Copy of ``table`` with ``name_deg`` -> ``name`` in rad, ``name_deg_s`` -> rad/s."""
+    out = {}
+    for key, value in table.items():
+        for suffix in ("_deg_s", "_deg"):
+            if key.endswith(suffix):
+                name = key[: -len(suffix)]
+                if name in out or name in table:
+                    raise ScenarioError(f"{where}: both {key} and {name} given")
+                out[name] = math.radians(value)
+                break
+        else:
+            out[key] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The commanded angle: a step to ``target`` or a ramp from ``initial`` at ``rate``."""
+
+    mode: str = "step"
+    target: float = 0.0  # rad
+    rate: float = 0.0  # rad/s, ramp only
+    initial: float = 0.0  # rad, the angle the axis starts at (and the ramp from)
+
+    def __post_init__(self):
+        if self.mode not in ("step", "ramp"):
+            raise ScenarioError(f"reference mode must be step or ramp, got {self.mode!r}")
+        if self.mode == "ramp" and not self.rate > 0:
+            raise ScenarioError("a ramp reference needs rate_deg_s > 0")
+
+    def series(self, n_samples: int, sample_time: float) -> np.ndarray:
+        """Reference (rad) at episode times ``t_k = k*T``, from the controller's own
+        :func:`reference_at` so the node and the simulator agree."""
+        return np.array([reference_at(self.mode, k * sample_time, self.target, self.rate,
+                                      self.initial) for k in range(n_samples)])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Candidate:
+    key: str
+    label: str
+    controller: ControllerConfig
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario, SI throughout. ``pso`` is None where no tuning is part of it."""
+
+    id: str
+    title: str
+    duration: float
+    reference: Reference
+    plant: PlantConfig
+    candidates: tuple[Candidate, ...]
+    figure: str = ""
+    description: str = ""
+    variants: dict = field(default_factory=dict)
+    pso: PSOSettings | None = None
+    pso_tune: str = ""
+    pso_duration: float = 0.0
+    long_duration: float = 0.0
+    source: str = ""
+
+    @property
+    def model_units(self) -> str:
+        return self.plant.model_units
+
+    @property
+    def friction(self) -> str:
+        return self.plant.friction
+
+    @property
+    def voltage_limit(self) -> float:
+        return self.candidates[0].controller.voltage_limit
+
+    @property
+    def sample_time(self) -> float:
+        return self.plant.sample_time
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(c.label for c in self.candidates)
+
+    def n_samples(self, duration: float | None = None) -> int:
+        """Samples in an episode of ``duration`` (s; default the scenario's)."""
+        d = self.duration if duration is None else duration
+        return int(round(d / self.sample_time))
+
+    def candidate(self, key: str) -> Candidate:
+        for c in self.candidates:
+            if c.key == key:
+                return c
+        raise KeyError(f"scenario {self.id} has no candidate {key!r}")
+
+    def replace(self, **changes) -> Scenario:
+        return dataclasses.replace(self, **changes)
+
+    def with_candidates(self, *extra: Candidate) -> Scenario:
+        return self.replace(candidates=self.candidates + tuple(extra))
+
+    def variant(self, model_units=None, friction=None, voltage_limit=None) -> Scenario:
+        """The same scenario in other model units, friction model or voltage limit.
+
+        ``voltage_limit = inf`` removes the limit from both controller and driver.
+        Gains keep their numbers (they act on whatever the model unit is).
+        """
+        plant, cands = self.plant, list(self.candidates)
+        if model_units is not None:
+            plant = plant.replace(model_units=model_units)
+            cands = [dataclasses.replace(c, controller=c.controller.replace(
+                model_units=model_units)) for c in cands]  # fmt: skip
+        if friction is not None:
+            plant = plant.replace(friction=friction)
+        if voltage_limit is not None:
+            v = float(voltage_limit)
+            plant = plant.replace(U0=v if math.isfinite(v) else NO_LIMIT_U0)
+            cands = [dataclasses.replace(c, controller=c.controller.replace(voltage_limit=v))
+                     for c in cands]  # fmt: skip
+        return self.replace(plant=plant, candidates=tuple(cands))
+
+    def variant_grid(self) -> list[dict]:
+        """Every combination of the ``[variants]`` lists, as keyword dicts for variant()."""
+        keys = [k for k in VARIANT_KEYS if k in self.variants]
+        values = [self.variants[k] for k in keys]
+        return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*values)]
+
+    def batch(self, duration: float | None = None, candidates=None) -> sim.Batch:
+        """Kernel arrays for the candidates (all by default) over ``duration``."""
+        cands = self.candidates if candidates is None else candidates
+        n = self.n_samples(duration)
+        ref = self.reference.series(n, self.sample_time)
+        return sim.make_batch(self.plant, [c.controller for c in cands], ref, n,
+                              initial_angle=self.reference.initial)  # fmt: skip
+
+    def simulate(self, duration: float | None = None, record_state: bool = False,
+                 candidates=None) -> sim.Traces:  # fmt: skip
+        """Traces of every candidate (or those given) over ``duration`` (s)."""
+        cands = self.candidates if candidates is None else candidates
+        return sim.run_traces(self.batch(duration, cands), record_state,
+                              labels=[c.label for c in cands])  # fmt: skip
+
+
+def _check_keys(table: dict, allowed, where: str):
+    unknown = set(table) - set(allowed)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown entries {sorted(unknown)}")
+
+
+def _controller(values: dict, where: str) -> ControllerConfig:
+    try:
+        return ControllerConfig(**values)
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{where}: {err}") from None
+
+
+def from_dict(data: dict, source: str = "<dict>") -> Scenario:
+    """Build a scenario from a parsed TOML table (degrees as in the files)."""
+    _check_keys(data, _TOP_KEYS, source)
+    for key in ("id", "duration", "reference"):
+        if key not in data:
+            raise ScenarioError(f"{source}: missing {key!r}")
+    units = data.get("model_units", "paper")
+    limit = float(data.get("voltage_limit", 9.0))
+
+    ref = to_si(data["reference"], f"{source} [reference]")
+    _check_keys(ref, {"mode", "target", "rate", "initial"}, f"{source} [reference]")
+    reference = Reference(**ref)
+
+    plant_values = to_si(data.get("plant", {}), f"{source} [plant]")
+    plant_values["model_units"] = units
+    plant_values.setdefault("U0", limit if math.isfinite(limit) else NO_LIMIT_U0)
+    try:
+        plant = PlantConfig(**plant_values)
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{source} [plant]: {err}") from None
+
+    base = to_si(data.get("controller", {}), f"{source} [controller]")
+    base.update(model_units=units, voltage_limit=limit, sample_time=plant.sample_time)
+
+    cands = []
+    for j, entry in enumerate(data.get("candidates", [])):
+        where = f"{source} [[candidates]] #{j + 1}"
+        entry = to_si(entry, where)
+        key = entry.pop("key", f"c{j + 1}")
+        label = entry.pop("label", key)
+        cands.append(Candidate(key, label, _controller({**base, **entry}, where)))
+    if "sweep" in data:
+        sw = data["sweep"]
+        _check_keys(sw, {"parameter", "values", "label"}, f"{source} [sweep]")
+        name = sw["parameter"]
+        fmt = sw.get("label", name + " = {value:g}")
+        for value in sw["values"]:
+            cfg = _controller({**base, name: value}, f"{source} [sweep] {name}={value}")
+            cands.append(Candidate(f"{name}={value:g}", fmt.format(value=value), cfg))
+    if not cands:
+        cands.append(Candidate("base", "controller", _controller(base, f"{source} [controller]")))
+    keys = [c.key for c in cands]
+    if len(set(keys)) != len(keys):
+        raise ScenarioError(f"{source}: candidate keys repeat: {keys}")
+
+    pso, extra = None, {}
+    if "pso" in data:
+        table = dict(data["pso"])
+        extra = {k: table.pop(k) for k in _PSO_EXTRA if k in table}
+        fields = {f.name for f in dataclasses.fields(PSOSettings)}
+        _check_keys(table, fields, f"{source} [pso]")
+        try:
+            pso = PSOSettings(**table)
+        except (TypeError, ValueError) as err:
+            raise ScenarioError(f"{source} [pso]: {err}") from None
+        extra.setdefault("tune", cands[-1].key)
+        if extra["tune"] not in keys:
+            raise ScenarioError(f"{source} [pso]: tune = {extra['tune']!r} is no candidate")
+
+    variants = {k: tuple(v) for k, v in data.get("variants", {}).items()}
+    _check_keys(variants, VARIANT_KEYS, f"{source} [variants]")
+
+    duration = float(data["duration"])
+    if not duration > 0:
+        raise ScenarioError(f"{source}: duration must be > 0")
+    return Scenario(
+        id=str(data["id"]), title=data.get("title", str(data["id"])), duration=duration,
+        reference=reference, plant=plant, candidates=tuple(cands),
+        figure=data.get("figure", ""), description=data.get("description", ""),
+        variants=variants, pso=pso, pso_tune=extra.get("tune", ""),
+        pso_duration=float(extra.get("duration", duration)),
+        long_duration=float(extra.get("long_duration", 0.0)), source=source,
+    )  # fmt: skip
+
+
+def available() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    folder = resources.files("pso_tuner") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    """A packaged scenario by name (``"S1"``, case-insensitive) or a TOML file by path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"no scenario file {path}")
+        text, source = path.read_text(encoding="utf-8"), str(path)
+    else:
+        names = {n.lower(): n for n in available()}
+        name = names.get(str(name_or_path).lower())
+        if name is None:
+            raise ScenarioError(f"no scenario {name_or_path!r}; packaged: {available()}")
+        res = resources.files("pso_tuner") / "scenarios" / f"{name}.toml"
+        text, source = res.read_text(encoding="utf-8"), f"{name}.toml"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{source}: {err}") from None
+    return from_dict(data, source)

@@ -1,0 +1,360 @@
+"""The ``plant`` node: the theodolite's servo hardware, emulated (docs/graph.md).
+
+Publishes ``encoder`` (JointState, joint ``vertical_axis``: position rad, velocity
+rad/s, effort = motor torque kT*i in N*m; ``frame_id`` = episode number),
+``applied_voltage`` (Float64, V, what the driver applied during the sample just
+integrated), ``plant_truth`` (Float64MultiArray, fields ``TRUTH_FIELDS``) and, in
+lockstep, ``/clock``. Subscribes ``motor_voltage`` (Float64, V), held until the next
+one. Service ``~/reset``. QoS per topic from :mod:`theodolite_common.qos`.
+
+Clock modes (parameter ``clock_mode``, fixed at start):
+
+* ``realtime``: sample g is due at t0 + g*T on the node clock (system time, or /clock
+  with use_sim_time). A 1 ms timer produces every sample that is due, so a late tick
+  catches up instead of shifting the schedule; stamps are the due times. More than
+  ``MAX_CATCH_UP`` samples behind (a stall), it skips ahead and says so. The command
+  watchdog applies 0 V after ``command_timeout`` without a valid command.
+* ``lockstep``: the plant is the time source. It publishes /clock and sample g, then
+  integrates sample g+1 only when the next command arrives; while it waits it publishes
+  /clock and the encoder sample again (same stamp) every ``RESEND_PERIOD`` of wall
+  time. A reset while a command is owed discards the next command (the answer to the
+  old sample). There is no watchdog: time does not pass without commands.
+
+Invalid commands: NaN/inf are dropped with a throttled warning and the held voltage
+stays (in lockstep the dropped command still answers its sample); values beyond
++-U0 are clamped.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from theodolite_common import qos
+from theodolite_common.node_main import run
+from theodolite_common.ros_params import ParameterGuard
+from theodolite_common.schema import ParamSpec, Schema
+
+from .config import SCHEMA, PlantConfig
+from .model import TRUTH_FIELDS, Plant
+
+CLOCK_MODES = ("realtime", "lockstep")
+
+NODE_SCHEMA = Schema(
+    [
+        ParamSpec(
+            "clock_mode",
+            "realtime",
+            "realtime: 1 kHz on the node clock, deadline-scheduled; lockstep: the plant "
+            "publishes /clock and advances one sample per motor_voltage command",
+            "",
+            choices=CLOCK_MODES,
+            read_only=True,
+        ),
+        ParamSpec(
+            "command_timeout",
+            0.05,
+            "realtime: with no valid motor_voltage command for this long the driver "
+            "applies 0 V until the next one",
+            "s",
+            lo=0.0,
+            lo_open=True,
+        ),
+        ParamSpec(
+            "initial_angle",
+            0.0,
+            "angle the plant starts at, and returns to at rest on ~/reset",
+            "rad",
+            lo=-1e6,
+            hi=1e6,
+        ),
+        ParamSpec("publish_truth", True, "publish plant_truth every sample", ""),
+    ]
+)
+FULL_SCHEMA = Schema([*SCHEMA, *NODE_SCHEMA])
+
+JOINT = "vertical_axis"
+RESEND_PERIOD = 0.1  # s wall: a lockstep sample nobody answered goes out again
+GIVE_UP_DISCARD = 1.0  # s wall: a command discarded after a reset was the real answer
+MAX_CATCH_UP = 50  # samples one realtime tick may produce before it skips ahead
+LOCKSTEP_EPOCH_NS = 1_000_000_000  # sim time of sample 0: time 0 reads as "no clock yet"
+_I_MOTOR = TRUTH_FIELDS.index("T_motor")
+_I_U = TRUTH_FIELDS.index("u_applied")
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    clock_mode: str
+    command_timeout: float
+    initial_angle: float
+    publish_truth: bool
+
+
+def build(values: dict) -> tuple[PlantConfig, NodeSettings]:
+    """The plant config and node settings of a full, schema-checked parameter set."""
+    plant = {k: v for k, v in values.items() if k in SCHEMA}
+    node = {k: v for k, v in values.items() if k in NODE_SCHEMA}
+    return PlantConfig.from_values(plant), NodeSettings(**node)
+
+
+def _warm_up(config: PlantConfig):
+    """Load the JIT-compiled functions now: the first call takes ~0.2 s, a stall the
+    realtime schedule would then have to skip."""
+    scratch = Plant(config)
+    scratch.step_one(0.0)
+    scratch.measure_one()
+    scratch.truth_into(np.empty(len(TRUTH_FIELDS)))
+
+
+class PlantNode(Node):
+    """The plant; keyword arguments go to :class:`rclpy.node.Node` (context, overrides)."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__("plant", **node_kwargs)
+        self._guard = ParameterGuard(self, FULL_SCHEMA, build, self._on_parameters)
+        self._active = self._wanted = self._guard.built
+        self._config, self._settings = self._active
+        self.plant = Plant(self._config, angle=self._settings.initial_angle)
+        _warm_up(self._config)
+        self._period_ns = round(self._config.sample_time * 1e9)
+        self.lockstep = self._settings.clock_mode == "lockstep"
+
+        self.episode = 0
+        self.samples = 0  # index g of the sample published last, over all episodes
+        self.dropped_commands = 0
+        self.clamped_commands = 0
+        self.watchdog_trips = 0
+        self.discarded_commands = 0
+        self._u_hold = 0.0
+        self._published_wall = time.monotonic()
+        self._build_messages()
+
+        self._enc_pub = self.create_publisher(JointState, "encoder", qos.LOOP)
+        self._u_pub = self.create_publisher(Float64, "applied_voltage", qos.LOOP)
+        self._truth_pub = self.create_publisher(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
+        self._cmd_sub = self.create_subscription(
+            Float64, "motor_voltage", self._on_command, qos.LOOP
+        )
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+        if self.lockstep:
+            self._clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
+            self._discard = False
+            self._discarded: float | None = None
+            # wall time: the node clock may be the /clock this node itself drives
+            wall = Clock(clock_type=ClockType.STEADY_TIME)
+            self._timer = self.create_timer(RESEND_PERIOD / 2, self._on_resend, clock=wall)
+            self._publish_sample()
+        else:
+            self._t0: int | None = None
+            self._next = 0  # index of the next sample to produce
+            self._fresh = True  # the next sample starts an episode: publish, don't integrate
+            self._last_cmd_ns: int | None = None
+            self._tripped = False
+            self._timer = self.create_timer(self._config.sample_time, self._on_tick)
+        self.get_logger().info(
+            f"plant up: {self._settings.clock_mode}, {self._config.model_units} units, "
+            f"{self._config.friction} friction, {self._config.substeps} sub-steps, "
+            f"at {self._settings.initial_angle:g} rad"
+        )
+
+    # --- messages, built once; the loop only writes numbers into them -----------------
+
+    def _build_messages(self):
+        self._enc = JointState(name=[JOINT], position=[0.0], velocity=[0.0], effort=[0.0])
+        self._enc.header.frame_id = str(self.episode)
+        self._pos, self._vel, self._eff = self._enc.position, self._enc.velocity, self._enc.effort
+        self._u_msg = Float64()
+        self._truth_msg = Float64MultiArray()
+        n = len(TRUTH_FIELDS)
+        self._truth_msg.layout.dim = [
+            MultiArrayDimension(label=",".join(TRUTH_FIELDS), size=n, stride=n)
+        ]
+        self._truth_msg.data = array.array("d", bytes(8 * n))
+        # the model writes the truth straight into the message's buffer
+        self._truth = np.frombuffer(self._truth_msg.data, dtype=np.float64)
+        self._clock_msg = ClockMsg()
+
+    def _publish_sample(self, stamp_ns: int | None = None):
+        """Publish the plant's current sample (encoder, applied voltage, truth)."""
+        if stamp_ns is None:
+            stamp_ns = LOCKSTEP_EPOCH_NS + self.samples * self._period_ns
+        theta, omega = self.plant.measure_one()
+        self.plant.truth_into(self._truth)
+        stamp = self._enc.header.stamp
+        stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._pos[0], self._vel[0], self._eff[0] = theta, omega, self._truth[_I_MOTOR]
+        self._u_msg.data = float(self._truth[_I_U])
+        if self.lockstep:
+            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = stamp.sec, stamp.nanosec
+            self._clock_pub.publish(self._clock_msg)
+        self._enc_pub.publish(self._enc)
+        self._u_pub.publish(self._u_msg)
+        if self._settings.publish_truth:
+            self._truth_pub.publish(self._truth_msg)
+        self._published_wall = time.monotonic()
+
+    def _integrate(self, u: float):
+        """Integrate one sample with ``u`` held; parameter changes land here, between samples."""
+        self._take_parameters()
+        self.plant.step_one(u)
+
+    def _take_parameters(self):
+        if self._wanted is not self._active:
+            self._active = self._wanted
+            self._config, self._settings = self._active
+            self.plant.reconfigure(self._config)
+
+    # --- commands ---------------------------------------------------------------------
+
+    def _on_command(self, msg: Float64):
+        u = msg.data
+        if self.lockstep:
+            self._lockstep_command(u)
+            return
+        if not self._hold(u):
+            return
+        self._last_cmd_ns = self.get_clock().now().nanoseconds
+        if self._tripped:
+            self._tripped = False
+            self.get_logger().info("motor_voltage commands are back: driver on")
+
+    def _hold(self, u: float) -> bool:
+        """Take ``u`` as the held command; False (and the old one kept) if it is not finite."""
+        if not math.isfinite(u):
+            self.dropped_commands += 1
+            self.get_logger().warning(
+                f"dropped motor_voltage {u}: holding {self._u_hold:g} V",
+                throttle_duration_sec=1.0,
+            )
+            return False
+        limit = self._config.U0
+        if abs(u) > limit:
+            self.clamped_commands += 1
+            u = math.copysign(limit, u)
+        self._u_hold = u
+        return True
+
+    # --- realtime -----------------------------------------------------------------------
+
+    def _on_tick(self):
+        now = self.get_clock().now().nanoseconds
+        if now == 0:
+            return  # use_sim_time and no /clock yet
+        if self._t0 is None:
+            self._t0 = now
+        elif now < self._t0 + (self._next - 1) * self._period_ns:
+            self.get_logger().warning("clock went backwards: restarting the sample schedule")
+            self._t0 = now - (self._next - 1) * self._period_ns
+        todo = (now - self._t0) // self._period_ns + 1 - self._next
+        if todo > MAX_CATCH_UP:
+            self.get_logger().warning(
+                f"{todo} samples behind the clock: skipping {todo - 1}",
+                throttle_duration_sec=1.0,
+            )
+            self._t0 += (todo - 1) * self._period_ns
+            todo = 1
+        for _ in range(todo):
+            stamp = self._t0 + self._next * self._period_ns
+            if self._fresh:
+                self._fresh = False
+            else:
+                self._integrate(self._driver_voltage(stamp))
+            self.samples = self._next
+            self._next += 1
+            self._publish_sample(stamp)
+
+    def _driver_voltage(self, stamp_ns: int) -> float:
+        """The held command, or 0 V once it is older than command_timeout (watchdog)."""
+        last = self._last_cmd_ns
+        if last is not None and stamp_ns - last <= self._settings.command_timeout * 1e9:
+            return self._u_hold
+        if not self._tripped:
+            self._tripped = True
+            self.watchdog_trips += 1
+            if last is None:
+                why = "no motor_voltage command yet"
+            else:
+                why = f"no motor_voltage command for {self._settings.command_timeout:g} s"
+            self.get_logger().warning(f"{why}: driver applies 0 V until the next one")
+        return 0.0
+
+    # --- lockstep -----------------------------------------------------------------------
+
+    def _lockstep_command(self, u: float):
+        if self._discard:
+            self._discard = False
+            self._discarded = u
+            self.discarded_commands += 1
+            return
+        self._discarded = None
+        self._hold(u)  # a dropped command still answers its sample: the old one is held
+        self._integrate(self._u_hold)
+        self.samples += 1
+        self._publish_sample()
+
+    def _on_resend(self):
+        waited = time.monotonic() - self._published_wall
+        if self._discarded is not None and waited >= GIVE_UP_DISCARD:
+            # nothing followed the discarded command: it was the answer to the new sample
+            # (the old one was never answered), so apply it rather than wait forever
+            self.get_logger().warning("no command followed the one discarded at reset: using it")
+            u, self._discarded = self._discarded, None
+            self._lockstep_command(u)
+            return
+        if waited >= RESEND_PERIOD:
+            self._clock_pub.publish(self._clock_msg)
+            self._enc_pub.publish(self._enc)
+            self._published_wall = time.monotonic()
+
+    # --- parameters, reset, shutdown ------------------------------------------------------
+
+    def _on_parameters(self, built, _changes):
+        self._wanted = built  # swapped in by the loop before the next sample
+
+    def _on_reset(self, _request, response):
+        self._take_parameters()
+        self.plant.reset(self._settings.initial_angle)
+        self.episode += 1
+        self._enc.header.frame_id = str(self.episode)
+        self._u_hold = 0.0
+        if self.lockstep:
+            # the answer to the sample published last may still be on its way
+            self._discard = self._cmd_sub.get_publisher_count() > 0
+            self._discarded = None
+            self.samples += 1  # a new stamp, so that a controller sees a new sample
+            self._publish_sample()
+        else:
+            self._fresh = True
+        response.success = True
+        response.message = (
+            f"episode {self.episode}: at rest at {self._settings.initial_angle:g} rad"
+        )
+        self.get_logger().info(response.message)
+        return response
+
+    def shutdown(self):
+        """Stop sampling; the driver is left at 0 V (there is no motor to stop)."""
+        self._timer.cancel()
+        self._u_hold = 0.0
+        self.get_logger().info(
+            f"plant stopped after sample {self.samples} of episode {self.episode}: driver at 0 V"
+        )
+
+
+def main(args=None) -> int:
+    return run(PlantNode, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,192 @@
+"""Helpers for launch-free tests that run real rclpy nodes in the test process.
+
+Import it from a test in this folder as ``import rosutil`` (test/conftest.py puts the
+folder on sys.path). The ROS domain of the run is set by ../conftest.py.
+
+Typical use::
+
+    @pytest.fixture
+    def ctx():
+        with rosutil.ros_context() as context:
+            yield context
+
+    def test_something(ctx):
+        node = PlantNode(context=ctx)
+        probe = rosutil.Probe("probe", ctx)
+        log = probe.log(JointState, "encoder", qos.LOOP)
+        with rosutil.Spinner(rosutil.executor(ctx, node, probe)):
+            assert rosutil.wait_for(lambda: len(log) >= 10, timeout=10)
+        # leaving the block stops the spin thread and destroys both nodes
+
+Nothing here sleeps for a fixed time to let things happen: wait for a condition with
+a timeout, and prefer lockstep (exact) over wall-clock assertions.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+@contextmanager
+def ros_context(args: list[str] | None = None) -> Iterator[Context]:
+    """A fresh rclpy Context, initialised, and shut down on exit (also when the test
+    fails). Destroy its nodes first: :class:`Spinner` does so for the nodes it spins."""
+    context = Context()
+    rclpy.init(args=args, context=context)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
+def executor(context: Context, *nodes: Node, kind: type[Executor] = SingleThreadedExecutor):
+    """An executor of ``kind`` on ``context`` with ``nodes`` added."""
+    ex = kind(context=context)
+    for node in nodes:
+        ex.add_node(node)
+    return ex
+
+
+class Spinner:
+    """Spins ``executor`` in a background thread until :meth:`stop` (or the end of a
+    ``with`` block), then destroys its nodes (unless ``destroy_nodes=False``).
+
+    An exception raised in a callback ends the spin and is raised again by ``stop()``,
+    so a broken callback fails the test instead of hanging it; ``error`` shows it early.
+    """
+
+    def __init__(self, executor: Executor, destroy_nodes: bool = True):
+        self.executor = executor
+        self.destroy_nodes = destroy_nodes
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._spin, name="rosutil-spinner", daemon=True)
+
+    def _spin(self):
+        try:
+            self.executor.spin()
+        except BaseException as err:  # handed to the test thread by stop()
+            self.error = err
+
+    def start(self) -> Spinner:
+        """Start spinning (a no-op if already started, so a started Spinner can enter
+        a ``with`` block that stops it)."""
+        if not self._thread.is_alive() and self._thread.ident is None:
+            self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 10.0):
+        self.executor.shutdown(timeout_sec=timeout)
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            raise RuntimeError("executor did not stop spinning")
+        if self.destroy_nodes:
+            for node in self.executor.get_nodes():
+                node.destroy_node()
+        if self.error is not None:
+            raise self.error
+
+    def __enter__(self) -> Spinner:
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def wait_for(predicate: Callable[[], object], timeout: float, period: float = 0.002) -> bool:
+    """Poll ``predicate`` until it is true or ``timeout`` (s, wall) has passed; return it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period)
+    return bool(predicate())
+
+
+def result(future, timeout: float):
+    """The result of an rclpy future that a spinning executor completes; TimeoutError
+    if it does not within ``timeout`` s."""
+    if not wait_for(future.done, timeout):
+        raise TimeoutError(f"no result within {timeout} s")
+    return future.result()
+
+
+class MessageLog:
+    """Every message received on one topic, with its wall receive time (time.monotonic).
+
+    The lists grow in the executor thread; read them from the test thread (appends are
+    atomic), or take a snapshot with ``list(log.messages)``.
+    """
+
+    def __init__(self, node: Node, msg_type, topic: str, qos):
+        self.messages: list = []
+        self.times: list[float] = []
+        self.subscription = node.create_subscription(msg_type, topic, self._on_msg, qos)
+
+    def _on_msg(self, msg):
+        self.times.append(time.monotonic())
+        self.messages.append(msg)
+
+    def __len__(self) -> int:
+        return len(self.messages)
+
+    @property
+    def last(self):
+        return self.messages[-1] if self.messages else None
+
+    def clear(self):
+        self.messages.clear()
+        self.times.clear()
+
+
+class Probe(Node):
+    """A test node: records topics, calls services, gets and sets remote parameters.
+
+    Its service calls block the calling (test) thread, so the probe must be spun by a
+    :class:`Spinner` meanwhile.
+    """
+
+    def __init__(self, name: str, context: Context, **kwargs):
+        super().__init__(name, context=context, **kwargs)
+
+    def log(self, msg_type, topic: str, qos) -> MessageLog:
+        return MessageLog(self, msg_type, topic, qos)
+
+    def call(self, srv_type, name: str, request=None, timeout: float = 10.0):
+        """Call service ``name`` and return its response."""
+        client = self.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                known = sorted(n for n, _ in self.get_service_names_and_types())
+                raise TimeoutError(f"service {name} not available within {timeout} s; {known}")
+            future = client.call_async(request if request is not None else srv_type.Request())
+            return result(future, timeout)
+        finally:
+            self.destroy_client(client)
+
+    def set_parameters(self, node_name: str, values: dict, timeout: float = 10.0) -> list:
+        """Set parameters of ``node_name`` in one ``set_parameters`` request; one
+        SetParametersResult (``.successful``, ``.reason``) per parameter, in order."""
+        request = SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        )
+        return self.call(SetParameters, f"{node_name}/set_parameters", request, timeout).results
+
+    def get_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> dict:
+        """Current values of ``names`` on ``node_name``, as Python values."""
+        request = GetParameters.Request(names=names)
+        values = self.call(GetParameters, f"{node_name}/get_parameters", request, timeout).values
+        return {
+            name: Parameter.from_parameter_msg(ParameterMsg(name=name, value=value)).value
+            for name, value in zip(names, values, strict=True)
+        }

@@ -1,0 +1,340 @@
+"""The plant node over real rclpy and DDS, launch-free: the node and a test node spin
+in one executor in this process (docs/graph.md is the contract checked here).
+
+Exact checks run in lockstep, where the test node plays the controller; wall-clock
+checks (realtime rate, watchdog) only assert with generous margins.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rosutil
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from theodolite_common import qos
+from theodolite_plant.config import PlantConfig
+from theodolite_plant.model import TRUTH_FIELDS, Plant
+from theodolite_plant.plant_node import LOCKSTEP_EPOCH_NS, PlantNode
+
+T_NS = 1_000_000
+
+
+@pytest.fixture
+def ctx():
+    with rosutil.ros_context() as context:
+        yield context
+
+
+def ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def make_plant(ctx, **params) -> PlantNode:
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    return PlantNode(context=ctx, parameter_overrides=overrides)
+
+
+class Driver(rosutil.Probe):
+    """The controller's part in lockstep: answers every new encoder stamp once, with the
+    next voltage of ``volts``, and records what the plant publishes."""
+
+    def __init__(self, ctx, volts=(), hook=None):
+        super().__init__("driver", ctx)
+        self.volts = list(volts)
+        self.hook = hook  # called with the sample index before answering it
+        self.samples: list[JointState] = []  # one per distinct stamp
+        self.duplicates = 0
+        self.applied = self.log(Float64, "applied_voltage", qos.LOOP)
+        self.truth = self.log(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
+        self.clock = self.log(ClockMsg, "/clock", qos.CLOCK)
+        self.command = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
+        self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+
+    def _on_encoder(self, msg):
+        if self.samples and ns(msg.header.stamp) == ns(self.samples[-1].header.stamp):
+            self.duplicates += 1
+            return
+        self.samples.append(msg)
+        k = len(self.samples) - 1
+        if self.hook is not None:
+            self.hook(k)
+        if k < len(self.volts):
+            self.send(self.volts[k])
+
+    def send(self, u: float):
+        self.command.publish(Float64(data=float(u)))
+
+    def truth_rows(self) -> dict[int, np.ndarray]:
+        """Truth by sample index of the episode (t / T); the first may predate the match."""
+        return {round(m.data[0] / 1e-3): np.array(m.data) for m in list(self.truth.messages)}
+
+
+def run_lockstep(ctx, volts, hook=None, timeout=30.0, **params):
+    """Spin a lockstep plant with a Driver until every voltage is answered."""
+    plant = make_plant(ctx, clock_mode="lockstep", **params)
+    driver = Driver(ctx, volts, hook)
+    spinner = rosutil.Spinner(rosutil.executor(ctx, plant, driver)).start()
+    try:
+        assert rosutil.wait_for(lambda: len(driver.samples) > len(volts), timeout)
+    except BaseException:
+        spinner.stop()
+        raise
+    return plant, driver, spinner
+
+
+# --- lockstep: exact ---------------------------------------------------------------
+
+
+def test_lockstep_steps_sample_by_sample_like_the_model(ctx):
+    params = dict(encoder_noise=1e-6, noise_seed=3, load_sine_amplitude=0.4,
+                  load_sine_frequency=3.0, initial_angle=0.05)  # fmt: skip
+    rng = np.random.default_rng(7)
+    volts = np.repeat(rng.uniform(-12.0, 12.0, 12), 50)  # breakaways, sticking, clamping
+    change_at = 300
+    plant = make_plant(ctx, clock_mode="lockstep", **params)
+
+    def hook(k):
+        if k == change_at:  # lands between samples k and k+1, as the model's reconfigure
+            assert plant.set_parameters([Parameter("load_torque", value=1.0)])[0].successful
+
+    driver = Driver(ctx, volts, hook)
+    with rosutil.Spinner(rosutil.executor(ctx, plant, driver)):
+        assert rosutil.wait_for(lambda: len(driver.samples) > len(volts), 30.0)
+        assert rosutil.wait_for(lambda: len(driver.truth) >= len(volts), 5.0)
+        clock_stamps = {ns(m.clock) for m in list(driver.clock.messages)}
+
+    cfg = PlantConfig(**{k: v for k, v in params.items() if k != "initial_angle"})
+    model = Plant(cfg, angle=params["initial_angle"])
+    truth = driver.truth_rows()
+    applied = [0.0]  # applied_voltage of sample k: what was integrated into it
+    for k, msg in enumerate(driver.samples[: len(volts) + 1]):
+        assert ns(msg.header.stamp) == LOCKSTEP_EPOCH_NS + k * T_NS
+        assert ns(msg.header.stamp) in clock_stamps
+        assert msg.header.frame_id == "0" and list(msg.name) == ["vertical_axis"]
+        theta, omega = model.measure()
+        ref = model.truth()
+        assert msg.position[0] == theta[0] and msg.velocity[0] == omega[0]
+        assert msg.effort[0] == ref["T_motor"][0]
+        if k in truth:
+            np.testing.assert_array_equal(truth[k], [ref[f][0] for f in TRUTH_FIELDS])
+        if k == change_at:
+            model.reconfigure(cfg.replace(load_torque=1.0))
+        if k < len(volts):
+            applied.append(model.step(volts[k])[0])
+    assert len(truth) >= len(volts)
+    # the first messages may predate the subscription matching: compare the tail
+    got = [m.data for m in list(driver.applied.messages)]
+    assert len(got) >= len(volts) and got == applied[-len(got) :]
+    assert max(abs(u) for u in applied) == 9.0  # the clamp was exercised
+
+
+def test_lockstep_nan_dropped_and_out_of_range_clamped(ctx):
+    volts = [2.0, math.nan, math.inf, -math.inf, 20.0, -20.0, 3.0]
+    plant, driver, spinner = run_lockstep(ctx, volts)
+    with spinner:
+        assert rosutil.wait_for(lambda: len(driver.truth) >= len(volts), 5.0)
+        truth = driver.truth_rows()
+    u_col = TRUTH_FIELDS.index("u_applied")
+    # a dropped command still answers its sample; the driver keeps the last valid volts
+    assert [truth[k][u_col] for k in range(1, 8)] == [2.0, 2.0, 2.0, 2.0, 9.0, -9.0, 3.0]
+    assert plant.dropped_commands == 3 and plant.clamped_commands == 2
+    assert all(np.isfinite(row).all() for row in truth.values())
+
+
+def test_lockstep_waits_for_its_command_and_resends_the_sample(ctx):
+    plant, driver, spinner = run_lockstep(ctx, [1.0, 1.0])
+    with spinner:
+        seen = driver.duplicates
+        held = plant.samples
+        assert rosutil.wait_for(lambda: driver.duplicates >= seen + 3, 5.0)
+        assert plant.samples == held and len(driver.samples) == 3
+        t_before = driver.clock.last.clock
+        assert ns(t_before) == LOCKSTEP_EPOCH_NS + 2 * T_NS  # /clock stands still too
+
+
+def test_lockstep_reset_discards_the_owed_command(ctx):
+    plant, driver, spinner = run_lockstep(ctx, [5.0] * 20 + [9.0] * 30)
+    with spinner:
+        moved = driver.samples[-1]
+        assert moved.velocity[0] > 0 and moved.header.frame_id == "0"
+        ok = driver.set_parameters("/plant", {"initial_angle": 0.25})
+        assert ok[0].successful
+        driver.truth.clear()
+        response = driver.call(Trigger, "/plant/reset")
+        assert response.success and "episode 1" in response.message
+        assert rosutil.wait_for(lambda: len(driver.samples) == 52, 5.0)
+        first = driver.samples[-1]
+        assert first.header.frame_id == "1"
+        assert ns(first.header.stamp) == ns(moved.header.stamp) + T_NS  # a new stamp
+        assert first.position[0] == pytest.approx(0.25, abs=1e-6) and first.velocity[0] == 0.0
+        assert rosutil.wait_for(lambda: 0 in driver.truth_rows(), 5.0)
+        row = driver.truth_rows()[0]
+        assert row[0] == 0.0 and row[TRUTH_FIELDS.index("u_applied")] == 0.0
+        # the answer to the old sample arrives now: it is discarded, time stands still
+        driver.send(7.0)
+        assert rosutil.wait_for(lambda: plant.discarded_commands == 1, 5.0)
+        time.sleep(0.3)
+        assert len(driver.samples) == 52
+        driver.truth.clear()
+        driver.send(-4.0)  # the answer to the new sample
+        assert rosutil.wait_for(lambda: len(driver.samples) == 53, 5.0)
+        assert rosutil.wait_for(lambda: 1 in driver.truth_rows(), 5.0)
+        assert driver.truth_rows()[1][TRUTH_FIELDS.index("u_applied")] == -4.0
+
+
+# --- parameters ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name,value,why",
+    [("J", -1.0, "J"), ("J", 0.0, "J"), ("ra", math.nan, "ra"), ("fs", 1.0, "fs"),
+     ("friction", "bogus", "friction"), ("substeps", 0, "substeps"), ("J", "heavy", "J"),
+     ("command_timeout", 0.0, "command_timeout"), ("clock_mode", "realtime", "read-only")],
+)  # fmt: skip
+def test_invalid_parameters_are_refused_and_the_old_value_kept(ctx, name, value, why):
+    plant = make_plant(ctx, clock_mode="lockstep")
+    probe = rosutil.Probe("probe", ctx)
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        before = probe.get_parameters("/plant", [name])[name]
+        (res,) = probe.set_parameters("/plant", {name: value})
+        assert not res.successful
+        assert why in res.reason
+        assert probe.get_parameters("/plant", [name])[name] == before
+
+
+def test_parameters_have_descriptors_and_documented_defaults(ctx):
+    plant = make_plant(ctx, clock_mode="lockstep")
+    probe = rosutil.Probe("probe", ctx)
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        values = probe.get_parameters("/plant", ["command_timeout", "substeps", "J", "U0"])
+        assert values == {"command_timeout": 0.05, "substeps": 16, "J": 0.2, "U0": 9.0}
+        d = plant.describe_parameter("J")
+        assert "inertia" in d.description and "kg*m^2" in d.description
+        assert "range: (0, inf)" in d.additional_constraints
+        assert plant.describe_parameter("clock_mode").read_only
+
+
+def test_load_changes_while_running(ctx):
+    plant, driver, spinner = run_lockstep(ctx, [0.0] * 5)
+    with spinner:
+        (res,) = driver.set_parameters("/plant", {"load_torque": -3.0})  # > fs: it turns
+        assert res.successful
+        driver.volts += [0.0] * 5
+        driver.send(0.0)  # answer the waiting sample 5
+        assert rosutil.wait_for(lambda: len(driver.samples) == 11, 5.0)
+        assert rosutil.wait_for(lambda: 10 in driver.truth_rows(), 5.0)
+        row = driver.truth_rows()[10]
+        assert row[TRUTH_FIELDS.index("T_load")] == -3.0
+        assert row[TRUTH_FIELDS.index("omega")] > 0  # (below one encoder count per sample)
+
+
+# --- realtime -----------------------------------------------------------------------
+
+
+def test_realtime_rate_and_stamps(ctx):
+    plant = make_plant(ctx)
+    probe = rosutil.Probe("probe", ctx)
+    enc = probe.log(JointState, "encoder", qos.LOOP)
+    truth = probe.log(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
+    applied = probe.log(Float64, "applied_voltage", qos.LOOP)
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        assert rosutil.wait_for(lambda: len(enc) > 10, 10.0)
+        n0, w0 = plant.samples, time.monotonic()
+        time.sleep(2.0)
+        rate = (plant.samples - n0) / (time.monotonic() - w0)
+        msgs = list(enc.messages)
+        now = plant.get_clock().now().nanoseconds
+    # deadline scheduling: the plant itself keeps 1 kHz; the probe may lose some
+    # samples (KEEP_LAST 10 while one thread spins both nodes): judge it loosely
+    assert rate == pytest.approx(1000.0, rel=0.05)
+    assert len(msgs) > 1000
+    stamps = np.array([ns(m.header.stamp) for m in msgs])
+    steps = np.diff(stamps)
+    assert np.all(steps > 0) and np.all(steps % T_NS == 0)
+    assert np.mean(steps == T_NS) > 0.9
+    assert 0 <= now - stamps[-1] < 200_000_000  # the stamps are the node clock's time
+    assert {m.header.frame_id for m in msgs} == {"0"}
+    assert truth.last.layout.dim[0].label == ",".join(TRUTH_FIELDS)
+    assert applied.last.data == 0.0  # nobody commands: the watchdog holds 0 V
+
+
+def test_realtime_watchdog_trips_once_and_resumes(ctx):
+    timeout = 0.2  # wider than the default so that a loaded machine does not trip it
+    plant = make_plant(ctx, command_timeout=timeout)
+    probe = rosutil.Probe("probe", ctx)
+    applied = probe.log(Float64, "applied_voltage", qos.LOOP)
+    pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
+
+    def command_for(seconds, u):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            pub.publish(Float64(data=u))
+            time.sleep(0.01)
+
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        assert rosutil.wait_for(lambda: plant.watchdog_trips == 1, 10.0)  # none yet at start
+        command_for(0.5, 4.0)
+        assert applied.last.data == 4.0
+        trips = plant.watchdog_trips
+        stopped = time.monotonic()
+        assert rosutil.wait_for(lambda: applied.last.data == 0.0, 5.0)
+        assert time.monotonic() - stopped >= timeout * 0.9
+        assert plant.watchdog_trips == trips + 1
+        command_for(0.3, math.nan)  # not a command: the driver stays off
+        assert applied.last.data == 0.0 and plant.dropped_commands > 0
+        command_for(0.3, 4.0)
+        assert applied.last.data == 4.0
+        time.sleep(0.05)
+        assert plant.watchdog_trips == trips + 1  # one trip, one warning
+
+
+def test_realtime_reset_and_clamp(ctx):
+    plant = make_plant(ctx, initial_angle=-0.5)
+    probe = rosutil.Probe("probe", ctx)
+    enc = probe.log(JointState, "encoder", qos.LOOP)
+    truth = probe.log(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
+    applied = probe.log(Float64, "applied_voltage", qos.LOOP)
+    pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        assert rosutil.wait_for(lambda: len(enc) > 0, 10.0)
+        assert enc.last.position[0] == pytest.approx(-0.5, abs=1e-6)
+        for _ in range(30):
+            pub.publish(Float64(data=-50.0))
+            time.sleep(0.01)
+        assert applied.last.data == -9.0 and enc.last.velocity[0] < 0
+        assert probe.call(Trigger, "/plant/reset").success
+        assert rosutil.wait_for(lambda: enc.last.header.frame_id == "1", 5.0)
+        first = next(m for m in list(enc.messages) if m.header.frame_id == "1")
+        assert first.position[0] == pytest.approx(-0.5, abs=1e-6) and first.velocity[0] == 0.0
+        assert rosutil.wait_for(lambda: truth.last.data[0] > 0.0, 5.0)
+        assert truth.last.data[0] < 1.0  # episode time restarted
+
+
+def test_realtime_follows_sim_time(ctx):
+    plant = make_plant(ctx, use_sim_time=True)
+    probe = rosutil.Probe("probe", ctx)
+    enc = probe.log(JointState, "encoder", qos.LOOP)
+    clock = probe.create_publisher(ClockMsg, "/clock", qos.CLOCK)
+    start = 100 * 1_000_000_000
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        for i in range(51):  # /clock in 10 ms jumps, each caught up before the next
+            t = start + i * 10 * T_NS
+            msg = ClockMsg()
+            msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
+
+            def reached(msg=msg, t=t):
+                clock.publish(msg)  # again: rclpy's /clock subscription is best effort
+                return enc.last is not None and ns(enc.last.header.stamp) == t
+
+            assert rosutil.wait_for(reached, 5.0, period=0.02)
+    stamps = np.array([ns(m.header.stamp) for m in list(enc.messages)])
+    assert stamps[0] == start and np.all(np.diff(stamps) % T_NS == 0)
+    assert plant.samples == 500
