@@ -15,13 +15,16 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python"
   exit 0
 fi
 
-echo "bootstrap: setting up $venv" >&2
+echo "bootstrap: setting up $venv (log: $venv/bootstrap.log)" >&2
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install -q --upgrade pip
-"$venv/bin/python" -m pip install -q -r "$root/requirements.txt"
+log="$venv/bootstrap.log"
+run() { "$@" >>"$log" 2>&1 || { tail -n 40 "$log" >&2; echo "bootstrap: failed: $*" >&2; exit 1; }; }
+: >"$log"
+run "$venv/bin/python" -m pip install --upgrade pip
+run "$venv/bin/python" -m pip install -r "$root/requirements.txt"
 # --no-build-isolation: build with the pinned setuptools above, offline.
 pkgs=()
 for p in theodolite_common theodolite_plant adrc_controller pso_tuner; do pkgs+=(-e "$root/src/$p"); done
-"$venv/bin/python" -m pip install -q --no-deps --no-build-isolation "${pkgs[@]}"
+run "$venv/bin/python" -m pip install --no-deps --no-build-isolation "${pkgs[@]}"
 echo "$want" > "$stamp"
 echo "bootstrap: done" >&2

@@ -28,6 +28,7 @@ PACKAGES = {
 
 def _pip_install(prefix: Path, pkg: str, editable: bool):
     cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+           "--ignore-installed",  # never uninstall the project's own venv install
            "--prefix", str(prefix)]
     cmd += ["-e", str(ROOT / "src" / pkg)] if editable else [str(ROOT / "src" / pkg)]
     subprocess.run(cmd, check=True, cwd=prefix, capture_output=True)
@@ -71,12 +72,11 @@ def _site_packages(prefix: Path) -> str:
 def test_executable_starts_node(prefix, pkg, exe, ros_graph):
     name = f"layout_probe_{exe}_{os.getpid()}"
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=_site_packages(prefix))
-    proc = subprocess.Popen([str(prefix / "lib" / pkg / exe), "--ros-args", "-r",
-                             f"__node:={name}"], env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = procutil.start([str(prefix / "lib" / pkg / exe), "--ros-args", "-r",
+                           f"__node:={name}"], env=env)
     try:
         up = procutil.wait_until(
             lambda: proc.poll() is not None or name in ros_graph.node_names(), 60.0, 0.2)
-        assert up and proc.poll() is None, proc.stderr.read1().decode()
+        assert up and proc.poll() is None, procutil.output(proc)
     finally:
         ros_graph.stop(proc)

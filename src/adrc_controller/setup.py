@@ -9,8 +9,10 @@ import ament_setup  # noqa: E402
 
 ament_setup.package(
     "adrc_controller",
-    "ADRC (TD, ESO, NLSEF) and NTSM control laws for the theodolite servo, and the 1 kHz controller node.",
+    "ADRC (TD, ESO, NLSEF) and NTSM control laws for the theodolite servo, "
+    "and the 1 kHz controller node.",
     HERE,
-    nodes={"controller": "theodolite-controller"},  # `ros2 run adrc_controller <key>` runs console script <value>
+    # `ros2 run adrc_controller <key>` runs console script <value>
+    nodes={"controller": "theodolite-controller"},
     scripts={"theodolite-controller": "adrc_controller.controller_node:main"},
 )

@@ -1,1 +1,2 @@
-"""ADRC (TD, ESO, NLSEF) and NTSM control laws for the theodolite servo, and the 1 kHz controller node."""
+"""ADRC (TD, ESO, NLSEF) and NTSM control laws for the theodolite servo, and the 1 kHz
+controller node."""

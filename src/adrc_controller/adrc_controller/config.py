@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 from theodolite_common.units import MODEL_UNITS, model_per_rad
 
@@ -23,60 +24,108 @@ _A = "model angle unit (deg in paper units, rad in si)"
 SCHEMA = Schema(
     [
         ParamSpec("model_units", "paper", "angle unit the gains act on", "", choices=MODEL_UNITS),
-        ParamSpec("law", "nlsef", "control law: nlsef (ADRC) or ntsm (sliding mode)", "",
-                  choices=LAWS),
-        ParamSpec("eso", "nonlinear", "ESO: nonlinear (fal, beta1..3) or linear (omega_o)", "",
-                  choices=eso.ESO_KINDS),
-        ParamSpec("r", 16.0, "TD speed factor (max profile acceleration)", f"{_A}/s^2",
-                  lo=0.0, lo_open=True),
+        ParamSpec(
+            "law", "nlsef", "control law: nlsef (ADRC) or ntsm (sliding mode)", "", choices=LAWS
+        ),
+        ParamSpec(
+            "eso",
+            "nonlinear",
+            "ESO: nonlinear (fal, beta1..3) or linear (omega_o)",
+            "",
+            choices=eso.ESO_KINDS,
+        ),
+        ParamSpec(
+            "r",
+            16.0,
+            "TD speed factor (max profile acceleration)",
+            f"{_A}/s^2",
+            lo=0.0,
+            lo_open=True,
+        ),
         ParamSpec("h0", 0.001, "TD filter factor", "s", lo=0.0, lo_open=True),
         ParamSpec("beta1", 40.0, "nonlinear ESO gain beta1", "1/s", lo=0.0, lo_open=True),
-        ParamSpec("beta2", 1000.0, "nonlinear ESO gain beta2", "1/s^2 (on fal)", lo=0.0,
-                  lo_open=True),
-        ParamSpec("beta3", 8000.0, "nonlinear ESO gain beta3", "1/s^3 (on fal)", lo=0.0,
-                  lo_open=True),
-        ParamSpec("omega_o", 15.0, "linear ESO bandwidth omega0 (beta = 3w, 3w^2, w^3)",
-                  "rad/s", lo=0.0, lo_open=True),
-        ParamSpec("kp", 25.0, "NLSEF proportional gain (unused if omega_c > 0)", "1/s^2",
-                  lo=0.0),
+        ParamSpec(
+            "beta2", 1000.0, "nonlinear ESO gain beta2", "1/s^2 (on fal)", lo=0.0, lo_open=True
+        ),
+        ParamSpec(
+            "beta3", 8000.0, "nonlinear ESO gain beta3", "1/s^3 (on fal)", lo=0.0, lo_open=True
+        ),
+        ParamSpec(
+            "omega_o",
+            15.0,
+            "linear ESO bandwidth omega0 (beta = 3w, 3w^2, w^3)",
+            "rad/s",
+            lo=0.0,
+            lo_open=True,
+        ),
+        ParamSpec("kp", 25.0, "NLSEF proportional gain (unused if omega_c > 0)", "1/s^2", lo=0.0),
         ParamSpec("kd", 10.0, "NLSEF derivative gain (unused if omega_c > 0)", "1/s", lo=0.0),
-        ParamSpec("omega_c", 0.0, "NLSEF bandwidth: kp = wc^2, kd = 2wc; 0 uses kp, kd",
-                  "rad/s", lo=0.0),
-        ParamSpec("alpha1", 0.75, "fal exponent on the angle error", "", lo=0.0, hi=2.0,
-                  lo_open=True),
-        ParamSpec("alpha2", 1.25, "fal exponent on the rate error", "", lo=0.0, hi=2.0,
-                  lo_open=True),
+        ParamSpec(
+            "omega_c", 0.0, "NLSEF bandwidth: kp = wc^2, kd = 2wc; 0 uses kp, kd", "rad/s", lo=0.0
+        ),
+        ParamSpec(
+            "alpha1", 0.75, "fal exponent on the angle error", "", lo=0.0, hi=2.0, lo_open=True
+        ),
+        ParamSpec(
+            "alpha2", 1.25, "fal exponent on the rate error", "", lo=0.0, hi=2.0, lo_open=True
+        ),
         ParamSpec("delta", 0.2, "fal linear zone half-width", _A, lo=0.0, lo_open=True),
         ParamSpec("b0", 1.7, "control gain estimate b0", f"{_A}/s^2/V", lo=0.0, lo_open=True),
         ParamSpec("ntsm_beta", 5.0, "NTSM surface gain beta", "", lo=0.0, lo_open=True),
-        ParamSpec("ntsm_p", 5, "NTSM exponent numerator p (odd, q < p < 2q)", "", lo=1, hi=99,
-                  integer=True),
-        ParamSpec("ntsm_q", 3, "NTSM exponent denominator q (odd)", "", lo=1, hi=99,
-                  integer=True),
+        ParamSpec(
+            "ntsm_p",
+            5,
+            "NTSM exponent numerator p (odd, q < p < 2q)",
+            "",
+            lo=1,
+            hi=99,
+            integer=True,
+        ),
+        ParamSpec("ntsm_q", 3, "NTSM exponent denominator q (odd)", "", lo=1, hi=99, integer=True),
         ParamSpec("ntsm_k", 10.0, "NTSM proportional reaching gain k", "1/s^2", lo=0.0),
         ParamSpec("ntsm_lg", 0.78, "NTSM disturbance bound lg", f"{_A}/s^2", lo=0.0),
         ParamSpec("ntsm_eta", 0.2, "NTSM switching margin eta", f"{_A}/s^2", lo=0.0),
         ParamSpec("ntsm_phi", 0.0, "NTSM boundary layer width (0 = pure sign)", _A, lo=0.0),
-        ParamSpec("voltage_limit", 9.0, "output limit |u| <= voltage_limit", "V", lo=0.0,
-                  lo_open=True),
+        ParamSpec(
+            "voltage_limit", 9.0, "output limit |u| <= voltage_limit", "V", lo=0.0, lo_open=True
+        ),
         # read-only: the period is the plant's, fixed when the node starts (the timer and
         # the discrete gains are built on it)
-        ParamSpec("sample_time", 0.001, "control period T (the plant's sample time)", "s",
-                  lo=1e-4, hi=0.1, read_only=True),
-        ParamSpec("feedback_timeout", 0.02, "encoder age beyond which the output is 0 V", "s",
-                  lo=0.0, lo_open=True),
-        ParamSpec("reference_mode", "topic", "reference source: topic, or a step/ramp profile "
-                  "evaluated on the controller clock from the last reset", "",
-                  choices=REFERENCE_MODES),
+        ParamSpec(
+            "sample_time",
+            0.001,
+            "control period T (the plant's sample time)",
+            "s",
+            lo=1e-4,
+            hi=0.1,
+            read_only=True,
+        ),
+        ParamSpec(
+            "feedback_timeout",
+            0.02,
+            "encoder age beyond which the output is 0 V",
+            "s",
+            lo=0.0,
+            lo_open=True,
+        ),
+        ParamSpec(
+            "reference_mode",
+            "topic",
+            "reference source: topic, or a step/ramp profile evaluated on the controller "
+            "clock from the episode start (~/reset or a new encoder episode number)",
+            "",
+            choices=REFERENCE_MODES,
+        ),
         ParamSpec("reference_target", 0.0, "profile target angle", "rad"),
-        ParamSpec("reference_rate", 0.0, "ramp rate towards the target (ramp mode)", "rad/s",
-                  lo=0.0),
+        ParamSpec(
+            "reference_rate", 0.0, "ramp rate towards the target (ramp mode)", "rad/s", lo=0.0
+        ),
     ]
 )
 
 # Index of each entry of the flat gain array the JIT-compiled step reads.
 (G_LAW, G_LINEAR, G_R, G_H0, G_B1, G_B2, G_B3, G_KP, G_KD, G_A1, G_A2, G_DELTA, G_B0,
- G_NB, G_P, G_Q, G_K, G_LG, G_ETA, G_PHI, G_UMAX, G_H, G_MPR) = range(23)
+ G_NB, G_P, G_Q, G_K, G_LG, G_ETA, G_PHI, G_UMAX, G_H, G_MPR) = range(23)  # fmt: skip
 N_GAINS = 23
 LAW_CODE = {name: i for i, name in enumerate(LAWS)}
 
@@ -163,7 +212,11 @@ class ControllerConfig:
         g[G_A1], g[G_A2], g[G_DELTA], g[G_B0] = self.alpha1, self.alpha2, self.delta, self.b0
         g[G_NB], g[G_P], g[G_Q] = self.ntsm_beta, self.ntsm_p, self.ntsm_q
         g[G_K], g[G_LG], g[G_ETA], g[G_PHI] = (
-            self.ntsm_k, self.ntsm_lg, self.ntsm_eta, self.ntsm_phi)
+            self.ntsm_k,
+            self.ntsm_lg,
+            self.ntsm_eta,
+            self.ntsm_phi,
+        )
         g[G_UMAX] = self.voltage_limit
         g[G_H] = self.sample_time
         g[G_MPR] = model_per_rad(self.model_units)

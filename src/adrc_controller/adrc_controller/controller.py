@@ -11,8 +11,30 @@ import numpy as np
 from numba import njit
 
 from .config import (
-    G_A1, G_A2, G_B0, G_B1, G_B2, G_B3, G_DELTA, G_ETA, G_H, G_H0, G_K, G_KD, G_KP, G_LAW,
-    G_LG, G_LINEAR, G_MPR, G_NB, G_P, G_PHI, G_Q, G_R, G_UMAX, ControllerConfig,
+    G_A1,
+    G_A2,
+    G_B0,
+    G_B1,
+    G_B2,
+    G_B3,
+    G_DELTA,
+    G_ETA,
+    G_H,
+    G_H0,
+    G_K,
+    G_KD,
+    G_KP,
+    G_LAW,
+    G_LG,
+    G_LINEAR,
+    G_MPR,
+    G_NB,
+    G_P,
+    G_PHI,
+    G_Q,
+    G_R,
+    G_UMAX,
+    ControllerConfig,
 )
 from .eso import eso_update
 from .nlsef import nlsef_law
@@ -43,15 +65,15 @@ def controller_step(S, g, y, v):
     k = g[G_MPR]
     h = g[G_H]
     z1, z2, z3 = eso_update(S[S_Z1], S[S_Z2], S[S_Z3], y * k, S[S_U], g[G_B1], g[G_B2],
-                            g[G_B3], g[G_DELTA], g[G_B0], h, g[G_LINEAR] != 0.0)
+                            g[G_B3], g[G_DELTA], g[G_B0], h, g[G_LINEAR] != 0.0)  # fmt: skip
     v1, v2, fh = td_update(S[S_V1], S[S_V2], v * k, g[G_R], g[G_H0], h)
     if g[G_LAW] == 1.0:
         u, s = ntsm_law(v1, v2, fh, z1, z2, z3, g[G_NB], g[G_P], g[G_Q], g[G_K], g[G_LG],
-                        g[G_ETA], g[G_PHI], g[G_B0])
+                        g[G_ETA], g[G_PHI], g[G_B0])  # fmt: skip
         u0 = g[G_B0] * u + z3
     else:
         u, u0 = nlsef_law(v1, v2, z1, z2, z3, g[G_KP], g[G_KD], g[G_A1], g[G_A2], g[G_DELTA],
-                          g[G_B0])
+                          g[G_B0])  # fmt: skip
         s = 0.0
     ul = limit(u, g[G_UMAX])
     S[S_V1], S[S_V2], S[S_FH] = v1, v2, fh
@@ -95,8 +117,9 @@ class Controller:
         """One sample: encoder angle(s) ``y`` and reference(s) ``v`` in rad -> volts."""
         Y = np.broadcast_to(np.asarray(y, dtype=float), (self.n,))
         V = np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
-        controller_step_batch(self.S, self.G, np.ascontiguousarray(Y), np.ascontiguousarray(V),
-                              self._out)
+        controller_step_batch(
+            self.S, self.G, np.ascontiguousarray(Y), np.ascontiguousarray(V), self._out
+        )
         return self._out.copy()
 
     def state(self, i: int = 0) -> dict[str, float]:

@@ -48,6 +48,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
+
 from theodolite_common import qos
 from theodolite_common.node_main import run
 from theodolite_common.ros_params import ParameterGuard
@@ -104,8 +105,9 @@ class ControllerNode(Node):
         self._state_msg.data = array.array("d", bytes(8 * len(FIELDS)))
 
         self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
-        self._pub_state = self.create_publisher(Float64MultiArray, "controller_state",
-                                                qos.DIAGNOSTIC)
+        self._pub_state = self.create_publisher(
+            Float64MultiArray, "controller_state", qos.DIAGNOSTIC
+        )
         self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
         self.create_subscription(Float64, "reference", self._on_reference, qos.LATCHED)
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -151,9 +153,14 @@ class ControllerNode(Node):
             # discards exactly the answer to the old episode's last sample)
             self._answer()
         names = msg.name
-        i = 0 if not names or names[0] == JOINT else names.index(JOINT)
-        self._y = msg.position[i]
-        self._w = msg.velocity[i] if len(msg.velocity) > i else math.nan
+        i = 0 if not names or names[0] == JOINT else (names.index(JOINT) if JOINT in names else -1)
+        if 0 <= i < len(msg.position) and math.isfinite(msg.position[i]):
+            self._y = msg.position[i]
+            self._w = msg.velocity[i] if len(msg.velocity) > i else math.nan
+        else:
+            # still a sample to answer (lockstep waits for it), but with nothing to control
+            # on: _answer sends 0 V and leaves the state alone
+            self._y = math.nan
         first = episode != self._episode
         self._stamp, self._episode = stamp, episode
         if self._tick_open or first:
@@ -187,6 +194,13 @@ class ControllerNode(Node):
         if self._stale():
             self._enter_outage()
             return
+        if self._y != self._y:  # NaN: an unusable sample
+            self._send_zero()
+            self.get_logger().warning(
+                f"encoder sample without a finite {JOINT} position: 0 V",
+                throttle_duration_sec=1.0,
+            )
+            return
         if self._outage:
             self._leave_outage()
         if self._restart or self._episode != self._run_episode:
@@ -199,8 +213,9 @@ class ControllerNode(Node):
         if cfg.reference_mode == "topic":
             ref = self._y0 if self._ref_topic is None else self._ref_topic
         else:
-            ref = reference_at(cfg.reference_mode, t, cfg.reference_target, cfg.reference_rate,
-                               self._y0)
+            ref = reference_at(
+                cfg.reference_mode, t, cfg.reference_target, cfg.reference_rate, self._y0
+            )
         u = controller_step(self._S, self._gains, y, ref)
         self._u_msg.data = u
         self._pub_u.publish(self._u_msg)
@@ -219,10 +234,13 @@ class ControllerNode(Node):
         self._y0 = self._y
         self._ctl.reset(self._y)
 
-    def _enter_outage(self):
+    def _send_zero(self):
         self._S[S_U] = 0.0  # what the ESO will see as applied when control resumes
         self._u_msg.data = 0.0
         self._pub_u.publish(self._u_msg)
+
+    def _enter_outage(self):
+        self._send_zero()
         if not self._outage:
             self._outage = True
             self.outages += 1
@@ -230,7 +248,8 @@ class ControllerNode(Node):
             age = (self.get_clock().now().nanoseconds - self._stamp) * 1e-9
             self.get_logger().error(
                 f"encoder sample is {age * 1e3:.1f} ms old (feedback_timeout "
-                f"{self._config.feedback_timeout * 1e3:g} ms): output 0 V, controller frozen")
+                f"{self._config.feedback_timeout * 1e3:g} ms): output 0 V, controller frozen"
+            )
 
     def _leave_outage(self):
         self._outage = False
@@ -241,9 +260,12 @@ class ControllerNode(Node):
         self.get_logger().info(f"encoder samples back after {gap:.3f} s: control resumes")
 
     def shutdown(self):
-        """0 V on the way out, so that the motor does not keep the last command."""
-        self._u_msg.data = 0.0
-        self._pub_u.publish(self._u_msg)
+        """0 V on the way out, so that the motor does not keep the last command. After
+        Ctrl-C the context is already shut down and nothing can be sent: then the plant's
+        command watchdog (realtime) is what brings the driver to 0 V."""
+        if self.context.ok():
+            self._u_msg.data = 0.0
+            self._pub_u.publish(self._u_msg)
 
 
 def main(args=None) -> int:

@@ -96,6 +96,7 @@ class ESO:
         y = np.broadcast_to(np.asarray(y, dtype=float), self.z.shape[:1])
         u = np.broadcast_to(np.asarray(u, dtype=float), self.z.shape[:1])
         for i in range(self.z.shape[0]):
-            self.z[i] = eso_update(*self.z[i], y[i], u[i], *c.beta, c.delta, c.b0, c.h,
-                                   c.kind == "linear")
+            self.z[i] = eso_update(
+                *self.z[i], y[i], u[i], *c.beta, c.delta, c.b0, c.h, c.kind == "linear"
+            )
         return self.z

@@ -55,6 +55,5 @@ class NLSEF:
 
     def update(self, v1, v2, z1, z2, z3):
         c = self.config
-        law = np.vectorize(lambda *a: nlsef_law(*a, c.kp, c.kd, c.alpha1, c.alpha2, c.delta,
-                                                c.b0))
+        law = np.vectorize(lambda *a: nlsef_law(*a, c.kp, c.kd, c.alpha1, c.alpha2, c.delta, c.b0))
         return law(v1, v2, z1, z2, z3)

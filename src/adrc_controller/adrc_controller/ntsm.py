@@ -49,8 +49,7 @@ class NTSMConfig:
         for name in ("beta", "k", "lg", "eta", "phi", "b0"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0 or (value == 0 and name in ("beta", "b0")):
-                raise ValueError(f"NTSM {name} must be finite and >= 0 (beta, b0 > 0), "
-                                 f"got {value}")
+                raise ValueError(f"NTSM {name} must be finite and >= 0 (beta, b0 > 0), got {value}")
 
 
 class NTSM:
@@ -64,6 +63,7 @@ class NTSM:
 
     def update(self, v1, v2, fh, z1, z2, z3):
         c = self.config
-        law = np.vectorize(lambda *a: ntsm_law(*a, c.beta, float(c.p), float(c.q), c.k, c.lg,
-                                               c.eta, c.phi, c.b0))
+        law = np.vectorize(
+            lambda *a: ntsm_law(*a, c.beta, float(c.p), float(c.q), c.k, c.lg, c.eta, c.phi, c.b0)
+        )
         return law(v1, v2, fh, z1, z2, z3)

@@ -46,5 +46,6 @@ class TD:
         v = np.broadcast_to(np.asarray(v, dtype=float), self.v1.shape)
         for i in range(self.v1.size):
             self.v1[i], self.v2[i], self.fh[i] = td_update(
-                self.v1[i], self.v2[i], v[i], c.r, c.h0, c.h)
+                self.v1[i], self.v2[i], v[i], c.r, c.h0, c.h
+            )
         return self.v1, self.v2, self.fh

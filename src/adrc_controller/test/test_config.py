@@ -4,6 +4,7 @@ import dataclasses
 import math
 
 import pytest
+
 from adrc_controller import config as cfgmod
 from adrc_controller.config import SCHEMA, ControllerConfig
 from theodolite_common.schema import ParameterError
@@ -31,7 +32,13 @@ def test_defaults_are_the_papers_conventional_adrc():
     assert c.kp_kd == (25.0, 10.0)
     assert (c.r, c.h0, c.delta, c.alpha1, c.alpha2, c.b0) == (16.0, 0.001, 0.2, 0.75, 1.25, 1.7)
     assert (c.ntsm_beta, c.ntsm_p, c.ntsm_q, c.ntsm_k, c.ntsm_lg, c.ntsm_eta) == (
-        5.0, 5, 3, 10.0, 0.78, 0.2)
+        5.0,
+        5,
+        3,
+        10.0,
+        0.78,
+        0.2,
+    )
     assert (c.voltage_limit, c.feedback_timeout) == (9.0, 0.02)
 
 

@@ -4,11 +4,20 @@ import math
 
 import numpy as np
 import pytest
+
 from adrc_controller import controller as ctl
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import (
-    N_STATE, S_U, S_UCMD, S_V1, S_Z1, STATE_FIELDS, Controller, controller_step,
-    controller_step_batch, limit,
+    N_STATE,
+    S_U,
+    S_UCMD,
+    S_V1,
+    S_Z1,
+    STATE_FIELDS,
+    Controller,
+    controller_step,
+    controller_step_batch,
+    limit,
 )
 from adrc_controller.eso import eso_update
 from adrc_controller.nlsef import nlsef_law
@@ -43,8 +52,20 @@ def test_order_of_operations_matches_model_md():
         z = eso_update(*z, y * k, u_prev, *c.beta, c.delta, c.b0, c.sample_time, False)
         v1, v2, fh = td_update(*v12, v * k, c.r, c.h0, c.sample_time)
         v12 = (v1, v2)
-        u, _ = ntsm_law(v1, v2, fh, *z, c.ntsm_beta, c.ntsm_p, c.ntsm_q, c.ntsm_k, c.ntsm_lg,
-                        c.ntsm_eta, c.ntsm_phi, c.b0)
+        u, _ = ntsm_law(
+            v1,
+            v2,
+            fh,
+            *z,
+            c.ntsm_beta,
+            c.ntsm_p,
+            c.ntsm_q,
+            c.ntsm_k,
+            c.ntsm_lg,
+            c.ntsm_eta,
+            c.ntsm_phi,
+            c.b0,
+        )
         u_prev = min(max(u, -9.0), 9.0)
         assert controller_step(S, g, y, v) == u_prev
         assert S[S_UCMD] == u and S[S_U] == u_prev
@@ -117,7 +138,7 @@ def test_reconfigure_is_bumpless(old, new):
 
 def test_reset_puts_the_loop_at_rest_at_an_angle():
     c = Controller(CONFIGS[0])
-    for k in range(100):
+    for _ in range(100):
         c.update(1e-3, 0.01)
     c.reset(0.005)
     s = c.state()

@@ -4,10 +4,16 @@ import math
 
 import numpy as np
 import pytest
+
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import S_Z3, Controller
 from adrc_controller.eso import (
-    ESO, ESOConfig, bandwidth_gains, discrete_matrix, eso_update, hurwitz_stable,
+    ESO,
+    ESOConfig,
+    bandwidth_gains,
+    discrete_matrix,
+    eso_update,
+    hurwitz_stable,
     small_signal_gains,
 )
 from theodolite_plant.config import PlantConfig
@@ -62,7 +68,8 @@ def test_hurwitz_screen():
     assert not hurwitz_stable((1.0, 1.0, 2.0), kind="linear")
     # nonlinear ESO: fal's small-signal gains b2 d^-0.5, b3 d^-0.75 are what counts
     assert small_signal_gains((40, 1000, 8000), 0.2, "nonlinear")[1] == pytest.approx(
-        1000 * 0.2**-0.5)
+        1000 * 0.2**-0.5
+    )
     assert hurwitz_stable((40.0, 1000.0, 8000.0), 0.2, "nonlinear")  # conventional S4
     # the paper's PSO result fails it (model.md asks reports to say so)
     assert not hurwitz_stable((31.2358, 141.5187, 6579.2368), 0.2, "nonlinear")
@@ -125,14 +132,28 @@ def test_batch_class_matches_the_scalar_function():
     z = np.zeros((2, 3))
     for _ in range(100):
         eso.update(ys, us)
-        z = np.array([eso_update(*z[i], ys[i], us[i], *cfg.beta, cfg.delta, cfg.b0, cfg.h, False)
-                      for i in range(2)])
+        z = np.array(
+            [
+                eso_update(*z[i], ys[i], us[i], *cfg.beta, cfg.delta, cfg.b0, cfg.h, False)
+                for i in range(2)
+            ]
+        )
         assert np.array_equal(eso.z, z)
 
 
-@pytest.mark.parametrize("bad", [{"beta": (0.0, 1.0, 1.0)}, {"beta": (1.0, math.nan, 1.0)},
-                                 {"beta": (1.0, 1.0)}, {"b0": 0.0}, {"b0": -1.7},
-                                 {"delta": 0.0}, {"h": -1e-3}, {"kind": "kalman"}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"beta": (0.0, 1.0, 1.0)},
+        {"beta": (1.0, math.nan, 1.0)},
+        {"beta": (1.0, 1.0)},
+        {"b0": 0.0},
+        {"b0": -1.7},
+        {"delta": 0.0},
+        {"h": -1e-3},
+        {"kind": "kalman"},
+    ],
+)
 def test_invalid_settings_refused(bad):
     with pytest.raises(ValueError):
         ESOConfig(**bad)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from adrc_controller.fal import fal, sat, sig
 
 ALPHAS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)

@@ -10,8 +10,9 @@ import math
 
 import numpy as np
 import pytest
-from adrc_controller.fhan import fhan, fhan_piecewise
 from numba import njit
+
+from adrc_controller.fhan import fhan, fhan_piecewise
 
 piecewise = njit(cache=False)(fhan_piecewise)
 CASES = [(16.0, 1e-3), (0.2, 1e-3), (1000.0, 1e-2), (1.0, 1.0), (5.0, 0.05)]

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import STATE_FIELDS, Controller
 from theodolite_plant.config import PlantConfig
@@ -33,11 +34,30 @@ TARGET = math.radians(0.4)
 # change of a numerical default shows as a metadata mismatch, not a mystery
 PLANT = dict(friction="stick", substeps=16, encoder_cpr=2**23, encoder_noise=0.0)
 LAWS = {
-    "conventional": dict(law="nlsef", eso="nonlinear", beta1=40.0, beta2=1000.0, beta3=8000.0,
-                         kp=25.0, kd=10.0, r=16.0),
-    "ntsm": dict(law="ntsm", eso="nonlinear", beta1=31.2358, beta2=141.5187, beta3=6579.2368,
-                 ntsm_beta=5.0, ntsm_p=5, ntsm_q=3, ntsm_k=10.0, ntsm_lg=0.78, ntsm_eta=0.2,
-                 r=16.0),
+    "conventional": dict(
+        law="nlsef",
+        eso="nonlinear",
+        beta1=40.0,
+        beta2=1000.0,
+        beta3=8000.0,
+        kp=25.0,
+        kd=10.0,
+        r=16.0,
+    ),
+    "ntsm": dict(
+        law="ntsm",
+        eso="nonlinear",
+        beta1=31.2358,
+        beta2=141.5187,
+        beta3=6579.2368,
+        ntsm_beta=5.0,
+        ntsm_p=5,
+        ntsm_q=3,
+        ntsm_k=10.0,
+        ntsm_lg=0.78,
+        ntsm_eta=0.2,
+        r=16.0,
+    ),
 }
 FIELDS = ("y",) + STATE_FIELDS
 

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from adrc_controller.fal import fal
 from adrc_controller.nlsef import NLSEF, NLSEFConfig, bandwidth_gains, nlsef_law, nlsef_u0
 
@@ -33,12 +34,20 @@ def test_class_matches_the_scalar_function():
     law = NLSEF()
     u, u0 = law.update(np.array([0.4, -0.4]), 0.0, 0.0, 0.0, 1.0)
     for i, v1 in enumerate((0.4, -0.4)):
-        assert (u[i], u0[i]) == nlsef_law(v1, 0.0, 0.0, 0.0, 1.0, 25.0, 10.0, 0.75, 1.25, 0.2,
-                                          1.7)
+        assert (u[i], u0[i]) == nlsef_law(v1, 0.0, 0.0, 0.0, 1.0, 25.0, 10.0, 0.75, 1.25, 0.2, 1.7)
 
 
-@pytest.mark.parametrize("bad", [{"kp": -1.0}, {"kd": math.nan}, {"delta": 0.0}, {"b0": 0.0},
-                                 {"b0": -1.7}, {"alpha1": math.inf}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"kp": -1.0},
+        {"kd": math.nan},
+        {"delta": 0.0},
+        {"b0": 0.0},
+        {"b0": -1.7},
+        {"alpha1": math.inf},
+    ],
+)
 def test_invalid_settings_refused(bad):
     with pytest.raises(ValueError):
         NLSEFConfig(**bad)

@@ -11,10 +11,11 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
+
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import S_S, S_V1, Controller
 from adrc_controller.ntsm import NTSM, NTSMConfig, check_exponents, ntsm_law
-from numba import njit
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import Plant
 
@@ -80,7 +81,7 @@ def test_finite_time_closed_loop_on_a_frictionless_plant():
         err[k] = math.degrees(y[0]) - target
         s[k] = ctl.S[0, S_S]
     times, ratios = _decade_ratios(err, target, 2)
-    # measured: 0.792, 0.954, 1.015, 1.036 s: ratios 0.38, 0.34
+    # measured: 0.1, 0.01, 0.001 of the error by 0.792, 0.954, 1.015 s (ratio 0.38)
     assert np.all(ratios < 0.6), ratios
     assert _settle_times(err, [1e-4 * target])[0] < 1.2  # measured 1.036 s
     assert np.max(np.abs(s[-500:])) < 1e-4  # measured 2e-6
@@ -125,12 +126,22 @@ def test_valid_exponents(p, q):
     NTSMConfig(p=p, q=q)
 
 
-@pytest.mark.parametrize(("p", "q", "why"), [
-    (4, 3, "odd"), (5, 2, "odd"), (6, 4, "odd"),  # even p or q
-    (3, 3, "q < p"), (3, 5, "q < p"),  # q >= p
-    (7, 3, "2q"), (11, 5, "2q"),  # p >= 2q
-    (-5, -3, "positive"), (math.nan, 3, "odd"), (5.5, 3, "odd"), (math.inf, 3, "odd"),
-])
+@pytest.mark.parametrize(
+    ("p", "q", "why"),
+    [
+        (4, 3, "odd"),
+        (5, 2, "odd"),
+        (6, 4, "odd"),  # even p or q
+        (3, 3, "q < p"),
+        (3, 5, "q < p"),  # q >= p
+        (7, 3, "2q"),
+        (11, 5, "2q"),  # p >= 2q
+        (-5, -3, "positive"),
+        (math.nan, 3, "odd"),
+        (5.5, 3, "odd"),
+        (math.inf, 3, "odd"),
+    ],
+)
 def test_invalid_exponents_refused(p, q, why):
     with pytest.raises(ValueError, match=why):
         check_exponents(p, q)
@@ -138,8 +149,18 @@ def test_invalid_exponents_refused(p, q, why):
         NTSMConfig(p=p, q=q)
 
 
-@pytest.mark.parametrize("bad", [{"beta": 0.0}, {"beta": -1.0}, {"b0": 0.0}, {"k": -1.0},
-                                 {"lg": math.nan}, {"eta": math.inf}, {"phi": -0.1}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"beta": 0.0},
+        {"beta": -1.0},
+        {"b0": 0.0},
+        {"k": -1.0},
+        {"lg": math.nan},
+        {"eta": math.inf},
+        {"phi": -0.1},
+    ],
+)
 def test_invalid_gains_refused(bad):
     with pytest.raises(ValueError):
         NTSMConfig(**bad)

@@ -3,6 +3,7 @@
 import math
 
 import pytest
+
 from adrc_controller.reference import reference_at
 
 

@@ -14,8 +14,9 @@ import math
 
 import numpy as np
 import pytest
-from adrc_controller.td import TD, TDConfig, td_update
 from numba import njit
+
+from adrc_controller.td import TD, TDConfig, td_update
 
 H = 1e-3
 
@@ -65,8 +66,9 @@ def test_random_steps():
         assert overshoot <= d, (A, r)
 
 
-@pytest.mark.parametrize(("A", "r", "vmax"), [(1.5, 0.2, 0.548), (1.5, 1.0, 1.225),
-                                                (0.4, 16.0, 2.530)])
+@pytest.mark.parametrize(
+    ("A", "r", "vmax"), [(1.5, 0.2, 0.548), (1.5, 1.0, 1.225), (0.4, 16.0, 2.530)]
+)
 def test_peak_velocity_is_sqrt_r_A(A, r, vmax):
     # model.md: "the TD's peak velocity for a 1.5 deg step at r = 0.2 is 0.548 deg/s"
     *_, v2 = _reach(A, r)
@@ -89,13 +91,16 @@ def test_batch_class_matches_the_scalar_function():
     singles = [(0.0, 0.0)] * 3
     for _ in range(500):
         v1, v2, fh = td.update(cmd)
-        singles = [td_update(a, b, c, 16.0, H, H)[:2] for (a, b), c in zip(singles, cmd, strict=True)]
+        singles = [
+            td_update(a, b, c, 16.0, H, H)[:2] for (a, b), c in zip(singles, cmd, strict=True)
+        ]
         assert np.array_equal(v1, [s[0] for s in singles])
         assert np.array_equal(v2, [s[1] for s in singles])
 
 
-@pytest.mark.parametrize("bad", [{"r": 0.0}, {"r": -1.0}, {"h0": 0.0}, {"h": math.nan},
-                                 {"r": math.inf}])
+@pytest.mark.parametrize(
+    "bad", [{"r": 0.0}, {"r": -1.0}, {"h0": 0.0}, {"h": math.nan}, {"r": math.inf}]
+)
 def test_invalid_settings_refused(bad):
     with pytest.raises(ValueError):
         TDConfig(**bad)

@@ -53,7 +53,9 @@ def info(args) -> dict:
         spans = topic_spans(bag)
         topics = [
             {
-                "name": t.name, "type": t.type, "count": spans.get(t.name, (0,))[0],
+                "name": t.name,
+                "type": t.type,
+                "count": spans.get(t.name, (0,))[0],
                 "rate_hz": _rate(spans.get(t.name)),
             }
             for t in bag.topics
@@ -62,14 +64,18 @@ def info(args) -> dict:
         count = sum(t["count"] for t in topics)
     _, eps = _episodes(args)
     out = {
-        "bag": str(args.bag), "messages": count,
+        "bag": str(args.bag),
+        "messages": count,
         "start_ns": start if count else 0,
         "duration_s": (end - start) * 1e-9 if count else 0.0,
         "topics": topics,
         "episodes": [
             {
-                "index": ep.index, "name": ep.name, "plant_episode": ep.plant_episode,
-                "start_s": (ep.start_ns - start) * 1e-9, "duration_s": _dur(ep),
+                "index": ep.index,
+                "name": ep.name,
+                "plant_episode": ep.plant_episode,
+                "start_s": (ep.start_ns - start) * 1e-9,
+                "duration_s": _dur(ep),
                 "samples": ep.n,
                 "gains": (ep.start_marker or {}).get("gains"),
             }
@@ -90,13 +96,16 @@ def info(args) -> dict:
         print(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:8d} msgs {rate}")
     print(f"episodes:  {len(eps)}")
     for e in out["episodes"]:
-        print(f"  [{e['index']}] {e['name']}: plant episode {e['plant_episode']}, "
-              f"starts {e['start_s']:.3f} s, {e['duration_s']:.3f} s, {e['samples']} samples")
+        print(
+            f"  [{e['index']}] {e['name']}: plant episode {e['plant_episode']}, "
+            f"starts {e['start_s']:.3f} s, {e['duration_s']:.3f} s, {e['samples']} samples"
+        )
     return out
 
 
 def _rate(span):
-    if not span or span[0] < 2 or span[2] <= span[1]:
+    # a rate of a handful of events (markers, parameter changes) would mislead
+    if not span or span[0] < 10 or span[2] <= span[1]:
         return None
     return (span[0] - 1) / ((span[2] - span[1]) * 1e-9)
 
@@ -118,8 +127,12 @@ def metrics_cmd(args) -> list[dict]:
     _, eps = _episodes(args)
     rows = []
     for ep in eps:
-        row = {"episode": ep.index, "name": ep.name, "plant_episode": ep.plant_episode,
-               "samples": ep.n}
+        row = {
+            "episode": ep.index,
+            "name": ep.name,
+            "plant_episode": ep.plant_episode,
+            "samples": ep.n,
+        }
         try:
             values = episode_metrics(ep)
         except ValueError as err:
@@ -137,8 +150,10 @@ def metrics_cmd(args) -> list[dict]:
     if args.deg:
         units = {k: v.replace("rad", "deg") for k, v in units.items()}
     for row in rows:
-        print(f"[{row['episode']}] {row['name']} (plant episode {row['plant_episode']}, "
-              f"{row['samples']} samples)")
+        print(
+            f"[{row['episode']}] {row['name']} (plant episode {row['plant_episode']}, "
+            f"{row['samples']} samples)"
+        )
         if "error" in row:
             print(f"    {row['error']}")
         for key, value in row.items():
@@ -156,7 +171,9 @@ def plot_cmd(args) -> list[Path]:
 
     _, eps = _episodes(args)
     out = args.output or Path(Path(args.bag).name + ".png")
-    files = plot_episodes(eps, out, overlay=args.overlay, deg=not args.rad)
+    files = plot_episodes(
+        eps, out, overlay=args.overlay, deg=not args.rad, title=Path(args.bag).name
+    )
     for f in files:
         print(f)
     return files
@@ -197,9 +214,12 @@ def recover_cmd(args):
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="theodolite-bag", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog=__doc__.split("\n\n", 1)[1])
+    p = argparse.ArgumentParser(
+        prog="theodolite-bag",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__.split("\n\n", 1)[1],
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     def cmd(name, func, help_):
@@ -207,11 +227,17 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("bag", type=Path, help="bag directory or .mcap file")
         s.set_defaults(func=func)
         if name != "recover":
-            s.add_argument("--prefix", default="",
-                           help="only topics under this namespace (one rig of several)")
+            s.add_argument(
+                "--prefix", default="", help="only topics under this namespace (one rig of several)"
+            )
         if name in ("metrics", "plot", "export"):
-            s.add_argument("-e", "--episode", type=_episode_key, action="append",
-                           help="episode index or name (repeatable; default all)")
+            s.add_argument(
+                "-e",
+                "--episode",
+                type=_episode_key,
+                action="append",
+                help="episode index or name (repeatable; default all)",
+            )
         return s
 
     s = cmd("info", info, "topics, types, counts, rates, duration, episodes")
@@ -227,10 +253,14 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", type=Path, help="CSV file (default BAGNAME.csv)")
     s.add_argument("--topic", help="export this topic's messages, flattened, instead")
     s = cmd("recover", recover_cmd, "rebuild a bag left by a killed recorder")
-    s.add_argument("-o", "--output", type=Path,
-                   help="write the recovered bag here (default: in place)")
-    s.add_argument("--delete-damaged", action="store_true",
-                   help="in place: do not keep the damaged file as .mcap.damaged")
+    s.add_argument(
+        "-o", "--output", type=Path, help="write the recovered bag here (default: in place)"
+    )
+    s.add_argument(
+        "--delete-damaged",
+        action="store_true",
+        help="in place: do not keep the damaged file as .mcap.damaged",
+    )
     s.add_argument("--force", action="store_true", help="rebuild even a complete bag")
     return p
 

@@ -13,9 +13,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -36,20 +37,9 @@ class EpisodeError(RuntimeError):
     """An episode could not be run (service missing, refused, timed out)."""
 
 
-def parameter(name: str, value) -> Parameter:
-    """An rcl_interfaces Parameter for a Python value (bool, int, float, str)."""
-    v = ParameterValue()
-    if isinstance(value, bool):
-        v.type, v.bool_value = ParameterType.PARAMETER_BOOL, value
-    elif isinstance(value, int):
-        v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, value
-    elif isinstance(value, float):
-        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, value
-    elif isinstance(value, str):
-        v.type, v.string_value = ParameterType.PARAMETER_STRING, value
-    else:
-        raise TypeError(f"parameter {name}: unsupported value {value!r}")
-    return Parameter(name=name, value=v)
+def parameter(name: str, value) -> ParameterMsg:
+    """An rcl_interfaces Parameter message for a Python value."""
+    return Parameter(name, value=value).to_parameter_msg()
 
 
 def labelled(msg: Float64MultiArray) -> tuple[str, ...]:
@@ -82,6 +72,7 @@ class _Collector:
         self.episode, self.n = episode, n
         self.encoder: dict[int, tuple[float, float]] = {}
         self.state: dict[int, tuple[float, ...]] = {}
+        self.pairs = 0  # samples with both their encoder message and controller state
         self.done = threading.Event()
 
 
@@ -111,33 +102,55 @@ class EpisodeClient:
             return
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with c.lock:
-            if len(c.encoder) < c.n:
-                c.encoder.setdefault(ns, (msg.position[0], msg.velocity[0]))
+            if len(c.encoder) < c.n and ns not in c.encoder:
+                c.encoder[ns] = (msg.position[0], msg.velocity[0])
+                self._matched(ns in c.state)
 
     def _on_state(self, msg: Float64MultiArray):
         if not self.state_fields:
             self.state_fields = labelled(msg)
         c = self._c
+        if c.episode < 0:
+            return
         ns = round(msg.data[self.state_fields.index("stamp")] * 1e9)
         with c.lock:
-            if ns in c.encoder and ns not in c.state:
+            # the two topics arrive in either order: keep states until their sample shows
+            if ns not in c.state:
                 c.state[ns] = tuple(msg.data)
-                if len(c.state) >= c.n:
-                    c.done.set()
+                self._matched(ns in c.encoder)
+
+    def _matched(self, pair: bool):
+        c = self._c
+        if pair:
+            c.pairs += 1
+            if c.pairs >= c.n:
+                c.done.set()
 
     # --- blocking calls (worker thread) ------------------------------------------
-    def _call(self, client, request):
+    def wait_ready(self, timeout: float | None = None):
+        """Block until plant and controller are both spinning (their topics flow)."""
+        timeout = self.timeout if timeout is None else timeout
+        if not _wait(lambda: self.last_episode >= 0 and self.state_fields, timeout):
+            raise EpisodeError("no encoder sample from the plant or no controller_state "
+                               f"from the controller within {timeout:g} s")
+
+    def _call(self, client, request, attempts: int = 3):
         if not client.wait_for_service(timeout_sec=self.timeout):
             raise EpisodeError(f"service {client.srv_name} not available")
-        future = client.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(self.timeout):
-            raise EpisodeError(f"service {client.srv_name} did not answer")
-        return future.result()
+        for _ in range(attempts):
+            future = client.call_async(request)
+            done = threading.Event()
+            future.add_done_callback(lambda _: done.set())
+            # a request sent just after discovery can be lost in DDS before the
+            # server's reader has matched; asking again is the known remedy
+            if done.wait(self.timeout / attempts):
+                return future.result()
+            client.remove_pending_request(future)
+        raise EpisodeError(f"service {client.srv_name} did not answer in {self.timeout:g} s")
 
     def set_gains(self, values: dict) -> tuple[bool, str]:
         """Set ``values`` on the controller as one atomic set; (accepted, reason)."""
+        self.wait_ready()
         req = SetParametersAtomically.Request(
             parameters=[parameter(k, v) for k, v in values.items()])
         result = self._call(self._params, req).result
@@ -146,8 +159,7 @@ class EpisodeClient:
     def run(self, n_samples: int, timeout: float | None = None) -> Episode:
         """Reset the plant and collect the first ``n_samples`` of the new episode."""
         c = self._c
-        if not _wait(lambda: self.last_episode >= 0, self.timeout):
-            raise EpisodeError("no encoder sample from the plant")
+        self.wait_ready()
         with c.lock:
             # the plant numbers its episodes; a reset starts number last + 1
             c.reset(self.last_episode + 1, n_samples)
@@ -155,14 +167,17 @@ class EpisodeClient:
         if not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
         if not c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01):
+            c.episode = -1
             raise EpisodeError(
-                f"episode {c.episode}: {len(c.state)} of {n_samples} samples arrived in time")
+                f"episode {c.episode}: {c.pairs} of {n_samples} samples arrived in time")
         with c.lock:
-            stamps = sorted(c.state)[:n_samples]
+            episode = c.episode
+            c.episode = -1  # collect nothing until the next run
+            stamps = sorted(s for s in c.encoder if s in c.state)[:n_samples]
             enc = np.array([c.encoder[s] for s in stamps])
             st = np.array([c.state[s] for s in stamps])
         return Episode(
-            episode=c.episode,
+            episode=episode,
             stamp=np.array(stamps) * 1e-9,
             y=enc[:, 0],
             omega=enc[:, 1],

@@ -35,8 +35,14 @@ UNITS = {
     "voltage_chatter": "V/s",
     "velocity_undulation": "rad/s",
 }
-_ANGLE_KEYS = ("steady_error", "max_tracking_error", "max_profile_error", "max_velocity",
-               "velocity_undulation", "itae")  # fmt: skip
+_ANGLE_KEYS = (
+    "steady_error",
+    "max_tracking_error",
+    "max_profile_error",
+    "max_velocity",
+    "velocity_undulation",
+    "itae",
+)
 
 
 def _arrays(*arrays):
@@ -135,18 +141,31 @@ def max_velocity(omega) -> float:
     return float(np.max(np.abs(omega)))
 
 
-def voltage_chatter(t, u) -> float:
-    """Total variation rate of the voltage, ``sum_k |u_k+1 - u_k| / (t_end - t_0)`` (V/s).
+#: Window of the moving average that splits a voltage into its slow and fast parts.
+CHATTER_WINDOW = 0.02  # s: 21 samples at 1 kHz, so the fast part is above about 50 Hz
 
-    A smooth move up and back costs twice its peak over the whole episode; a
-    chattering voltage adds its jumps at every sample, so the figure grows with the
-    amplitude and the rate of the chatter. Zero for a constant voltage.
+
+def voltage_chatter(t, u, window: float = CHATTER_WINDOW) -> float:
+    """Total variation rate of the voltage's fast part (V/s).
+
+    The fast part is ``u`` minus its centred moving average over ``window`` (s); the
+    figure is ``sum_k |d_k+1 - d_k| / duration`` of that difference ``d``. A sign-
+    switching or noise-driven voltage scores its jumps at every sample; a smooth move,
+    or the slow ramp an integrating observer makes while the shaft sticks, scores
+    (almost) nothing, since a moving average reproduces a straight line exactly. Zero
+    for a constant or linear voltage. Samples within half a window of the ends are left
+    out (the average is not centred there).
     """
     t, u = _arrays(t, u)
-    span = t[-1] - t[0]
-    if span <= 0:
-        raise ValueError("need an episode of positive length")
-    return float(np.sum(np.abs(np.diff(u))) / span)
+    half = max(1, int(round(window / sample_time(t) / 2)))
+    n = 2 * half + 1
+    if u.size < n + 1:
+        raise ValueError(f"need more than {n} samples for a {window} s chatter window")
+    c = np.cumsum(np.concatenate(([0.0], u)))
+    smooth = (c[n:] - c[:-n]) / n  # centred mean of u[k-half .. k+half]
+    fast = u[half:-half] - smooth
+    span = t[-half - 1] - t[half]
+    return float(np.sum(np.abs(np.diff(fast))) / span)
 
 
 def velocity_undulation(omega) -> float:

@@ -17,17 +17,25 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 DEG = 180.0 / math.pi
-#: Points per line after envelope decimation: plenty for a 1600 px wide figure.
+#: Points per line after envelope decimation (plenty for a 1600 px wide figure) and the
+#: resolution; :func:`draft` lowers both for quick smoke runs.
 PLOT_POINTS = 3000
 DPI = 110
 
 
-def envelope(t: np.ndarray, y: np.ndarray, points: int = PLOT_POINTS):
+def draft(on: bool = True):
+    """Cheap figures (low resolution, few points) for smoke runs, or back to full."""
+    global PLOT_POINTS, DPI
+    PLOT_POINTS, DPI = (300, 40) if on else (3000, 110)
+
+
+def envelope(t: np.ndarray, y: np.ndarray, points: int | None = None):
     """Decimate to about ``points`` points keeping each bucket's min and max.
 
     A chattering voltage sampled at 1 kHz would alias into a false picture under
     plain decimation; min/max per bucket keeps its band visible.
     """
+    points = PLOT_POINTS if points is None else points
     n = y.size
     if n <= points:
         return t, y
@@ -43,7 +51,8 @@ def envelope(t: np.ndarray, y: np.ndarray, points: int = PLOT_POINTS):
 
 
 def _finish(fig, path: Path):
-    fig.tight_layout()
+    if DPI >= 100:  # tight_layout is half the cost of a figure; drafts do without it
+        fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
@@ -72,8 +81,9 @@ def sweep_figure(path: Path, title: str, runs: list[tuple[str, object]], labels)
         for j, (style_name, tr) in enumerate(runs):
             for i, label in enumerate(labels):
                 t, y = envelope(tr.t, get(tr, i))
-                ax.plot(t, y, styles[j % 3], color=colors[i], lw=1.0,
-                        label=f"{label}, {style_name}")  # fmt: skip
+                ax.plot(
+                    t, y, styles[j % 3], color=colors[i], lw=1.0, label=f"{label}, {style_name}"
+                )
         if name.startswith("(a)"):
             tr = runs[0][1]
             ax.plot(tr.t, tr.v[0] * DEG, color="0.4", lw=0.8, ls=":", label="reference yr")
@@ -86,17 +96,18 @@ def sweep_figure(path: Path, title: str, runs: list[tuple[str, object]], labels)
     _finish(fig, path)
 
 
-def pso_history_figure(path: Path, histories: dict[str, np.ndarray], ylabel: str):
-    """Best ITAE after each PSO iteration (paper Fig. 9), one line per variant."""
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for label, h in histories.items():
-        ax.plot(np.arange(1, h.size + 1), h, lw=1.5, label=label)
-    ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel(ylabel)
-    ax.set_title("PSO: best fitness W (ITAE) per iteration (paper Fig. 9)", fontsize=10)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+def pso_history_figure(path: Path, panels: dict[str, dict[str, np.ndarray]], ylabel: str):
+    """Best ITAE after each PSO iteration (paper Fig. 9): one panel per model unit
+    (their scales differ by orders of magnitude), one line per friction model."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.5), squeeze=False)
+    for ax, (name, histories) in zip(axes[0], panels.items(), strict=True):
+        for label, h in histories.items():
+            ax.plot(np.arange(1, h.size + 1), h, lw=1.5, label=label)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{name}: best W so far (paper Fig. 9)", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
     _finish(fig, path)
 
 

@@ -14,6 +14,7 @@ episode; for the nonlinear ESO the small-signal test only counts and warns.
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys
 import time
@@ -22,19 +23,41 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from adrc_controller.config import (
-    G_B0, G_B1, G_B2, G_B3, G_DELTA, G_ETA, G_K, G_KD, G_KP, G_LG, G_LINEAR, G_NB, G_R,
+    G_B0,
+    G_B1,
+    G_B2,
+    G_B3,
+    G_DELTA,
+    G_ETA,
+    G_K,
+    G_KD,
+    G_KP,
+    G_LG,
+    G_LINEAR,
+    G_NB,
+    G_R,
     ControllerConfig,
-)  # fmt: skip
+)
 from adrc_controller.eso import hurwitz_stable
 
 from . import sim
 
 #: Gains a particle dimension can write straight into the kernel's gain row.
 GAIN_INDEX = {
-    "beta1": G_B1, "beta2": G_B2, "beta3": G_B3, "kp": G_KP, "kd": G_KD, "r": G_R,
-    "b0": G_B0, "ntsm_beta": G_NB, "ntsm_k": G_K, "ntsm_lg": G_LG, "ntsm_eta": G_ETA,
-}  # fmt: skip
+    "beta1": G_B1,
+    "beta2": G_B2,
+    "beta3": G_B3,
+    "kp": G_KP,
+    "kd": G_KD,
+    "r": G_R,
+    "b0": G_B0,
+    "ntsm_beta": G_NB,
+    "ntsm_k": G_K,
+    "ntsm_lg": G_LG,
+    "ntsm_eta": G_ETA,
+}
 
 
 @dataclass(frozen=True)
@@ -53,7 +76,7 @@ class PSOSettings:
     seed: int = 0
     screen: bool = True  # skip linear-ESO candidates that fail Routh-Hurwitz
     # stop an episode once it is sure to score worse than the particle's own best: the
-    # swarm's moves are unchanged (exact), only that particle's score is then a bound
+    # swarm's moves are unchanged (exact); that particle's score is then reported as inf
     prune: bool = True
 
     def __post_init__(self):
@@ -85,8 +108,9 @@ class PSOResult:
     """Outcome of :func:`minimize`.
 
     ``history[g]`` is the swarm's best fitness after iteration ``g`` (the paper's
-    Fig. 9); ``fitness[g]`` and ``positions[g]`` every particle's score and place at it
-    (with pruning, a score above the particle's previous best may be a lower bound).
+    Fig. 9); ``fitness[g]`` and ``positions[g]`` every particle's score and place at it.
+    With :class:`EpisodeFitness`, inf marks a candidate screened out or an episode
+    stopped early because it was sure to score worse than that particle's best.
     """
 
     best: np.ndarray
@@ -108,17 +132,19 @@ def minimize(
     progress: bool = True,
     desc: str = "PSO",
 ) -> PSOResult:
-    """Minimise ``fitness(positions, bound)`` (m x D, m -> m scores) by global-best PSO.
+    """Minimise ``fitness`` (m x D positions -> m scores) by global-best PSO.
 
-    ``bound[i]`` is particle ``i``'s best score so far (inf without pruning, and in the
-    first iteration): where the true score exceeds it, ``fitness`` may return any value
-    above it instead (a lower bound), since only "better than the bound or not" enters
-    the updates. Non-finite scores count as the worst. A tqdm bar on stderr shows the
+    A fitness that takes a second argument gets ``bound``: ``bound[i]`` is particle
+    ``i``'s best score so far (inf without pruning, and in the first iteration). Where
+    the true score exceeds it, the fitness may return any value above it instead (inf,
+    say): only "better than the bound or not" enters the updates, so the run is the
+    same. Non-finite scores count as the worst. A tqdm bar on stderr shows the
     iterations and the best fitness so far (``progress=False`` hides it).
     """
     from tqdm import tqdm
 
     s = settings or PSOSettings()
+    takes_bound = _takes_bound(fitness)
     rng = np.random.default_rng(s.seed)
     lo, hi = np.array(s.lower), np.array(s.upper)
     vmax = s.velocity_fraction * (hi - lo)
@@ -132,16 +158,25 @@ def minimize(
     all_f, all_pos = np.empty((n_iter, m)), np.empty((n_iter, m, d))
 
     start = time.perf_counter()
-    with tqdm(total=n_iter, desc=desc, file=sys.stderr, disable=not progress,
-              dynamic_ncols=True, leave=False) as bar:  # fmt: skip
+    with tqdm(
+        total=n_iter,
+        desc=desc,
+        file=sys.stderr,
+        disable=not progress,
+        dynamic_ncols=True,
+        leave=False,
+    ) as bar:
         for it in range(n_iter):
             if it:
                 r1, r2 = rng.random((m, d)), rng.random((m, d))
                 vel = s.inertia * vel + s.c1 * r1 * (pbest - pos) + s.c2 * r2 * (gbest - pos)
                 vel = np.clip(vel, -vmax, vmax)
                 pos = np.clip(pos + vel, lo, hi)
-            bound = pbest_f.copy() if s.prune else np.full(m, math.inf)
-            f = np.asarray(fitness(pos, bound), dtype=float)
+            if takes_bound:
+                bound = pbest_f.copy() if s.prune else np.full(m, math.inf)
+                f = np.asarray(fitness(pos, bound), dtype=float)
+            else:
+                f = np.asarray(fitness(pos), dtype=float)
             if f.shape != (m,):
                 raise ValueError(f"fitness returned shape {f.shape}, expected ({m},)")
             f = np.where(np.isfinite(f), f, math.inf)
@@ -154,9 +189,25 @@ def minimize(
             all_f[it], all_pos[it] = f, pos
             bar.update(1)
             bar.set_postfix_str(f"best W={gbest_f:.4g}", refresh=False)
-    return PSOResult(best=gbest, best_fitness=gbest_f, history=history, fitness=all_f,
-                     positions=all_pos, settings=s,
-                     wall_time=time.perf_counter() - start)  # fmt: skip
+    return PSOResult(
+        best=gbest,
+        best_fitness=gbest_f,
+        history=history,
+        fitness=all_f,
+        positions=all_pos,
+        settings=s,
+        wall_time=time.perf_counter() - start,
+    )
+
+
+def _takes_bound(fitness) -> bool:
+    """Does ``fitness`` take a second (bound) argument?"""
+    try:
+        params = list(inspect.signature(fitness).parameters.values())
+    except (TypeError, ValueError):
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 2 or any(p.kind is p.VAR_POSITIONAL for p in params)
 
 
 def eso_gains_of(row: np.ndarray) -> tuple[float, float, float]:
@@ -182,8 +233,13 @@ class EpisodeFitness:
     and nonlinear-ESO candidates that fail the small-signal test (only counted).
     """
 
-    def __init__(self, batch: sim.Batch, parameters: Sequence[str], base: ControllerConfig,
-                 screen: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        batch: sim.Batch,
+        parameters: Sequence[str],
+        base: ControllerConfig,
+        screen: bool = True,
+    ):
         self.batch = batch
         self.parameters = tuple(parameters)
         self.base = base
@@ -194,6 +250,7 @@ class EpisodeFitness:
         self.small_signal_unstable = 0
         self.samples = 0  # closed-loop samples simulated (fewer than episodes x length
         # when pruning stops episodes early)
+        self.pruned = 0  # episodes stopped early
 
     def gain_rows(self, pos: np.ndarray) -> np.ndarray:
         """One kernel gain row per particle position (m x D)."""
@@ -222,6 +279,11 @@ class EpisodeFitness:
         self.batch.G = np.ascontiguousarray(G)
         W, used = sim.run_itae(self.batch, active, bound, return_used=True)
         self.samples += int(np.sum(used))
+        # a stopped episode's partial sum is only a lower bound: report it as inf (worse
+        # than that particle's best) so no one mistakes it for a score
+        stopped = active & (used < self.batch.n_samples)
+        self.pruned += int(np.sum(stopped))
+        W[stopped] = math.inf
         return W
 
 
@@ -242,8 +304,9 @@ def tune(
     its observer passes the stability test, and the fitness units (rad s^2).
     """
     s = settings or PSOSettings()
-    batch = sim.make_batch(plant, np.tile(base.gains(), (s.particles, 1)), reference,
-                           initial_angle=initial_angle)  # fmt: skip
+    batch = sim.make_batch(
+        plant, np.tile(base.gains(), (s.particles, 1)), reference, initial_angle=initial_angle
+    )
     fit = EpisodeFitness(batch, s.parameters, base, screen=s.screen)
     result = minimize(fit, s, progress=progress, desc=desc)
     best_row = fit.gain_rows(result.best[None, :])[0]
@@ -252,14 +315,23 @@ def tune(
     betas_on_linear = linear and any(p.startswith("beta") for p in s.parameters)
     tuned = None if betas_on_linear else base.replace(**result.best_values())
     result.info.update(
-        simulated=fit.simulated, screened=fit.screened, samples=fit.samples,
+        simulated=fit.simulated,
+        screened=fit.screened,
+        samples=fit.samples,
+        pruned=fit.pruned,
         samples_full=fit.simulated * batch.n_samples,
-        small_signal_unstable=fit.small_signal_unstable, config=tuned, gains=best_row,
-        observer_stable=stable, fitness_unit="rad*s^2",
-    )  # fmt: skip
+        small_signal_unstable=fit.small_signal_unstable,
+        config=tuned,
+        gains=best_row,
+        observer_stable=stable,
+        fitness_unit="rad*s^2",
+    )
     if not stable and not linear:
         warnings.warn(
             f"PSO's best ESO gains {eso_gains_of(best_row)} fail the small-signal "
             "Routh-Hurwitz test (fal gains near 0): the observer may limit-cycle or drift "
-            "in episodes longer than the tuning one", RuntimeWarning, stacklevel=2)  # fmt: skip
+            "in episodes longer than the tuning one",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     return result

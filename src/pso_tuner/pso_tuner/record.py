@@ -24,17 +24,32 @@ DEFAULT_DIR = Path("bags")
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="theodolite-record", description=__doc__.split("\n\n")[0])
     p.add_argument("topics", nargs="*", help="topics to record (default: all)")
-    p.add_argument("-o", "--output", type=Path,
-                   help="bag directory to create (default: bags/rosbag2_<date>-<time>)")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        help="bag directory to create (default: bags/rosbag2_<date>-<time>)",
+    )
     p.add_argument("-a", "--all", action="store_true", help="record every topic that appears")
     p.add_argument("--include-hidden", action="store_true", help="with --all, hidden topics too")
     p.add_argument("-x", "--exclude", help="regular expression of topics not to record")
-    p.add_argument("--compression", default="zstd", choices=("zstd", "lz4", "none"),
-                   help="MCAP chunk compression (default zstd, like rosbag2)")
-    p.add_argument("--flush-interval", type=float, default=0.5,
-                   help="seconds between chunk flushes: the most a SIGKILL can lose")
-    p.add_argument("--no-snapshot", action="store_true",
-                   help="do not write the nodes' parameters into the bag at start")
+    p.add_argument(
+        "--compression",
+        default="zstd",
+        choices=("zstd", "lz4", "none"),
+        help="MCAP chunk compression (default zstd, like rosbag2)",
+    )
+    p.add_argument(
+        "--flush-interval",
+        type=float,
+        default=0.5,
+        help="seconds between chunk flushes: the most a SIGKILL can lose",
+    )
+    p.add_argument(
+        "--no-snapshot",
+        action="store_true",
+        help="do not write the nodes' parameters into the bag at start",
+    )
     # one name per process: two nodes of the same name break each other's discovery
     p.add_argument("--node-name", default=f"theodolite_record_{os.getpid()}")
     return p.parse_args(argv)
@@ -55,10 +70,16 @@ def make_node(args):
             out = args.output or default_output()
             out.parent.mkdir(parents=True, exist_ok=True)
             self.recorder = Recorder(
-                self, out, args.topics, all_topics=args.all or not args.topics,
-                include_hidden=args.include_hidden, exclude=args.exclude,
-                writer_options={"compression": args.compression,
-                                "flush_interval": args.flush_interval},
+                self,
+                out,
+                args.topics,
+                all_topics=args.all or not args.topics,
+                include_hidden=args.include_hidden,
+                exclude=args.exclude,
+                writer_options={
+                    "compression": args.compression,
+                    "flush_interval": args.flush_interval,
+                },
             )
             self.get_logger().info(f"recording to {out}")
             if not args.no_snapshot:
@@ -71,11 +92,16 @@ def make_node(args):
 
         def shutdown(self):
             self.recorder.close()
-            counts = ", ".join(f"{t} {s['count']}" + (f" ({s['gaps']} gaps)" if s["gaps"] else "")
-                               for t, s in self.recorder.summary().items())
+            counts = ", ".join(
+                f"{t} {s['count']}" + (f" ({s['gaps']} gaps)" if s["gaps"] else "")
+                for t, s in self.recorder.summary().items()
+            )
             # print, not the logger: after SIGTERM the ROS context is already shut down
-            print(f"theodolite-record: closed {self.recorder.writer.path}: {counts}",
-                  file=sys.stderr, flush=True)
+            print(
+                f"theodolite-record: closed {self.recorder.writer.path}: {counts}",
+                file=sys.stderr,
+                flush=True,
+            )
 
     return RecordNode()
 

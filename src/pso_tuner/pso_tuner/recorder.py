@@ -36,6 +36,7 @@ from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -50,9 +51,12 @@ from .bag.writer import BagWriter
 EPISODE_TOPIC = "/tuner/episode"
 SNAPSHOT_TOPIC = "/recorder/parameter_snapshot"
 PARAMETER_EVENTS = "/parameter_events"
-MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+MARKER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def message_class(type_name: str):
@@ -64,17 +68,22 @@ def message_class(type_name: str):
 def subscription_qos(offered, depth: int) -> QoSProfile:
     """rosbag2's adaptation: match every publisher, lose nothing they would deliver.
 
-    The depth is large because the executor can stall for tens of ms on a loaded
-    machine and a 1 kHz stream must not overflow the reader's queue meanwhile.
+    The depth (default 10000) must outlast the recorder's worst stall: at load
+    average 12 on 2 cores, 5 topics at 4 kHz lost ~0.5 % with depth 1000 and nothing
+    with 10000 (memory goes only to samples actually queued). The publisher's history
+    depth also bounds what DDS can re-send to a stalled reader: with the graph's LOOP
+    depth of 10, 5 topics at 2 kHz were still loss-free there, 5 at 4 kHz were not.
     """
     offered = list(offered)
     reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     latched = bool(offered) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
+    )
     if not offered:
         reliable = True  # nothing to adapt to: this project's streams are all reliable
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
@@ -92,16 +101,43 @@ class TopicStats:
 
 
 class _Sink:
-    """The raw callback of one topic: a callable object with the (msg, info) signature."""
+    """The raw callback of one topic: a callable object with the (msg, info) signature.
 
-    __slots__ = ("write", "channel", "stats")
+    After the message it was called with, it takes whatever else is already queued on
+    its subscription (up to ``DRAIN`` more) directly from the handle, as the executor
+    itself does. One executor round trip costs tens of microseconds in Python; paying
+    it per message caps the intake near 2k msg/s on a busy 2-core machine, far below a
+    burst of several 1 kHz topics after a stall. The callback group's exclusivity,
+    held while the callback runs, keeps the extra takes safe.
+    """
+
+    DRAIN = 256  # bounded, so one busy topic cannot starve the node's other callbacks
+
+    __slots__ = ("write", "channel", "stats", "sub")
 
     def __init__(self, writer: BagWriter, channel: int, stats: TopicStats):
         self.write = writer.write
         self.channel = channel
         self.stats = stats
+        self.sub = None  # set once the subscription exists
 
     def __call__(self, msg, info):
+        self._one(msg, info)
+        sub = self.sub
+        if sub is None:
+            return
+        try:
+            handle = sub.handle
+            with handle:
+                for _ in range(self.DRAIN):
+                    taken = handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    self._one(*taken)
+        except Exception:  # noqa: BLE001 (destroyed meanwhile: the executor's job now)
+            return
+
+    def _one(self, msg, info):
         received = info["received_timestamp"] or time.time_ns()
         self.write(self.channel, msg, received, info["source_timestamp"] or received)
         st = self.stats
@@ -120,6 +156,12 @@ class Recorder:
     relative; they are resolved against ``node`` like its own subscriptions.
     ``exclude`` is a regular expression of absolute topic names never recorded.
     Call :meth:`close` (or use as a context manager) to finish the bag.
+
+    The recorder's callbacks run in a callback group of their own (unless one is
+    given), so in a MultiThreadedExecutor they do not wait for the node's other
+    callbacks. Do not spin it with rclpy's EventsExecutor: in rclpy 7.1 that executor
+    fails (SystemError) on any callback that takes message info, which raw recording
+    needs.
     """
 
     def __init__(
@@ -133,19 +175,20 @@ class Recorder:
         exclude: str | None = None,
         marker_topic: str = EPISODE_TOPIC,
         publish_markers: bool = True,
-        depth: int = 1000,
+        depth: int = 10000,
         discovery_period: float = 0.25,
         callback_group=None,
         writer_options: dict | None = None,
     ):
         self.node = node
-        self.writer = bag if isinstance(bag, BagWriter) else BagWriter(
-            Path(bag), **(writer_options or {}))
+        self.writer = (
+            bag if isinstance(bag, BagWriter) else BagWriter(Path(bag), **(writer_options or {}))
+        )
         self.all_topics = all_topics
         self.include_hidden = include_hidden
         self._exclude = re.compile(exclude) if exclude else None
         self.depth = depth
-        self._cbg = callback_group
+        self._cbg = callback_group or MutuallyExclusiveCallbackGroup()
         self.marker_topic = node.resolve_topic_name(marker_topic)
         self.wanted = {node.resolve_topic_name(t) for t in topics} | {PARAMETER_EVENTS}
         self.stats: dict[str, TopicStats] = {}
@@ -155,12 +198,14 @@ class Recorder:
         self._marker_pub = None
         if publish_markers:
             self._marker_pub = node.create_publisher(
-                message_class("std_msgs/msg/String"), self.marker_topic, MARKER_QOS)
+                message_class("std_msgs/msg/String"), self.marker_topic, MARKER_QOS
+            )
         self._pending_snapshots = []
         self._snapshot_pub = None
+        self._snapshot_waiting = {}
+        self._snapshot_timer = None
         self.discover()
-        self._timer = node.create_timer(discovery_period, self.discover,
-                                        callback_group=callback_group)
+        self._timer = node.create_timer(discovery_period, self.discover, callback_group=self._cbg)
 
     # -- subscriptions -------------------------------------------------------------
 
@@ -186,7 +231,8 @@ class Recorder:
             type_name = types[0]
             if len(types) > 1:
                 self.node.get_logger().warning(
-                    f"{topic} has several types {types}; recording {type_name}")
+                    f"{topic} has several types {types}; recording {type_name}"
+                )
             self._subscribe(topic, type_name, infos)
 
     def _subscribe(self, topic: str, type_name: str, infos) -> None:
@@ -201,17 +247,26 @@ class Recorder:
         type_hash = next((h for h in hashes if h.startswith("RIHS")), None)
         channel = self.writer.add_topic(topic, type_name, offered, type_hash)
         stats = self.stats.setdefault(topic, TopicStats())
-        self._subs[topic] = self.node.create_subscription(
-            cls, topic, _Sink(self.writer, channel, stats),
-            subscription_qos(offered, self.depth), raw=True, callback_group=self._cbg)
+        sink = _Sink(self.writer, channel, stats)
+        self._subs[topic] = sink.sub = self.node.create_subscription(
+            cls,
+            topic,
+            sink,
+            subscription_qos(offered, self.depth),
+            raw=True,
+            callback_group=self._cbg,
+        )
 
     # -- markers -------------------------------------------------------------------
 
     def mark(self, label: str, data: dict | None = None) -> dict:
         """Write an episode marker (JSON in a std_msgs/String) into the bag; return it."""
         now = time.time_ns()
-        payload = {"label": str(label), "wall_time_ns": now,
-                   "ros_time_ns": self.node.get_clock().now().nanoseconds}
+        payload = {
+            "label": str(label),
+            "wall_time_ns": now,
+            "ros_time_ns": self.node.get_clock().now().nanoseconds,
+        }
         payload.update(data or {})
         msg = message_class("std_msgs/msg/String")(data=json.dumps(payload, default=_jsonable))
         qos = [MARKER_QOS] if self._marker_pub is not None else []
@@ -224,8 +279,10 @@ class Recorder:
     def start_episode(self, candidate=None, gains: dict | None = None, **extra) -> int:
         """Mark the start of a tuning episode; returns its number (0, 1, ...)."""
         self._episode += 1
-        self.mark("episode_start", {"episode": self._episode, "candidate": candidate,
-                                    "gains": dict(gains or {}), **extra})
+        self.mark(
+            "episode_start",
+            {"episode": self._episode, "candidate": candidate, "gains": dict(gains or {}), **extra},
+        )
         return self._episode
 
     def end_episode(self, **extra) -> None:
@@ -239,9 +296,8 @@ class Recorder:
         parameters and write the answers as ParameterEvents. Asynchronous: answers are
         written as they arrive while the executor spins; a node that never answers is
         skipped."""
-        from rcl_interfaces.srv import GetParameters, ListParameters
-
         from rcl_interfaces.msg import ParameterEvent
+        from rcl_interfaces.srv import GetParameters, ListParameters
 
         if self._snapshot_pub is None:
             # Published and recorded through our own raw subscription, not serialised
@@ -249,25 +305,51 @@ class Recorder:
             # (104 bytes for a ParameterEvent the wire carries in 96), which the rosbags
             # reader refuses as a size mismatch. Wire bytes are what every reader takes.
             self._snapshot_pub = self.node.create_publisher(
-                ParameterEvent, SNAPSHOT_TOPIC, MARKER_QOS)
+                ParameterEvent, SNAPSHOT_TOPIC, MARKER_QOS
+            )
             if SNAPSHOT_TOPIC not in self._subs:
-                self._subscribe(SNAPSHOT_TOPIC, "rcl_interfaces/msg/ParameterEvent",
-                                self.node.get_publishers_info_by_topic(SNAPSHOT_TOPIC))
+                self._subscribe(
+                    SNAPSHOT_TOPIC,
+                    "rcl_interfaces/msg/ParameterEvent",
+                    self.node.get_publishers_info_by_topic(SNAPSHOT_TOPIC),
+                )
         me = self.node.get_fully_qualified_name()
         if nodes is None:
-            nodes = [f"{ns.rstrip('/')}/{name}"
-                     for name, ns in self.node.get_node_names_and_namespaces()]
+            nodes = [
+                f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
+            ]
+        deadline = time.monotonic() + 3.0
         for fqn in sorted(set(nodes) - {me}):
-            lister = self.node.create_client(ListParameters, f"{fqn}/list_parameters")
-            getter = self.node.create_client(GetParameters, f"{fqn}/get_parameters")
+            lister = self.node.create_client(
+                ListParameters, f"{fqn}/list_parameters", callback_group=self._cbg
+            )
+            getter = self.node.create_client(
+                GetParameters, f"{fqn}/get_parameters", callback_group=self._cbg
+            )
             self._pending_snapshots.append((lister, getter))
-            # never block the executor (recording goes on meanwhile): a node whose
-            # services are not discovered yet is skipped
-            if not lister.service_is_ready():
-                continue
-            req = ListParameters.Request()
-            fut = lister.call_async(req)
-            fut.add_done_callback(lambda f, fqn=fqn, g=getter: self._got_names(fqn, g, f))
+            self._snapshot_waiting[fqn] = (lister, getter, deadline)
+        # never block the executor (recording goes on meanwhile): a new client needs a
+        # moment of discovery before its service is ready, so poll from a timer
+        if self._snapshot_timer is None:
+            self._snapshot_timer = self.node.create_timer(
+                0.05, self._poll_snapshots, callback_group=self._cbg
+            )
+        self._poll_snapshots()
+
+    def _poll_snapshots(self):
+        from rcl_interfaces.srv import ListParameters
+
+        now = time.monotonic()
+        for fqn, (lister, getter, deadline) in list(self._snapshot_waiting.items()):
+            if lister.service_is_ready():
+                del self._snapshot_waiting[fqn]
+                fut = lister.call_async(ListParameters.Request())
+                fut.add_done_callback(lambda f, fqn=fqn, g=getter: self._got_names(fqn, g, f))
+            elif now > deadline:
+                del self._snapshot_waiting[fqn]  # a node without parameter services
+        if not self._snapshot_waiting and self._snapshot_timer is not None:
+            self.node.destroy_timer(self._snapshot_timer)
+            self._snapshot_timer = None
 
     def _got_names(self, fqn, getter, future):
         from rcl_interfaces.srv import GetParameters
@@ -287,8 +369,9 @@ class Recorder:
             return
         event = ParameterEvent(node=fqn)
         event.stamp.sec, event.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
-        event.new_parameters = [Parameter(name=n, value=v)
-                                for n, v in zip(names, future.result().values, strict=False)]
+        event.new_parameters = [
+            Parameter(name=n, value=v) for n, v in zip(names, future.result().values, strict=False)
+        ]
         self._snapshot_pub.publish(event)
 
     # -- closing -------------------------------------------------------------------
@@ -299,8 +382,10 @@ class Recorder:
             return
         self._closed = True
         self.writer.close()
-        with suppress(Exception):
-            self.node.destroy_timer(self._timer)
+        for timer in (self._timer, self._snapshot_timer):
+            if timer is not None:
+                with suppress(Exception):
+                    self.node.destroy_timer(timer)
         for sub in self._subs.values():
             if sub is not None:
                 with suppress(Exception):

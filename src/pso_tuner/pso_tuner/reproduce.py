@@ -20,14 +20,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from adrc_controller.eso import hurwitz_stable, small_signal_gains
 
-from . import plots, pso, scenario
+from . import plots, pso, scenario, sim
 from .metrics import in_degrees
 from .scenario import Candidate, Scenario
 
 DEG = 180.0 / math.pi
 SWEEPS = ("S1", "S2", "S3")
+FRICTIONS = ("stick", "slide")
 PAPER_GAINS = (31.2358, 141.5187, 6579.2368)
 #: Paper Table 2 (S3): r -> (max velocity deg/s, convergence s, max error deg, max V).
 PAPER_TABLE2 = {
@@ -57,8 +59,15 @@ class Mode:
 
 
 FULL = Mode()
-QUICK = Mode(quick=True, sweep_duration=3.0, s4_duration=3.0, pso_iterations=3,
-             pso_particles=4, pso_duration=0.5, long_duration=6.0)  # fmt: skip
+QUICK = Mode(
+    quick=True,
+    sweep_duration=1.5,
+    s4_duration=1.5,
+    pso_iterations=3,
+    pso_particles=4,
+    pso_duration=0.3,
+    long_duration=3.0,
+)
 
 
 def limit_name(v: float) -> str:
@@ -95,7 +104,9 @@ def trend(values, decreasing: bool = True) -> str:
     the ends do, else 'no'."""
     v = [as_inf(x) for x in values]
     sign = -1.0 if decreasing else 1.0
-    steps = [sign * (b - a) >= 0 or (math.isinf(a) and a == b) for a, b in zip(v, v[1:])]
+    steps = [
+        sign * (b - a) >= 0 or (math.isinf(a) and a == b) for a, b in zip(v, v[1:], strict=False)
+    ]
     ends = sign * (v[-1] - v[0]) > 0 if not (math.isinf(v[0]) and math.isinf(v[-1])) else False
     if all(steps) and ends:
         return "monotone"
@@ -119,7 +130,20 @@ def run_sweep(sc: Scenario, mode: Mode) -> dict[tuple, SweepRun]:
         v = sc.variant(**var)
         tr = v.simulate(duration=mode.sweep_duration)
         out[(v.model_units, v.friction, v.voltage_limit)] = SweepRun(
-            v, tr, [tr.metrics(i) for i in range(tr.n)])
+            v, tr, [tr.metrics(i) for i in range(tr.n)]
+        )
+    return out
+
+
+def run_noise_free(sc: Scenario, mode: Mode) -> dict[str, list[float]]:
+    """Chatter of a noisy sweep's paper-units, unlimited runs with the noise switched
+    off: the baseline that tells noise-driven chatter from the loop's own."""
+    out = {}
+    for friction in FRICTIONS:
+        v = sc.variant(model_units="paper", friction=friction, voltage_limit=math.inf)
+        v = v.replace(plant=v.plant.replace(encoder_noise=0.0))
+        tr = v.simulate(duration=mode.sweep_duration)
+        out[friction] = [tr.metrics(i)["voltage_chatter"] for i in range(tr.n)]
     return out
 
 
@@ -154,8 +178,7 @@ def run_s4(sc: Scenario, mode: Mode, progress: bool) -> dict[tuple, S4Run]:
     for every variant: (units, friction) -> run."""
     settings = sc.pso
     if mode.pso_iterations:
-        settings = settings.replace(iterations=mode.pso_iterations,
-                                    particles=mode.pso_particles)  # fmt: skip
+        settings = settings.replace(iterations=mode.pso_iterations, particles=mode.pso_particles)
     pso_duration = mode.pso_duration or sc.pso_duration
     long_duration = mode.long_duration or sc.long_duration
     out = {}
@@ -165,9 +188,15 @@ def run_s4(sc: Scenario, mode: Mode, progress: bool) -> dict[tuple, S4Run]:
         ref = v.reference.series(v.n_samples(pso_duration), v.sample_time)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # reported in the text instead
-            res = pso.tune(v.plant, base, ref, settings, progress=progress,
-                           initial_angle=v.reference.initial,
-                           desc=f"PSO {v.model_units}/{v.friction}")  # fmt: skip
+            res = pso.tune(
+                v.plant,
+                base,
+                ref,
+                settings,
+                progress=progress,
+                initial_angle=v.reference.initial,
+                desc=f"PSO {v.model_units}/{v.friction}",
+            )
         res.info["duration"] = pso_duration
         tuned = Candidate("pso", "NTSM-ADRC, our PSO gains", res.info["config"])
         full = v.with_candidates(tuned)
@@ -185,21 +214,30 @@ def run_s4(sc: Scenario, mode: Mode, progress: bool) -> dict[tuple, S4Run]:
         load_tr, load_m = None, []
         if v.model_units == "paper":
             step_at = min(LOAD_STEP["load_step_time"], 0.5 * (mode.s4_duration or v.duration))
-            loaded = full.replace(plant=full.plant.replace(
-                load_step_time=step_at, load_step_torque=LOAD_STEP["load_step_torque"]))
+            loaded = full.replace(
+                plant=full.plant.replace(
+                    load_step_time=step_at, load_step_torque=LOAD_STEP["load_step_torque"]
+                )
+            )
             load_tr = loaded.simulate(duration=mode.s4_duration)
             load_m = [load_tr.metrics(i) for i in range(load_tr.n)]
             for i, m in enumerate(load_m):
                 after = load_tr.t >= step_at
                 m["load_step_time"] = step_at
                 m["max_error_after_load"] = float(
-                    np.max(np.abs(load_tr.v[i, after] - load_tr.theta[i, after])))
+                    np.max(np.abs(load_tr.v[i, after] - load_tr.theta[i, after]))
+                )
         out[(v.model_units, v.friction)] = S4Run(
-            scenario=full, result=res, traces=tr,
-            metrics=[tr.metrics(i) for i in range(tr.n)], long_traces=long_tr,
-            long_windows=windows, load_traces=load_tr, load_metrics=load_m,
+            scenario=full,
+            result=res,
+            traces=tr,
+            metrics=[tr.metrics(i) for i in range(tr.n)],
+            long_traces=long_tr,
+            long_windows=windows,
+            load_traces=load_tr,
+            load_metrics=load_m,
             stability={c.key: observer_tests(c.controller) for c in full.candidates},
-        )  # fmt: skip
+        )
     return out
 
 
@@ -217,322 +255,516 @@ class Claim:
     cause: str = ""
 
 
-def _verdict(ok_stick: bool, ok_slide: bool, partly: bool = False) -> str:
-    if ok_stick and ok_slide:
+def verdict(full: dict, partial: dict | None = None) -> str:
+    """From per-friction outcomes: reproduced (both), with one friction model only,
+    partly (a trend or the order of magnitude), or not reproduced."""
+    ok = [f for f in FRICTIONS if full.get(f)]
+    if len(ok) == len(FRICTIONS):
         return "reproduced"
-    if ok_stick or ok_slide:
-        return "reproduced with " + ("stick" if ok_stick else "slide") + " friction only"
-    return "partly" if partly else "not reproduced"
+    if ok:
+        return f"reproduced with {ok[0]} friction only"
+    if partial and any(partial.get(f) for f in FRICTIONS):
+        return "partly"
+    return "not reproduced"
 
 
-def _sweep_values(runs: dict, key: str, friction: str, limit=math.inf) -> list[float]:
-    run = runs[("paper", friction, limit)]
-    return [m[key] for m in run.metrics]
+def _values(runs: dict, key: str, friction: str, limit=math.inf) -> list[float]:
+    return [m[key] for m in runs[("paper", friction, limit)].metrics]
 
 
-def sweep_claims(sweeps: dict) -> list[Claim]:
-    """The claims of S1-S3, judged in paper units without the limit (as the paper ran)."""
-    claims = []
-    fr = ("stick", "slide")
-    if "S1" in sweeps:
-        r = sweeps["S1"]
-        conv = {f: _sweep_values(r, "convergence_time", f) for f in fr}
-        chat = {f: _sweep_values(r, "voltage_chatter", f) for f in fr}
-        tr = {f: trend(conv[f]) for f in fr}
-        claims.append(Claim(
-            "S1-1", "S1", "larger ω0 converges faster", "ω0 = 5, 10, 20: only 20 converges",
-            "; ".join(f"{f}: {', '.join(fnum(x) for x in conv[f])} s ({tr[f]})" for f in fr),
-            _verdict(tr["stick"] != "no", tr["slide"] != "no"),
-            "With true stiction the ω0 = 5 and 10 loops end in stick-slip hunting whose "
-            "amplitude is near the 2 % band (0.03°), so whether they 'converge' in 40 s "
-            "depends on where the last slip leaves the axis; ω0 = 20 always settles first."))
-        c20 = {f: conv[f][-1] for f in fr}
-        claims.append(Claim(
-            "S1-2", "S1", "ω0 = 20 converges in ≈ 28 s", "28 s",
-            "; ".join(f"{f}: {fnum(c20[f])} s" for f in fr),
-            _verdict(close(c20["stick"], 28.0), close(c20["slide"], 28.0)),
-            "Our ω0 = 20 loop tracks the 0.3 °/s ramp inside the 2 % band almost from the "
-            "start; the paper's 28 s implies a slow final creep that neither friction model "
-            "produces here. Its convergence criterion and friction handling are not given."))
-        nc = {f: [math.isnan(x) for x in conv[f][:2]] for f in fr}
-        claims.append(Claim(
-            "S1-3", "S1", "ω0 = 5 and 10 do not converge (in the 40 s shown)",
-            "5, 10: no",
-            "; ".join(f"{f}: 5 {'no' if nc[f][0] else 'yes'}, 10 {'no' if nc[f][1] else 'yes'}"
-                      for f in fr),
-            _verdict(all(nc["stick"]), all(nc["slide"])),
-            "The low-bandwidth observers leave a residual stick-slip limit cycle of about "
-            "the size of the band; with Karnopp stiction ω0 = 5 happens to stop inside it."))
-        t_ch = {f: trend(chat[f], decreasing=False) for f in fr}
-        claims.append(Claim(
-            "S1-4", "S1", "larger ω0 makes the driving voltage chatter (measurement noise)",
+def _per_friction(fmt, values: dict) -> str:
+    return "; ".join(f"{f}: {fmt(values[f])}" for f in FRICTIONS if f in values)
+
+
+def _list(values, unit="", scale=1.0) -> str:
+    return ", ".join(fnum(x * scale) for x in values) + (f" {unit}" if unit else "")
+
+
+def s1_claims(runs: dict, noise_free: dict) -> list[Claim]:
+    conv = {f: _values(runs, "convergence_time", f) for f in FRICTIONS}
+    steady = {f: _values(runs, "steady_error", f) for f in FRICTIONS}
+    chat = {f: _values(runs, "voltage_chatter", f) for f in FRICTIONS}
+    tr = {f: trend(conv[f]) for f in FRICTIONS}
+    out = [
+        Claim(
+            "S1-1",
+            "S1",
+            "larger ω0 converges faster",
+            "ω0 = 5, 10, 20: only 20 converges",
+            _per_friction(lambda v: _list(v, "s"), conv) + " (ω0 = 5, 10, 20)",
+            verdict(
+                {f: tr[f] == "monotone" for f in FRICTIONS},
+                {f: tr[f] == "overall" for f in FRICTIONS},
+            ),
+            "After the ramp every loop ends in stick-slip hunting: the shaft sticks, the ESO's "
+            "z3 integrates the error into a voltage ramp until breakaway, and the axis slips "
+            "to the other side. The hunting amplitude (steady error "
+            + _per_friction(lambda v: _list(v, "°", DEG), steady)
+            + ") decides 'convergence' against the 0.03° band: ω0 = 10 hunts outside it, "
+            "ω0 = 5 ramps so slowly that it has not slipped again by 40 s.",
+        )
+    ]
+    c20 = {f: conv[f][-1] for f in FRICTIONS}
+    out.append(
+        Claim(
+            "S1-2",
+            "S1",
+            "ω0 = 20 converges in ≈ 28 s",
+            "28 s",
+            _per_friction(lambda v: f"{fnum(v)} s", c20),
+            verdict({f: close(c20[f], 28.0) for f in FRICTIONS}),
+            "Our ω0 = 20 loop follows the 0.3 °/s ramp inside the 2 % band (0.03°) from "
+            "0.85 s on and then hunts within ±0.022°. The paper's 28 s implies a slow final "
+            "creep that neither friction model produces; its plant evidently responded more "
+            "slowly (see S2-3, S3-1).",
+        )
+    )
+    nc = {f: [math.isnan(x) for x in conv[f][:2]] for f in FRICTIONS}
+    out.append(
+        Claim(
+            "S1-3",
+            "S1",
+            "ω0 = 5 and 10 do not converge (in the 40 s shown)",
+            "5: no, 10: no",
+            _per_friction(
+                lambda v: f"5: {'no' if v[0] else 'yes'}, 10: {'no' if v[1] else 'yes'}", nc
+            ),
+            verdict({f: all(nc[f]) for f in FRICTIONS}, {f: any(nc[f]) for f in FRICTIONS}),
+            "See S1-1: ω0 = 10 hunts outside the band; ω0 = 5 overshoots the end of the ramp "
+            "by 0.022° and sticks there, inside the band, while its slow observer ramps the "
+            "voltage towards the next slip (past 40 s).",
+        )
+    )
+    t_ch = {f: trend(chat[f], decreasing=False) for f in FRICTIONS}
+    quiet = _per_friction(lambda v: _list(v, "V/s"), noise_free) if noise_free else ""
+    out.append(
+        Claim(
+            "S1-4",
+            "S1",
+            "larger ω0 makes the driving voltage chatter (with measurement noise)",
             "qualitative (Fig. 4c)",
-            "; ".join(f"{f}: {', '.join(fnum(x) for x in chat[f])} V/s ({t_ch[f]})"
-                      for f in fr),
-            _verdict(t_ch["stick"] == "monotone", t_ch["slide"] == "monotone"),
-            "Chatter = total variation rate of the applied voltage, with 1 arcsec noise."))
-    if "S2" in sweeps:
-        r = sweeps["S2"]
-        conv = {f: _sweep_values(r, "convergence_time", f) for f in fr}
-        osh = {f: _sweep_values(r, "overshoot", f) for f in fr}
-        umax = {f: _sweep_values(r, "max_control", f) for f in fr}
-        und = {f: _sweep_values(r, "velocity_undulation", f) for f in fr}
-        tc = {f: trend(conv[f]) for f in fr}
-        claims.append(Claim(
-            "S2-1", "S2", "larger ωc converges faster", "qualitative",
-            "; ".join(f"{f}: {', '.join(fnum(x) for x in conv[f])} s ({tc[f]})" for f in fr),
-            _verdict(tc["stick"] == "monotone", tc["slide"] == "monotone",
-                     partly=any(tc[f] != "no" for f in fr)),
-            "The small-ωc loops stop short of the target in a friction limit cycle "
-            "larger than the band (never 'converge'), so the order holds only between "
-            "the ones that do."))
-        to = {f: trend(osh[f]) for f in fr}
-        claims.append(Claim(
-            "S2-2", "S2", "larger ωc gives less overshoot", "qualitative",
-            "; ".join(f"{f}: {', '.join(fnum(x) for x in osh[f])} % ({to[f]})" for f in fr),
-            _verdict(to["stick"] == "monotone", to["slide"] == "monotone",
-                     partly=any(to[f] != "no" for f in fr)),
-            "ωc = 1 and 2 overshoot about equally here; from ωc = 2 on the overshoot falls."))
-        claims.append(Claim(
-            "S2-3", "S2", "ωc = 20 converges in ≈ 12.5 s", "12.5 s",
-            "; ".join(f"{f}: {fnum(conv[f][-1])} s" for f in fr),
-            _verdict(close(conv["stick"][-1], 12.5), close(conv["slide"][-1], 12.5)),
-            "Our ωc = 20 loop reaches the band right after the TD's 0.6 s transient; the "
-            "paper's plant evidently lagged far more (also its lower Table 2 velocities)."))
-        claims.append(Claim(
-            "S2-4", "S2", "ωc = 20 peaks at ≈ 18.2 V commanded (above the 9 V rating)",
-            "18.2 V", "; ".join(f"{f}: {fnum(umax[f][-1])} V" for f in fr),
-            _verdict(close(umax["stick"][-1], 18.2), close(umax["slide"][-1], 18.2))))
-        claims.append(Claim(
-            "S2-5", "S2", "ωc = 1 overshoots ≈ 33 %", "33 %",
-            "; ".join(f"{f}: {fnum(osh[f][0])} %" for f in fr),
-            _verdict(close(osh["stick"][0], 33.0, 0.3), close(osh["slide"][0], 33.0, 0.3)),
-            "Our ωc = 1 loop is slow enough (kp = 1) for friction to brake it near the "
-            "target; the paper's larger overshoot suggests a plant with less effective "
-            "friction or a different NLSEF form; not identified."))
-        tu = {f: trend(und[f]) for f in fr}
-        claims.append(Claim(
-            "S2-6", "S2", "larger ωc decreases the angular-velocity undulation",
+            "chatter with 1 arcsec noise "
+            + _per_friction(lambda v: _list(v, "V/s"), chat)
+            + (f"; without noise {quiet}" if quiet else ""),
+            verdict({f: t_ch[f] == "monotone" for f in FRICTIONS}),
+            "Chatter: total variation rate of the applied voltage's fast part (above ~50 Hz).",
+        )
+    )
+    return out
+
+
+def s2_claims(runs: dict) -> list[Claim]:
+    conv = {f: _values(runs, "convergence_time", f) for f in FRICTIONS}
+    osh = {f: _values(runs, "overshoot", f) for f in FRICTIONS}
+    umax = {f: _values(runs, "max_control", f) for f in FRICTIONS}
+    und = {f: _values(runs, "velocity_undulation", f) for f in FRICTIONS}
+    tc = {f: trend(conv[f]) for f in FRICTIONS}
+    to = {f: trend(osh[f]) for f in FRICTIONS}
+    tu = {f: trend(und[f]) for f in FRICTIONS}
+    return [
+        Claim(
+            "S2-1",
+            "S2",
+            "larger ωc converges faster",
+            "qualitative",
+            _per_friction(lambda v: _list(v, "s"), conv) + " (ωc = 1, 2, 5, 10, 20)",
+            verdict(
+                {f: tc[f] == "monotone" for f in FRICTIONS},
+                {f: tc[f] == "overall" for f in FRICTIONS},
+            ),
+            "ωc = 1 and 2 stop short of the target in stick-slip hunting larger than the "
+            "band, so both count as never converged.",
+        ),
+        Claim(
+            "S2-2",
+            "S2",
+            "larger ωc gives less overshoot",
+            "qualitative",
+            _per_friction(lambda v: _list(v, "%"), osh),
+            verdict(
+                {f: to[f] == "monotone" for f in FRICTIONS},
+                {f: to[f] == "overall" for f in FRICTIONS},
+            ),
+            "ωc = 1 and 2 overshoot about equally (9–10 %); from ωc = 2 on it falls.",
+        ),
+        Claim(
+            "S2-3",
+            "S2",
+            "ωc = 20 converges in ≈ 12.5 s",
+            "12.5 s",
+            _per_friction(lambda v: f"{fnum(v[-1])} s", conv),
+            verdict({f: close(conv[f][-1], 12.5) for f in FRICTIONS}),
+            "Our ωc = 20 loop is inside the band soon after the TD's 0.6 s transient. The "
+            "paper's plant evidently lagged its profile far more (its Table 2 velocities "
+            "stay well below the TD's, S3-1).",
+        ),
+        Claim(
+            "S2-4",
+            "S2",
+            "ωc = 20 commands a peak of ≈ 18.2 V (above the 9 V rating)",
+            "18.2 V",
+            _per_friction(lambda v: f"{fnum(v[-1])} V", umax),
+            verdict({f: close(umax[f][-1], 18.2) for f in FRICTIONS}),
+        ),
+        Claim(
+            "S2-5",
+            "S2",
+            "ωc = 1 overshoots ≈ 33 %",
+            "33 %",
+            _per_friction(lambda v: f"{fnum(v[0])} %", osh),
+            verdict({f: close(osh[f][0], 33.0, 0.3) for f in FRICTIONS}),
+            "Not identified. Our ωc = 1 loop (kp = 1, kd = 2) creeps to the target and "
+            "friction brakes it 9 % past; a 33 % overshoot needs a plant that coasts "
+            "much further, i.e. less effective friction than Table 1's fc = 2 N·m.",
+        ),
+        Claim(
+            "S2-6",
+            "S2",
+            "larger ωc decreases the angular-velocity undulation",
             "qualitative (Fig. 5d)",
-            "; ".join(f"{f}: {', '.join(fnum(x * DEG) for x in und[f])} °/s ({tu[f]})"
-                      for f in fr),
-            _verdict(tu["stick"] == "monotone", tu["slide"] == "monotone",
-                     partly=any(tu[f] != "no" for f in fr)),
-            "Undulation = total variation of ω beyond one rise and stop. The low-ωc loops "
-            "hunt (many small slips), the high-ωc ones move once."))
-    if "S3" in sweeps:
-        claims.extend(table2_claims(sweeps["S3"]))
-    return claims
+            _per_friction(lambda v: _list(v, "°/s", DEG), und),
+            verdict(
+                {f: tu[f] == "monotone" for f in FRICTIONS},
+                {f: tu[f] == "overall" for f in FRICTIONS},
+            ),
+            "Undulation: total variation of ω beyond one rise and stop. It peaks at "
+            "ωc = 5 (most hunting slips) and is smallest at ωc = 20; with slide friction "
+            "the axis never rests, so every loop undulates more.",
+        ),
+    ]
 
 
 def table2_claims(runs: dict) -> list[Claim]:
-    """Table 2 column by column: trend with r and values."""
-    fr = ("stick", "slide")
-    rs = list(PAPER_TABLE2)
-    ours = {f: {k: _sweep_values(runs, k, f) for k in
-                ("max_velocity", "convergence_time", "max_tracking_error", "max_profile_error",
-                 "max_control")} for f in fr}  # fmt: skip
+    """Table 2 column by column: the trend with r and the values."""
     paper = list(zip(*PAPER_TABLE2.values(), strict=True))
-    claims = []
-    vel = {f: [x * DEG for x in ours[f]["max_velocity"]] for f in fr}
-    n_close = {f: sum(close(a, b) for a, b in zip(vel[f], paper[0], strict=True)) for f in fr}
-    claims.append(Claim(
-        "S3-1", "S3", "Table 2 max velocity rises with r: 0.548 … 3.133 °/s",
-        ", ".join(fnum(x) for x in paper[0]),
-        "; ".join(f"{f}: {', '.join(fnum(x) for x in vel[f])} ({n_close[f]}/5 within "
-                  f"{CLOSE:.0%})" for f in fr),
-        "partly" if all(trend(vel[f], False) == "monotone" for f in fr) else "not reproduced",
-        "Trend and r = 0.2 (the TD's own peak √(r·1.5) = 0.548 °/s) match. For r ≥ 1 our "
-        "shaft follows the TD profile's peak √(1.5 r) closely; the paper's stays 10–45 % "
-        "below it, a slower plant or a lagging loop that we do not have."))
-    conv = {f: ours[f]["convergence_time"] for f in fr}
-    claims.append(Claim(
-        "S3-2", "S3", "Table 2 convergence time falls with r, to 5 s for r ≥ 5",
-        ", ".join(fnum(x) for x in paper[1]),
-        "; ".join(f"{f}: {', '.join(fnum(x) for x in conv[f])} s ({trend(conv[f])})"
-                  for f in fr),
-        "partly" if any(trend(conv[f]) != "no" for f in fr) else "not reproduced",
-        "Ours are 3–15× shorter: the loop is within 2 % once the TD transient "
-        "(2√(1.5/r) s) ends. The trend is only overall: r ≥ 10 overshoots a little and "
-        "settles a little later than r = 5."))
-    claims.append(Claim(
-        "S3-3", "S3", "Table 2 max position tracking error falls with r: 1.18 … 0.405°",
-        ", ".join(fnum(x) for x in paper[2]),
-        "; ".join(f"{f}: max|yr−θ| {fnum(ours[f]['max_tracking_error'][0] * DEG)}° for every r;"
-                  f" max|v1−θ| {', '.join(fnum(x * DEG) for x in ours[f]['max_profile_error'])}°"
-                  for f in fr),
-        "not reproduced",
-        "With model.md's definition max|yr − y| of a step is the step itself (1.5°) for every "
-        "r. The paper's numbers fit no error we can form: against the TD profile v1 our "
-        "errors are 10–40× smaller and grow with r. The paper's definition is unknown."))
-    um = {f: ours[f]["max_control"] for f in fr}
-    n_close = {f: sum(close(a, b) for a, b in zip(um[f], paper[3], strict=True)) for f in fr}
-    ok = {f: n_close[f] >= 4 and trend(um[f], False) == "monotone" for f in fr}
-    claims.append(Claim(
-        "S3-4", "S3", "Table 2 max control rises with r: 7.37 … 19.705 V",
-        ", ".join(fnum(x) for x in paper[3]),
-        "; ".join(f"{f}: {', '.join(fnum(x) for x in um[f])} V ({n_close[f]}/5 within "
-                  f"{CLOSE:.0%})" for f in fr),
-        _verdict(ok["stick"], ok["slide"], partly=True),
-        "" if all(ok.values()) else "Values within 15 % except where listed; trend holds."))
-    return claims
+    vel = {f: [x * DEG for x in _values(runs, "max_velocity", f)] for f in FRICTIONS}
+    conv = {f: _values(runs, "convergence_time", f) for f in FRICTIONS}
+    err = {f: _values(runs, "max_tracking_error", f) for f in FRICTIONS}
+    perr = {f: _values(runs, "max_profile_error", f) for f in FRICTIONS}
+    um = {f: _values(runs, "max_control", f) for f in FRICTIONS}
+
+    def n_close(ours, theirs):
+        return sum(close(a, b) for a, b in zip(ours, theirs, strict=True))
+
+    v_close = {f: n_close(vel[f], paper[0]) for f in FRICTIONS}
+    u_close = {f: n_close(um[f], paper[3]) for f in FRICTIONS}
+    return [
+        Claim(
+            "S3-1",
+            "S3",
+            "max velocity rises with r: 0.548 … 3.133 °/s (Table 2)",
+            _list(paper[0]),
+            _per_friction(lambda v: _list(v), vel)
+            + " °/s; within 15 %: "
+            + _per_friction(lambda v: f"{v}/5", v_close),
+            verdict(
+                {f: v_close[f] == 5 for f in FRICTIONS},
+                {f: trend(vel[f], False) == "monotone" for f in FRICTIONS},
+            ),
+            "Trend and r = 0.2 match (0.548 °/s is the TD's own peak √(0.2·1.5)). For "
+            "r ≥ 1 our shaft follows the TD's peak √(1.5 r) closely, the paper's stays "
+            "10–45 % below it: its plant lagged its profile.",
+        ),
+        Claim(
+            "S3-2",
+            "S3",
+            "convergence time falls with r, to 5 s for r ≥ 5 (Table 2)",
+            _list(paper[1]),
+            _per_friction(lambda v: _list(v, "s"), conv),
+            verdict({f: False for f in FRICTIONS}, {f: trend(conv[f]) != "no" for f in FRICTIONS}),
+            "Ours are 3–7× shorter: each loop is within 2 % about when the TD transient "
+            "(2√(1.5/r) s) ends. The fall is only overall: r ≥ 10 overshoots a little "
+            "and settles a little later than r = 5.",
+        ),
+        Claim(
+            "S3-3",
+            "S3",
+            "max position tracking error falls with r: 1.18 … 0.405° (Table 2)",
+            _list(paper[2]),
+            "max\\|yr−θ\\| "
+            + _per_friction(lambda v: _list(v, "°", DEG), err)
+            + "; max\\|v1−θ\\| "
+            + _per_friction(lambda v: _list(v, "°", DEG), perr),
+            "not reproduced",
+            "With model.md's definition (max |yr − y|) a step's error is the step itself, "
+            "1.5° for every r. The paper's numbers fit no error we can form: against the "
+            "TD profile v1 ours are 10–40× smaller and grow with r. Definition unknown.",
+        ),
+        Claim(
+            "S3-4",
+            "S3",
+            "max control rises with r: 7.37 … 19.705 V (Table 2)",
+            _list(paper[3]),
+            _per_friction(lambda v: _list(v), um)
+            + " V; within 15 %: "
+            + _per_friction(lambda v: f"{v}/5", u_close),
+            verdict(
+                {f: u_close[f] == 5 and trend(um[f], False) == "monotone" for f in FRICTIONS},
+                {f: trend(um[f], False) == "monotone" for f in FRICTIONS},
+            ),
+            "Trend holds; some values are more than 15 % off.",
+        ),
+    ]
 
 
 def s4_claims(s4: dict) -> list[Claim]:
-    """The claims of S4, judged in paper units (both friction models)."""
-    fr = [f for f in ("stick", "slide") if ("paper", f) in s4]
-    if not fr:
+    """The claims of S4, judged in paper units with both friction models."""
+    runs = {f: s4[("paper", f)] for f in FRICTIONS if ("paper", f) in s4}
+    if not runs:
         return []
-    runs = {f: s4[("paper", f)] for f in fr}
-    idx = {f: {c.key: i for i, c in enumerate(runs[f].scenario.candidates)} for f in fr}
 
     def m(f, key, metric):
-        return runs[f].metrics[idx[f][key]][metric]
+        run = runs[f]
+        keys = [c.key for c in run.scenario.candidates]
+        return run.metrics[keys.index(key)][metric]
 
-    claims = []
-    falls = {f: bool(runs[f].result.history[-1] < runs[f].result.history[0]) for f in fr}
-    claims.append(Claim(
-        "S4-1", "S4", "PSO lowers the ITAE steadily over the iterations (Fig. 9)",
-        "falls over 250 iterations",
-        "; ".join(f"{f}: W {fnum(runs[f].result.history[0] * DEG)} → "
-                  f"{fnum(runs[f].result.history[-1] * DEG)} deg·s²" for f in fr),
-        _verdict(*(falls.get(f, False) for f in ("stick", "slide")))))
-    best = {f: runs[f].result.best for f in fr}
-    w_paper = {f: m(f, "proposed", "itae") for f in fr}
-    claims.append(Claim(
-        "S4-2", "S4", "PSO finds β = (31.2358, 141.5187, 6579.2368)",
-        "(31.2358, 141.5187, 6579.2368)",
-        "; ".join(f"{f}: ({', '.join(f'{b:.4g}' for b in best[f])})" for f in fr),
-        "not reproduced",
-        "A different model gives a different optimum: the ITAE surface depends on the "
-        "friction handling and the plant's response, which differ from the paper's "
-        "(see S2, S3). Over the 5 s tuning episode our gains score "
-        + "; ".join(f"{f}: W = {fnum(runs[f].result.best_fitness * DEG)} vs the paper's "
-                    f"gains {fnum(_pso_episode_itae(runs[f], 'proposed') * DEG)} deg·s²"
-                    for f in fr) + "."))
-    st = runs[fr[0]].stability["proposed"]
-    claims.append(Claim(
-        "S4-3", "S4", "the paper's tuned ESO gains give a stable observer (implied)",
-        "not discussed",
-        f"β1β2/β3 = {st['linear_margin']:.3f} (linear test: "
-        f"{'pass' if st['linear_pass'] else 'fail'}); small-signal fal gains: "
-        f"{st['small_signal_margin']:.3f} ({'pass' if st['small_signal_pass'] else 'fail'})",
-        "not reproduced" if not (st["linear_pass"] and st["small_signal_pass"]) else
-        "reproduced",
-        "Routh-Hurwitz needs β1β2 > β3; the paper's gains fail it both as a linear ESO and "
-        "on fal's small-signal gains. fal's gain falls for larger errors, so the observer "
-        "does not diverge but settles into a limit cycle; see the long-episode check."))
-    conv_p = {f: m(f, "proposed", "convergence_time") for f in fr}
-    conv_o = {f: m(f, "pso", "convergence_time") for f in fr}
-    claims.append(Claim(
-        "S4-4", "S4", "proposed NTSM-ADRC converges in ≈ 0.92 s", "0.92 s",
-        "; ".join(f"{f}: paper's gains {fnum(conv_p[f])} s, our PSO gains "
-                  f"{fnum(conv_o[f])} s" for f in fr),
-        _verdict(*(close(conv_o.get(f, math.nan), 0.92, 0.3)
-                   or close(conv_p.get(f, math.nan), 0.92, 0.3) for f in ("stick", "slide")),
-                 partly=True),
-        "Convergence into the 2 % band (0.008°) is decided by the residual limit cycle "
-        "each observer leaves with stiction; ITAE over 5 s rewards fast arrival, not a "
-        "quiet end."))
-    os_c = {f: m(f, "conventional", "overshoot") for f in fr}
-    os_p = {f: m(f, "proposed", "overshoot") for f in fr}
-    ok = {f: os_p[f] > os_c[f] for f in fr}
-    claims.append(Claim(
-        "S4-5", "S4", "the proposed law overshoots more than the conventional one",
-        "qualitative (Fig. 10)",
-        "; ".join(f"{f}: {fnum(os_p[f])} % vs {fnum(os_c[f])} %" for f in fr),
-        _verdict(ok.get("stick", False), ok.get("slide", False)),
-        "Here the NTSM law with the paper's gains overshoots less: its ESO is slower "
-        "(β2 = 141) and the sliding surface brakes early."))
-    pk = {f: m(f, "conventional", "peak_time") for f in fr}
-    claims.append(Claim(
-        "S4-6", "S4", "conventional ADRC peaks at ≈ 1.72 s", "1.72 s",
-        "; ".join(f"{f}: {fnum(pk[f])} s" for f in fr),
-        _verdict(*(close(pk.get(f, math.nan), 1.72, 0.2) for f in ("stick", "slide"))),
-        "With stiction the axis stops at its first peak and sticks; without it keeps "
-        "sliding, which moves the peak later."))
-    cc = {f: m(f, "conventional", "convergence_time") for f in fr}
-    claims.append(Claim(
-        "S4-7", "S4", "conventional ADRC converges in ≈ 26 s (50 s run)", "26 s",
-        "; ".join(f"{f}: {fnum(cc[f])} s" for f in fr),
-        _verdict(*(close(cc.get(f, math.nan), 26.0) for f in ("stick", "slide"))),
-        "Our conventional loop enters the band after its first overshoot; the paper's "
-        "slow 26 s settling is again a slower plant or a different friction model."))
-    ss_c = {f: m(f, "conventional", "steady_error") * DEG for f in fr}
-    ss_p = {f: m(f, "proposed", "steady_error") * DEG for f in fr}
-    ss_o = {f: m(f, "pso", "steady_error") * DEG for f in fr}
-    better = {f: min(ss_p[f], ss_o[f]) < ss_c[f] for f in fr}
-    claims.append(Claim(
-        "S4-8", "S4", "steady error 1.2e-4° (proposed) vs 5.7e-3° (conventional)",
-        "1.2e-4° vs 5.7e-3°",
-        "; ".join(f"{f}: paper's gains {fnum(ss_p[f])}°, our PSO gains {fnum(ss_o[f])}°, "
-                  f"conventional {fnum(ss_c[f])}°" for f in fr),
-        _verdict(better.get("stick", False), better.get("slide", False)),
-        "The orders of magnitude (1e-4 to 1e-2°) match. Which law ends closer depends on "
-        "the friction model: stiction freezes the conventional loop close to the target, "
-        "while the paper's NTSM gains keep a 7e-3° limit cycle with stiction."))
+    def per(fmt):
+        return "; ".join(f"{f}: {fmt(f)}" for f in runs)
+
+    out = []
+    hist = {f: runs[f].result.history for f in runs}
+    falls = {f: bool(hist[f][-1] < hist[f][0]) for f in runs}
+    out.append(
+        Claim(
+            "S4-1",
+            "S4",
+            "PSO lowers the ITAE over the iterations (Fig. 9)",
+            "falls over 250 iterations",
+            per(lambda f: f"W {fnum(hist[f][0] * DEG)} → {fnum(hist[f][-1] * DEG)} deg·s²"),
+            verdict(falls),
+            "" if all(falls.values()) else "The first swarm already held the best candidate.",
+        )
+    )
+    best = {f: runs[f].result.best for f in runs}
+    out.append(
+        Claim(
+            "S4-2",
+            "S4",
+            "PSO finds β = (31.2358, 141.5187, 6579.2368)",
+            "(31.2358, 141.5187, 6579.2368)",
+            per(lambda f: "(" + ", ".join(f"{b:.4g}" for b in best[f]) + ")"),
+            "not reproduced",
+            "A different model has a different optimum (our plant responds faster, S2–S3). "
+            "Over the 5 s tuning episode ours score "
+            + per(
+                lambda f: (
+                    f"W = {fnum(runs[f].result.best_fitness * DEG)}, the paper's "
+                    f"{fnum(_pso_episode_itae(runs[f], 'proposed') * DEG)} deg·s²"
+                )
+            )
+            + ". ITAE is dominated by the TD-limited rise (0.32 s for 0.4° at r = 16), so "
+            "its optimum is flat; β3 runs into its upper bound (20000).",
+        )
+    )
+    st = next(iter(runs.values())).stability["proposed"]
+    out.append(
+        Claim(
+            "S4-3",
+            "S4",
+            "the paper's tuned ESO gains make a stable observer (implied)",
+            "not discussed",
+            f"β1β2/β3 = {st['linear_margin']:.3f} as a linear ESO "
+            f"({'pass' if st['linear_pass'] else 'fail'}), {st['small_signal_margin']:.3f} on "
+            f"fal's small-signal gains ({'pass' if st['small_signal_pass'] else 'fail'})",
+            "reproduced"
+            if st["linear_pass"] and st["small_signal_pass"]
+            else "not reproduced: both tests fail",
+            "Routh-Hurwitz needs β1β2 > β3. fal's gain falls for larger errors, so the observer "
+            "does not diverge but leaves a limit cycle: over 300 s the paper's gains hunt at "
+            "about 7e-3° with either friction; with slide friction they look good for the "
+            "first ~70 s and then drift into it (long-episode table).",
+        )
+    )
+    conv_p = {f: m(f, "proposed", "convergence_time") for f in runs}
+    conv_o = {f: m(f, "pso", "convergence_time") for f in runs}
+    out.append(
+        Claim(
+            "S4-4",
+            "S4",
+            "the proposed NTSM-ADRC converges in ≈ 0.92 s",
+            "0.92 s",
+            per(lambda f: f"paper's gains {fnum(conv_p[f])} s, our PSO gains {fnum(conv_o[f])} s"),
+            verdict(
+                {f: close(conv_o[f], 0.92) for f in runs}, {f: conv_o[f] < 3 * 0.92 for f in runs}
+            ),
+            "Same order with our PSO gains. With the paper's gains and stiction the axis "
+            "hunts around the 0.008° band (limit cycle, S4-3) and only enters it for good late.",
+        )
+    )
+    os_c = {f: m(f, "conventional", "overshoot") for f in runs}
+    os_p = {f: m(f, "proposed", "overshoot") for f in runs}
+    os_o = {f: m(f, "pso", "overshoot") for f in runs}
+    out.append(
+        Claim(
+            "S4-5",
+            "S4",
+            "the proposed law overshoots more than the conventional one, then settles fast",
+            "qualitative (Fig. 10b)",
+            per(
+                lambda f: (
+                    f"paper's gains {fnum(os_p[f])} %, our PSO gains {fnum(os_o[f])} %, "
+                    f"conventional {fnum(os_c[f])} %"
+                )
+            ),
+            verdict({f: os_p[f] > os_c[f] for f in runs}),
+            "Here the NTSM law climbs to the target in stick-slip steps (Fig. 10a) and barely "
+            "overshoots, while the conventional law's ESO lags the breakaway and overshoots "
+            "7.5 %. Why the paper's NTSM overshoots more is not identified.",
+        )
+    )
+    pk = {f: m(f, "conventional", "peak_time") for f in runs}
+    out.append(
+        Claim(
+            "S4-6",
+            "S4",
+            "the conventional ADRC peaks at ≈ 1.72 s",
+            "1.72 s",
+            per(lambda f: f"{fnum(pk[f])} s"),
+            verdict({f: close(pk[f], 1.72, 0.2) for f in runs}),
+            "With stiction the axis stops dead at its first peak (0.77 s); without, it keeps "
+            "creeping upward for a while, which moves the peak later.",
+        )
+    )
+    cc = {f: m(f, "conventional", "convergence_time") for f in runs}
+    out.append(
+        Claim(
+            "S4-7",
+            "S4",
+            "the conventional ADRC converges in ≈ 26 s (50 s run)",
+            "26 s",
+            per(lambda f: f"{fnum(cc[f])} s"),
+            verdict({f: close(cc[f], 26.0) for f in runs}),
+            "Ours slips back into the band after its overshoot within about 2.5 s; the "
+            "paper's slow settling again points to a slower plant.",
+        )
+    )
+    ss_c = {f: m(f, "conventional", "steady_error") * DEG for f in runs}
+    ss_p = {f: m(f, "proposed", "steady_error") * DEG for f in runs}
+    ss_o = {f: m(f, "pso", "steady_error") * DEG for f in runs}
+    out.append(
+        Claim(
+            "S4-8",
+            "S4",
+            "steady error 1.2e-4° (proposed) vs 5.7e-3° (conventional)",
+            "1.2e-4° vs 5.7e-3°",
+            per(
+                lambda f: (
+                    f"our PSO gains {fnum(ss_o[f])}°, paper's gains {fnum(ss_p[f])}°, "
+                    f"conventional {fnum(ss_c[f])}°"
+                )
+            ),
+            verdict(
+                {f: close(ss_o[f], 1.2e-4, 0.5) and ss_o[f] < ss_c[f] for f in runs},
+                {f: ss_o[f] < ss_c[f] for f in runs},
+            ),
+            "With the gains PSO finds in our model the proposed law's steady error matches the "
+            "paper's and beats the conventional one; the conventional one ends closer than the "
+            "paper's 5.7e-3° with stiction (it freezes near the target). With the paper's own "
+            "gains the NTSM law keeps its ~7e-3° limit cycle with stiction (S4-3).",
+        )
+    )
     early = {}
-    for f in fr:
-        tr = runs[f].traces
-        k = min(tr.t.size, 501)
-        early[f] = float(np.max(np.abs(tr.theta[idx[f]["conventional"], :k]
-                                       - tr.theta[idx[f]["proposed"], :k]))) * DEG
-    claims.append(Claim(
-        "S4-9", "S4", "in the beginning the two responses are similar", "qualitative",
-        "; ".join(f"{f}: max difference over the first 0.5 s {fnum(early[f])}° "
-                  f"({early[f] / 0.4:.0%} of the step)" for f in fr),
-        _verdict(*(early.get(f, 1.0) < 0.1 * 0.4 for f in ("stick", "slide"))),
-        "" if all(early[f] < 0.04 for f in fr) else "Difference above 10 % of the step."))
-    claims.append(load_claim(runs))
-    return claims
+    for f, run in runs.items():
+        tr = run.traces
+        keys = [c.key for c in run.scenario.candidates]
+        k = min(tr.t.size, int(round(0.5 / run.scenario.sample_time)) + 1)
+        diff = tr.theta[keys.index("conventional"), :k] - tr.theta[keys.index("proposed"), :k]
+        early[f] = float(np.max(np.abs(diff))) * DEG
+    step = abs(next(iter(runs.values())).scenario.reference.target) * DEG
+    out.append(
+        Claim(
+            "S4-9",
+            "S4",
+            "in the beginning the two responses are similar",
+            "qualitative",
+            per(
+                lambda f: (
+                    f"max difference over the first 0.5 s {fnum(early[f])}° "
+                    f"({early[f] / step:.0%} of the step)"
+                )
+            ),
+            verdict({f: early[f] < 0.1 * step for f in runs}),
+            "The NTSM law feeds the TD's acceleration fh forward and breaks the shaft loose "
+            "at once; the NLSEF waits for the error to build the ~6 V breakaway voltage, so "
+            "the conventional response starts about 0.15 s later and then rises faster.",
+        )
+    )
+    out.append(load_claim(runs))
+    return out
 
 
 def _pso_episode_itae(run: S4Run, key: str) -> float:
-    """ITAE of a candidate over the PSO's own episode length (rad s^2)."""
+    """ITAE (rad s^2) of candidate ``key`` over the PSO's own episode, cached."""
     info = run.result.info
-    if "paper_gains_itae" not in info:
+    cache = info.setdefault("episode_itae", {})
+    if key not in cache:
         sc = run.scenario
-        n = int(round(run.result.info.get("duration", 5.0) / sc.sample_time))
-        from . import sim
-
+        n = sc.n_samples(info["duration"])
         ref = sc.reference.series(n, sc.sample_time)
-        batch = sim.make_batch(sc.plant, sc.candidate(key).controller, ref,
-                               initial_angle=sc.reference.initial)  # fmt: skip
-        info["paper_gains_itae"] = float(sim.run_itae(batch)[0])
-    return info["paper_gains_itae"]
+        batch = sim.make_batch(
+            sc.plant, sc.candidate(key).controller, ref, initial_angle=sc.reference.initial
+        )
+        cache[key] = float(sim.run_itae(batch)[0])
+    return cache[key]
 
 
 def load_claim(runs: dict) -> Claim:
+    """The paper's 'load variation' (unspecified): our load step, both laws."""
     parts = []
     for f, run in runs.items():
-        if not run.load_metrics:
-            continue
-        vals = ", ".join(f"{c.key} {fnum(m['max_error_after_load'] * DEG)}°"
-                         for c, m in zip(run.scenario.candidates, run.load_metrics,
-                                         strict=True))  # fmt: skip
-        parts.append(f"{f}: max error after the step: {vals}")
+        if run.load_metrics:
+            vals = ", ".join(
+                f"{c.key} {fnum(m['max_error_after_load'] * DEG)}°"
+                for c, m in zip(run.scenario.candidates, run.load_metrics, strict=True)
+            )
+            parts.append(f"{f}: max error after the step {vals}")
     return Claim(
-        "S4-10", "S4", "satisfying performance in the presence of load variation",
-        "qualitative, load not specified", "; ".join(parts), "partly",
-        f"The paper does not say which load; we add a {LOAD_STEP['load_step_torque']} N·m "
-        f"step at t = {LOAD_STEP['load_step_time']:g} s. Every law holds the axis (the load "
-        "is below the stiction torque) and the error stays far below the step size.")
+        "S4-10",
+        "S4",
+        "satisfying performance in the presence of load variation",
+        "qualitative; the load is not specified",
+        "; ".join(parts),
+        "partly",
+        f"Our check: a {LOAD_STEP['load_step_torque']} N·m load step at "
+        f"t = {LOAD_STEP['load_step_time']:g} s. Every law holds the axis within a small "
+        "fraction of the step; the paper's NTSM gains keep their limit cycle.",
+    )
 
 
 # ----------------------------------------------------------------------------- report
 
 
 def _metric_table(rows: list[tuple[str, dict]], extra_cols: tuple = ()) -> list[str]:
-    head = ["candidate", *extra_cols, "conv. (s)", "overshoot (%)", "peak t (s)",
-            "steady err (°)", "max |yr−θ| (°)", "max |v1−θ| (°)", "max u cmd (V)",
-            "max ω (°/s)", "chatter (V/s)", "ITAE (deg·s²)"]  # fmt: skip
+    head = [
+        "candidate",
+        *extra_cols,
+        "conv. (s)",
+        "overshoot (%)",
+        "peak t (s)",
+        "steady err (°)",
+        "max |yr−θ| (°)",
+        "max |v1−θ| (°)",
+        "max u cmd (V)",
+        "max ω (°/s)",
+        "chatter (V/s)",
+        "ITAE (deg·s²)",
+    ]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, m in rows:
         d = in_degrees(m)
         cells = label if isinstance(label, list) else [label]
-        vals = [d["convergence_time"], d["overshoot"], d["peak_time"], d["steady_error"],
-                d["max_tracking_error"], d.get("max_profile_error", math.nan),
-                d["max_control"], d["max_velocity"], d["voltage_chatter"], d["itae"]]  # fmt: skip
+        vals = [
+            d["convergence_time"],
+            d["overshoot"],
+            d["peak_time"],
+            d["steady_error"],
+            d["max_tracking_error"],
+            d.get("max_profile_error", math.nan),
+            d["max_control"],
+            d["max_velocity"],
+            d["voltage_chatter"],
+            d["itae"],
+        ]
         out.append("| " + " | ".join([*cells, *(fnum(v) for v in vals)]) + " |")
     return out
 
@@ -545,24 +777,33 @@ def write_sweep_section(md: list[str], out: Path, name: str, runs: dict):
     sc0 = next(iter(runs.values())).scenario
     md += [f"## {name}: {sc0.title} (paper {sc0.figure})", ""]
     ref = sc0.reference
-    md += [f"Reference: {ref.mode} to {ref.target * DEG:g}°"
-           + (f" at {ref.rate * DEG:g} °/s" if ref.mode == "ramp" else "")
-           + f", {next(iter(runs.values())).traces.t[-1] + sc0.sample_time:g} s episodes. "
-           f"Candidates: {', '.join(sc0.labels)}. Solid lines: no voltage limit (as the "
-           "paper's figures); dashed: limited to ±9 V (controller and driver).", ""]
+    md += [
+        f"Reference: {ref.mode} to {ref.target * DEG:g}°"
+        + (f" at {ref.rate * DEG:g} °/s" if ref.mode == "ramp" else "")
+        + f", {next(iter(runs.values())).traces.t[-1] + sc0.sample_time:g} s episodes. "
+        f"Candidates: {', '.join(sc0.labels)}. Solid lines: no voltage limit (as the "
+        "paper's figures); dashed: limited to ±9 V (controller and driver).",
+        "",
+    ]
     pairs = sorted({(u, f) for u, f, _ in runs})
     for units, friction in pairs:
-        lims = sorted({lim for u, f, lim in runs if (u, f) == (units, friction)},
-                      key=lambda x: -x)  # inf first
+        lims = sorted(
+            {lim for u, f, lim in runs if (u, f) == (units, friction)}, key=lambda x: -x
+        )  # inf first
         fig = f"{name}_{units}_{friction}.png"
-        plots.sweep_figure(out / fig, f"{name} ({sc0.figure}): {variant_name(units, friction)}",
-                           [(limit_name(lim), runs[(units, friction, lim)].traces)
-                            for lim in lims], sc0.labels)  # fmt: skip
-        _figure(md, fig, f"{name}, {variant_name(units, friction)}: solid no limit, "
-                         "dashed ±9 V")  # fmt: skip
+        plots.sweep_figure(
+            out / fig,
+            f"{name} ({sc0.figure}): {variant_name(units, friction)}",
+            [(limit_name(lim), runs[(units, friction, lim)].traces) for lim in lims],
+            sc0.labels,
+        )
+        _figure(md, fig, f"{name}, {variant_name(units, friction)}: solid no limit, dashed ±9 V")
     for units in sorted({u for u, _, _ in runs}):
-        md += [f"**{name} metrics, {units} units** (θ the true angle; steady error over the "
-               "last 10 %; chatter = total variation rate of the applied voltage):", ""]
+        md += [
+            f"**{name} metrics, {units} units** (θ the true angle; steady error over the "
+            "last 10 %; chatter of the applied voltage's fast part):",
+            "",
+        ]
         rows = []
         for (u, f, lim), run in sorted(runs.items(), key=lambda kv: (kv[0][1], -kv[0][2])):
             if u != units:
@@ -578,16 +819,21 @@ def write_table2(md: list[str], runs: dict):
         run = runs.get(("paper", friction, math.inf))
         if run is None:
             continue
-        md += [f"**{friction} friction**", "",
-               "| r | max vel. paper (°/s) | ours | conv. paper (s) | ours | max err. paper "
-               "(°) | ours max\\|yr−θ\\| | ours max\\|v1−θ\\| | max control paper (V) | ours |",
-               "|---|---|---|---|---|---|---|---|---|---|"]
+        md += [
+            f"**{friction} friction**",
+            "",
+            "| r | max vel. paper (°/s) | ours | conv. paper (s) | ours | max err. paper "
+            "(°) | ours max\\|yr−θ\\| | ours max\\|v1−θ\\| | max control paper (V) | ours |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for m, (r, p) in zip(run.metrics, PAPER_TABLE2.items(), strict=True):
             d = in_degrees(m)
-            md.append(f"| {r:g} | {p[0]:g} | {fnum(d['max_velocity'])} | {p[1]:g} | "
-                      f"{fnum(d['convergence_time'])} | {p[2]:g} | "
-                      f"{fnum(d['max_tracking_error'])} | {fnum(d['max_profile_error'])} | "
-                      f"{p[3]:g} | {fnum(d['max_control'])} |")
+            md.append(
+                f"| {r:g} | {p[0]:g} | {fnum(d['max_velocity'])} | {p[1]:g} | "
+                f"{fnum(d['convergence_time'])} | {p[2]:g} | "
+                f"{fnum(d['max_tracking_error'])} | {fnum(d['max_profile_error'])} | "
+                f"{p[3]:g} | {fnum(d['max_control'])} |"
+            )
         md.append("")
 
 
@@ -595,15 +841,21 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
     md += [f"## S4: {sc.title} (paper {sc.figure})", ""]
     any_run = next(iter(s4.values()))
     s = any_run.result.settings
-    md += [f"PSO: G = {s.iterations} iterations, m = {s.particles} particles, D = "
-           f"{s.dimensions} ({', '.join(s.parameters)}), ω = {s.inertia}, c1 = {s.c1}, "
-           f"c2 = {s.c2}, bounds {list(zip(s.lower, s.upper, strict=True))}, velocity clamp "
-           f"{s.velocity_fraction:.0%} of the range, seed {s.seed}; fitness ITAE of the true "
-           f"angle over a {mode.pso_duration or sc.pso_duration:g} s episode of the 0.4° "
-           "step (nonlinear ESO: the stability test only warns).", ""]
-    md += ["| variant | best β1 | β2 | β3 | best W (deg·s²) | paper's gains W (deg·s²) "
-           "| episodes | small-signal unstable candidates | tuned observer stable? "
-           "| wall time (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    md += [
+        f"PSO: G = {s.iterations} iterations, m = {s.particles} particles, D = "
+        f"{s.dimensions} ({', '.join(s.parameters)}), ω = {s.inertia}, c1 = {s.c1}, "
+        f"c2 = {s.c2}, bounds {list(zip(s.lower, s.upper, strict=True))}, velocity clamp "
+        f"{s.velocity_fraction:.0%} of the range, seed {s.seed}; fitness ITAE of the true "
+        f"angle over a {mode.pso_duration or sc.pso_duration:g} s episode of the 0.4° "
+        "step (nonlinear ESO: the stability test only warns).",
+        "",
+    ]
+    md += [
+        "| variant | best β1 | β2 | β3 | best W (deg·s²) | paper's gains W (deg·s²) "
+        "| episodes | small-signal unstable candidates | tuned observer stable? "
+        "| wall time (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for (units, friction), run in s4.items():
         r = run.result
         md.append(
@@ -612,33 +864,44 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
             f"{fnum(_pso_episode_itae(run, 'proposed') * DEG, 4)} | {r.info['simulated']} | "
             f"{r.info['small_signal_unstable']} | "
             f"{'yes' if r.info['observer_stable'] else 'no (small-signal test fails)'} | "
-            f"{r.wall_time:.1f} |")
+            f"{r.wall_time:.1f} |"
+        )
     md.append("")
-    plots.pso_history_figure(out / "S4_fig9_pso.png",
-                             {variant_name(u, f): run.result.history * DEG
-                              for (u, f), run in s4.items()},
-                             "best W (deg·s²)")  # fmt: skip
+    panels = {}
+    for (u, f), run in s4.items():
+        panels.setdefault(f"{u} units", {})[f"{f} friction"] = run.result.history * DEG
+    plots.pso_history_figure(out / "S4_fig9_pso.png", panels, "best W (deg·s²)")
     _figure(md, "S4_fig9_pso.png", "Fig. 9: best ITAE per PSO iteration, each variant")
     for (units, friction), run in s4.items():
         fig = f"S4_fig10_{units}_{friction}.png"
-        plots.compare_figure(out / fig, f"S4 (Fig. 10): {variant_name(units, friction)}, ±9 V",
-                             run.traces)  # fmt: skip
+        plots.compare_figure(
+            out / fig, f"S4 (Fig. 10): {variant_name(units, friction)}, ±9 V", run.traces
+        )
         _figure(md, fig, f"Fig. 10, {variant_name(units, friction)}")
     for units in sorted({u for u, _ in s4}):
-        md += [f"**S4 metrics, {units} units, {fnum(any_run.traces.t[-1] + 0.001)} s "
-               "episodes, ±9 V:**", ""]
+        md += [
+            f"**S4 metrics, {units} units, {fnum(any_run.traces.t[-1] + 0.001)} s "
+            "episodes, ±9 V:**",
+            "",
+        ]
         rows = []
         for (u, f), run in s4.items():
             if u == units:
-                rows += [([c.label, f], m) for c, m in zip(run.scenario.candidates,
-                                                            run.metrics, strict=True)]
+                rows += [
+                    ([c.label, f], m)
+                    for c, m in zip(run.scenario.candidates, run.metrics, strict=True)
+                ]
         md += _metric_table(rows, ("friction",)) + [""]
 
-    md += ["### Observer stability (Routh-Hurwitz)", "",
-           "Linear test: β1β2 > β3. Small-signal test: the same on fal's gains near e = 0, "
-           "β2·δ^(−1/2) and β3·δ^(−3/4) (δ = 0.2). Margin = β1β2/β3 (> 1 passes).", "",
-           "| gains | β1 | β2 | β3 | linear margin | linear | small-signal margin | "
-           "small-signal |", "|---|---|---|---|---|---|---|---|"]
+    md += [
+        "### Observer stability (Routh-Hurwitz)",
+        "",
+        "Linear test: β1β2 > β3. Small-signal test: the same on fal's gains near e = 0, "
+        "β2·δ^(−1/2) and β3·δ^(−3/4) (δ = 0.2). Margin = β1β2/β3 (> 1 passes).",
+        "",
+        "| gains | β1 | β2 | β3 | linear margin | linear | small-signal margin | small-signal |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     seen = set()
     for (units, friction), run in s4.items():
         for c in run.scenario.candidates:
@@ -647,23 +910,31 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
             if (name, t["beta"]) in seen:
                 continue
             seen.add((name, t["beta"]))
-            md.append(f"| {name} | {t['beta'][0]:.4f} | {t['beta'][1]:.4f} | "
-                      f"{t['beta'][2]:.4f} | {t['linear_margin']:.3f} | "
-                      f"{'pass' if t['linear_pass'] else 'fail'} | "
-                      f"{t['small_signal_margin']:.3f} | "
-                      f"{'pass' if t['small_signal_pass'] else 'fail'} |")
+            md.append(
+                f"| {name} | {t['beta'][0]:.4f} | {t['beta'][1]:.4f} | "
+                f"{t['beta'][2]:.4f} | {t['linear_margin']:.3f} | "
+                f"{'pass' if t['linear_pass'] else 'fail'} | "
+                f"{t['small_signal_margin']:.3f} | "
+                f"{'pass' if t['small_signal_pass'] else 'fail'} |"
+            )
     md.append("")
     long_d = mode.long_duration or sc.long_duration
-    md += [f"### Long episode ({long_d:g} s, tuned on {mode.pso_duration or sc.pso_duration:g}"
-           " s)", "", "Mean |yr − θ| (°) in consecutive windows:", ""]
+    md += [
+        f"### Long episode ({long_d:g} s, tuned on {mode.pso_duration or sc.pso_duration:g} s)",
+        "",
+        "Mean |yr − θ| (°) in consecutive windows:",
+        "",
+    ]
     edges = [f"{a:g}–{b:g} s" for a, b, _ in any_run.long_windows[0]]
-    md += ["| variant | candidate | " + " | ".join(edges) + " |",
-           "|---|---|" + "---|" * len(edges)]
+    md += ["| variant | candidate | " + " | ".join(edges) + " |", "|---|---|" + "---|" * len(edges)]
     panels = {}
     for (units, friction), run in s4.items():
         for c, rows in zip(run.scenario.candidates, run.long_windows, strict=True):
-            md.append(f"| {variant_name(units, friction)} | {c.label} | "
-                      + " | ".join(fnum(e * DEG) for _, _, e in rows) + " |")
+            md.append(
+                f"| {variant_name(units, friction)} | {c.label} | "
+                + " | ".join(fnum(e * DEG) for _, _, e in rows)
+                + " |"
+            )
         panels[variant_name(units, friction)] = run.long_traces
     md.append("")
     plots.long_run_figure(out / "S4_long.png", panels, long_d)
@@ -672,60 +943,77 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
     loaded = [(f, run) for (u, f), run in s4.items() if run.load_traces is not None]
     if loaded:
         step_at = loaded[0][1].load_metrics[0]["load_step_time"]
-        md += [f"### Load variation: {LOAD_STEP['load_step_torque']} N·m load step at "
-               f"t = {step_at:g} s (paper units)", "",
-               "| friction | candidate | max error after the step (°) | steady error (°) |",
-               "|---|---|---|---|"]
+        md += [
+            f"### Load variation: {LOAD_STEP['load_step_torque']} N·m load step at "
+            f"t = {step_at:g} s (paper units)",
+            "",
+            "| friction | candidate | max error after the step (°) | steady error (°) |",
+            "|---|---|---|---|",
+        ]
         for f, run in loaded:
             for c, m in zip(run.scenario.candidates, run.load_metrics, strict=True):
-                md.append(f"| {f} | {c.label} | {fnum(m['max_error_after_load'] * DEG)} | "
-                          f"{fnum(m['steady_error'] * DEG)} |")
+                md.append(
+                    f"| {f} | {c.label} | {fnum(m['max_error_after_load'] * DEG)} | "
+                    f"{fnum(m['steady_error'] * DEG)} |"
+                )
         md.append("")
 
 
 def write_si_section(md: list[str], sweeps: dict, s4: dict):
-    md += ["## What changes in SI model units", "",
-           "In `si` the same equations and the same gain numbers act on radians. The step "
-           "of 1.5° is 0.026 rad of model angle instead of 1.5, fal's δ = 0.2 rad is 460× "
-           "wider than the errors (fal is linear), while the torques, the friction and the "
-           "breakaway voltage (about 6 V) stay: in model units the plant is 57× livelier "
-           "for the same move, and the paper's gains are far off. Every loop overshoots "
-           "wildly or hunts; none of the paper's claims can be judged there.", "",
-           "| scenario | candidate | friction | conv. paper units (s) | conv. si (s) | "
-           "overshoot paper (%) | overshoot si (%) | steady err paper (°) | si (°) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    md += [
+        "## What changes in SI model units",
+        "",
+        "In `si` the same equations and the same gain numbers act on radians. The step "
+        "of 1.5° is 0.026 rad of model angle instead of 1.5, fal's δ = 0.2 rad is 460× "
+        "wider than the errors (fal is linear), while the torques, the friction and the "
+        "breakaway voltage (about 6 V) stay: in model units the plant is 57× livelier "
+        "for the same move, and the paper's gains are far off. Every loop overshoots "
+        "wildly or hunts; none of the paper's claims can be judged there.",
+        "",
+        "| scenario | candidate | friction | conv. paper units (s) | conv. si (s) | "
+        "overshoot paper (%) | overshoot si (%) | steady err paper (°) | si (°) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, runs in sweeps.items():
         for f in ("stick", "slide"):
             a, b = runs.get(("paper", f, math.inf)), runs.get(("si", f, math.inf))
             if a is None or b is None:
                 continue
             for label, ma, mb in zip(a.scenario.labels, a.metrics, b.metrics, strict=True):
-                md.append(f"| {name} | {label} | {f} | {fnum(ma['convergence_time'])} | "
-                          f"{fnum(mb['convergence_time'])} | {fnum(ma['overshoot'])} | "
-                          f"{fnum(mb['overshoot'])} | {fnum(ma['steady_error'] * DEG)} | "
-                          f"{fnum(mb['steady_error'] * DEG)} |")
+                md.append(
+                    f"| {name} | {label} | {f} | {fnum(ma['convergence_time'])} | "
+                    f"{fnum(mb['convergence_time'])} | {fnum(ma['overshoot'])} | "
+                    f"{fnum(mb['overshoot'])} | {fnum(ma['steady_error'] * DEG)} | "
+                    f"{fnum(mb['steady_error'] * DEG)} |"
+                )
     for f in ("stick", "slide"):
         a, b = s4.get(("paper", f)), s4.get(("si", f))
         if a is None or b is None:
             continue
         for c, ma, mb in zip(a.scenario.candidates, a.metrics, b.metrics, strict=True):
             label = c.label + (" (tuned per units)" if c.key == "pso" else "")
-            md.append(f"| S4 | {label} | {f} | {fnum(ma['convergence_time'])} | "
-                      f"{fnum(mb['convergence_time'])} | {fnum(ma['overshoot'])} | "
-                      f"{fnum(mb['overshoot'])} | {fnum(ma['steady_error'] * DEG)} | "
-                      f"{fnum(mb['steady_error'] * DEG)} |")
+            md.append(
+                f"| S4 | {label} | {f} | {fnum(ma['convergence_time'])} | "
+                f"{fnum(mb['convergence_time'])} | {fnum(ma['overshoot'])} | "
+                f"{fnum(mb['overshoot'])} | {fnum(ma['steady_error'] * DEG)} | "
+                f"{fnum(mb['steady_error'] * DEG)} |"
+            )
     md.append("")
 
 
 def write_limit_section(md: list[str], sweeps: dict):
-    md += ["## What the ±9 V limit changes", "",
-           "The paper ran its sweeps without a limit (it reports 18.2 V and 19.7 V). With "
-           "the motor's rating enforced the commanded voltage (before the limit) can grow "
-           "far beyond 9 V, because the error the law sees grows while the driver "
-           "saturates; the applied voltage stays at ±9 V.", "",
-           "| scenario | candidate | friction | max u cmd, no limit (V) | max u cmd, ±9 V (V) "
-           "| conv. no limit (s) | conv. ±9 V (s) | overshoot no limit (%) | ±9 V (%) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    md += [
+        "## What the ±9 V limit changes",
+        "",
+        "The paper ran its sweeps without a limit (it reports 18.2 V and 19.7 V). With "
+        "the motor's rating enforced the commanded voltage (before the limit) can grow "
+        "far beyond 9 V, because the error the law sees grows while the driver "
+        "saturates; the applied voltage stays at ±9 V.",
+        "",
+        "| scenario | candidate | friction | max u cmd, no limit (V) | max u cmd, ±9 V (V) "
+        "| conv. no limit (s) | conv. ±9 V (s) | overshoot no limit (%) | ±9 V (%) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, runs in sweeps.items():
         for f in ("stick", "slide"):
             a, b = runs.get(("paper", f, math.inf)), runs.get(("paper", f, 9.0))
@@ -734,26 +1022,37 @@ def write_limit_section(md: list[str], sweeps: dict):
             for label, ma, mb in zip(a.scenario.labels, a.metrics, b.metrics, strict=True):
                 if ma["max_control"] <= 9.0 and mb["max_control"] <= 9.0:
                     continue  # the limit never acts: identical runs
-                md.append(f"| {name} | {label} | {f} | {fnum(ma['max_control'])} | "
-                          f"{fnum(mb['max_control'])} | {fnum(ma['convergence_time'])} | "
-                          f"{fnum(mb['convergence_time'])} | {fnum(ma['overshoot'])} | "
-                          f"{fnum(mb['overshoot'])} |")
-    md += ["", "Rows where the command never exceeds 9 V are left out (the runs are "
-           "identical).", ""]
+                md.append(
+                    f"| {name} | {label} | {f} | {fnum(ma['max_control'])} | "
+                    f"{fnum(mb['max_control'])} | {fnum(ma['convergence_time'])} | "
+                    f"{fnum(mb['convergence_time'])} | {fnum(ma['overshoot'])} | "
+                    f"{fnum(mb['overshoot'])} |"
+                )
+    md += [
+        "",
+        "Rows where the command never exceeds 9 V are left out (the runs are identical).",
+        "",
+    ]
 
 
-def write_report(out: Path, sweeps: dict, s4: dict, claims: list[Claim], mode: Mode,
-                 wall: dict) -> Path:  # fmt: skip
+def write_report(
+    out: Path, sweeps: dict, s4: dict, claims: list[Claim], mode: Mode, wall: dict
+) -> Path:
     md = ["# Reproduction of the paper's simulation study", ""]
     if mode.quick:
-        md += ["> **QUICK MODE**: shortened episodes and a tiny PSO, to test the command. "
-               "The numbers below mean nothing; run without `--quick` for the report.", ""]
+        md += [
+            "> **QUICK MODE**: shortened episodes and a tiny PSO, to test the command. "
+            "The numbers below mean nothing; run without `--quick` for the report.",
+            "",
+        ]
     md += [
         "Generated by `theodolite-reproduce --out docs/report"
-        + (" --quick" if mode.quick else "") + "` (package `pso_tuner`) from the scenario "
+        + (" --quick" if mode.quick else "")
+        + "` (package `pso_tuner`) from the scenario "
         "files `pso_tuner/scenarios/S1..S4.toml`; specification: `model.md`. Every number "
         "here comes from the batch simulator, which steps the plant and controller "
-        "libraries themselves in the node's order of operations.", "",
+        "libraries themselves in the node's order of operations.",
+        "",
         "Conventions: angles in degrees in this report (SI inside); `paper` model units are "
         "the paper's numerics (the model integrates degrees), `si` the same equations in "
         "radians. Friction `stick` is Karnopp stiction, `slide` the Stribeck curve with "
@@ -761,26 +1060,36 @@ def write_report(out: Path, sweeps: dict, s4: dict, claims: list[Claim], mode: M
         "Convergence: first time after which |e| stays within 2 % of the reference change "
         "(n.c. = not converged in the episode). Overshoot: (max θ − final yr)/change. "
         "Steady error: mean |e| over the last 10 %. Max u cmd: before the limit. Chatter: "
-        "Σ|Δu|/duration of the applied voltage (V/s). Velocity undulation: total variation "
-        "of ω beyond one rise and stop. S1 adds 1 arcsec of Gaussian encoder noise (the "
-        "paper's chatter claim is 'with noise'); the encoder has 2^23 counts per turn.", "",
-        "Wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in wall.items()) + ".", "",
-        "## Claims of the paper", "",
+        "total variation rate (V/s) of the applied voltage's fast part, u minus its 20 ms "
+        "centred moving average (smooth moves and slow ramps score ~0, sign switching and "
+        "noise score their jumps). Velocity undulation: total variation of ω beyond one "
+        "rise and stop. S1 adds 1 arcsec of Gaussian encoder noise (the "
+        "paper's chatter claim is 'with noise'); the encoder has 2^23 counts per turn.",
+        "",
+        "Wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in wall.items()) + ".",
+        "",
+        "## Claims of the paper",
+        "",
         "Judged in `paper` model units, without the voltage limit for S1–S3 (as the paper "
         "ran them) and with ±9 V for S4; both friction models. A number counts as matching "
-        f"within {CLOSE:.0%} unless stated.", "",
+        f"within {CLOSE:.0%} unless stated.",
+        "",
         "| id | claim | paper | ours | verdict | cause where not reproduced |",
         "|---|---|---|---|---|---|",
     ]
     for c in claims:
         cause = "" if c.verdict == "reproduced" else c.cause
         md.append(f"| {c.id} | {c.text} | {c.paper} | {c.ours} | **{c.verdict}** | {cause} |")
-    md += ["", "In short: the trends of the sweeps (ω0, ωc, r) and the voltages reproduce; "
-           "the paper's convergence times do not: our loops settle several times faster, "
-           "and the paper's Table 2 velocities sit below its own TD profile, so its plant "
-           "responded more slowly than Table 1 and model.md's reading give. The PSO-tuned "
-           "gains of the paper fail the observer stability test and, in our model, leave "
-           "a limit cycle that shows in episodes longer than the tuning one.", ""]
+    md += [
+        "",
+        "In short: the trends of the sweeps (ω0, ωc, r) and the voltages reproduce; "
+        "the paper's convergence times do not: our loops settle several times faster, "
+        "and the paper's Table 2 velocities sit below its own TD profile, so its plant "
+        "responded more slowly than Table 1 and model.md's reading give. The PSO-tuned "
+        "gains of the paper fail the observer stability test and, in our model, leave "
+        "a limit cycle that shows in episodes longer than the tuning one.",
+        "",
+    ]
     for name in SWEEPS:
         if name in sweeps:
             write_sweep_section(md, out, name, sweeps[name])
@@ -805,39 +1114,61 @@ def results_json(sweeps: dict, s4: dict, claims: list[Claim]) -> dict:
             return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
         return x
 
-    out = {"units": "SI (rad, rad/s, V, s); itae rad*s^2", "sweeps": {}, "s4": {},
-           "claims": [c.__dict__ for c in claims]}  # fmt: skip
+    out = {
+        "units": "SI (rad, rad/s, V, s); itae rad*s^2",
+        "sweeps": {},
+        "s4": {},
+        "claims": [c.__dict__ for c in claims],
+    }
     for name, runs in sweeps.items():
         out["sweeps"][name] = [
-            {"model_units": u, "friction": f, "voltage_limit": clean(lim), "candidate": label,
-             "metrics": {k: clean(v) for k, v in m.items()}}
+            {
+                "model_units": u,
+                "friction": f,
+                "voltage_limit": clean(lim),
+                "candidate": label,
+                "metrics": {k: clean(v) for k, v in m.items()},
+            }
             for (u, f, lim), run in runs.items()
             for label, m in zip(run.scenario.labels, run.metrics, strict=True)
-        ]  # fmt: skip
+        ]
     for (u, f), run in s4.items():
         out["s4"][f"{u}/{f}"] = {
             "pso_best": run.result.best.tolist(),
             "pso_best_itae": run.result.best_fitness,
             "pso_history": run.result.history.tolist(),
             "pso_wall_time": run.result.wall_time,
-            "candidates": {c.key: {k: clean(v) for k, v in m.items()}
-                           for c, m in zip(run.scenario.candidates, run.metrics,
-                                           strict=True)},
-        }  # fmt: skip
+            "candidates": {
+                c.key: {k: clean(v) for k, v in m.items()}
+                for c, m in zip(run.scenario.candidates, run.metrics, strict=True)
+            },
+        }
     return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="theodolite-reproduce", description=__doc__.split("\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("docs/report"),
-                    help="folder for README.md, results.json and the figures")
-    ap.add_argument("--quick", action="store_true",
-                    help="shortened episodes and PSO (seconds; numbers meaningless)")
-    ap.add_argument("--scenarios", nargs="+", default=["S1", "S2", "S3", "S4"],
-                    help="which of S1..S4 to run (default all)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs/report"),
+        help="folder for README.md, results.json and the figures",
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="shortened episodes and PSO (seconds; numbers meaningless)",
+    )
+    ap.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=["S1", "S2", "S3", "S4"],
+        help="which of S1..S4 to run (default all)",
+    )
     ap.add_argument("--no-progress", action="store_true", help="no PSO progress bar")
     args = ap.parse_args(argv)
     mode = QUICK if args.quick else FULL
+    plots.draft(mode.quick)
     args.out.mkdir(parents=True, exist_ok=True)
     wall, t0 = {}, time.perf_counter()
     sweeps = {}
@@ -853,14 +1184,27 @@ def main(argv=None) -> int:
         s4 = run_s4(scenario.load("S4"), mode, progress=not args.no_progress)
         wall["S4 (4 PSO runs + checks)"] = time.perf_counter() - t
         print(f"S4: {time.perf_counter() - t:.1f} s", file=sys.stderr)
-    claims = sweep_claims(sweeps) + s4_claims(s4)
+    claims = []
+    if "S1" in sweeps:
+        noise_free = {}
+        if scenario.load("S1").plant.encoder_noise > 0:
+            noise_free = run_noise_free(scenario.load("S1"), mode)
+        claims += s1_claims(sweeps["S1"], noise_free)
+    if "S2" in sweeps:
+        claims += s2_claims(sweeps["S2"])
+    if "S3" in sweeps:
+        claims += table2_claims(sweeps["S3"])
+    claims += s4_claims(s4)
     t = time.perf_counter()
     path = write_report(args.out, sweeps, s4, claims, mode, wall)
     (args.out / "results.json").write_text(
-        json.dumps(results_json(sweeps, s4, claims), indent=1), encoding="utf-8")
-    print(f"report: {path} (figures and results.json beside it; "
-          f"{time.perf_counter() - t:.1f} s writing, {time.perf_counter() - t0:.1f} s total)",
-          file=sys.stderr)  # fmt: skip
+        json.dumps(results_json(sweeps, s4, claims), indent=1), encoding="utf-8"
+    )
+    print(
+        f"report: {path} (figures and results.json beside it; "
+        f"{time.perf_counter() - t:.1f} s writing, {time.perf_counter() - t0:.1f} s total)",
+        file=sys.stderr,
+    )
     return 0
 
 

@@ -30,6 +30,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
 from adrc_controller.config import ControllerConfig
 from adrc_controller.reference import reference_at
 from theodolite_plant.config import PlantConfig
@@ -41,9 +42,22 @@ from .pso import PSOSettings
 #: needs a finite U0); far above any voltage these laws command.
 NO_LIMIT_U0 = 1e9
 VARIANT_KEYS = ("model_units", "friction", "voltage_limit")
-_TOP_KEYS = {"id", "title", "figure", "description", "model_units", "duration",
-             "voltage_limit", "reference", "plant", "controller", "candidates", "sweep", "pso",
-             "variants"}  # fmt: skip
+_TOP_KEYS = {
+    "id",
+    "title",
+    "figure",
+    "description",
+    "model_units",
+    "duration",
+    "voltage_limit",
+    "reference",
+    "plant",
+    "controller",
+    "candidates",
+    "sweep",
+    "pso",
+    "variants",
+}
 _PSO_EXTRA = ("tune", "duration", "long_duration")
 
 
@@ -85,8 +99,12 @@ class Reference:
     def series(self, n_samples: int, sample_time: float) -> np.ndarray:
         """Reference (rad) at episode times ``t_k = k*T``, from the controller's own
         :func:`reference_at` so the node and the simulator agree."""
-        return np.array([reference_at(self.mode, k * sample_time, self.target, self.rate,
-                                      self.initial) for k in range(n_samples)])  # fmt: skip
+        return np.array(
+            [
+                reference_at(self.mode, k * sample_time, self.target, self.rate, self.initial)
+                for k in range(n_samples)
+            ]
+        )
 
 
 @dataclass(frozen=True)
@@ -161,15 +179,19 @@ class Scenario:
         plant, cands = self.plant, list(self.candidates)
         if model_units is not None:
             plant = plant.replace(model_units=model_units)
-            cands = [dataclasses.replace(c, controller=c.controller.replace(
-                model_units=model_units)) for c in cands]  # fmt: skip
+            cands = [
+                dataclasses.replace(c, controller=c.controller.replace(model_units=model_units))
+                for c in cands
+            ]
         if friction is not None:
             plant = plant.replace(friction=friction)
         if voltage_limit is not None:
             v = float(voltage_limit)
             plant = plant.replace(U0=v if math.isfinite(v) else NO_LIMIT_U0)
-            cands = [dataclasses.replace(c, controller=c.controller.replace(voltage_limit=v))
-                     for c in cands]  # fmt: skip
+            cands = [
+                dataclasses.replace(c, controller=c.controller.replace(voltage_limit=v))
+                for c in cands
+            ]
         return self.replace(plant=plant, candidates=tuple(cands))
 
     def variant_grid(self) -> list[dict]:
@@ -183,15 +205,18 @@ class Scenario:
         cands = self.candidates if candidates is None else candidates
         n = self.n_samples(duration)
         ref = self.reference.series(n, self.sample_time)
-        return sim.make_batch(self.plant, [c.controller for c in cands], ref, n,
-                              initial_angle=self.reference.initial)  # fmt: skip
+        return sim.make_batch(
+            self.plant, [c.controller for c in cands], ref, n, initial_angle=self.reference.initial
+        )
 
-    def simulate(self, duration: float | None = None, record_state: bool = False,
-                 candidates=None) -> sim.Traces:  # fmt: skip
+    def simulate(
+        self, duration: float | None = None, record_state: bool = False, candidates=None
+    ) -> sim.Traces:
         """Traces of every candidate (or those given) over ``duration`` (s)."""
         cands = self.candidates if candidates is None else candidates
-        return sim.run_traces(self.batch(duration, cands), record_state,
-                              labels=[c.label for c in cands])  # fmt: skip
+        return sim.run_traces(
+            self.batch(duration, cands), record_state, labels=[c.label for c in cands]
+        )
 
 
 def _check_keys(table: dict, allowed, where: str):
@@ -273,13 +298,21 @@ def from_dict(data: dict, source: str = "<dict>") -> Scenario:
     if not duration > 0:
         raise ScenarioError(f"{source}: duration must be > 0")
     return Scenario(
-        id=str(data["id"]), title=data.get("title", str(data["id"])), duration=duration,
-        reference=reference, plant=plant, candidates=tuple(cands),
-        figure=data.get("figure", ""), description=data.get("description", ""),
-        variants=variants, pso=pso, pso_tune=extra.get("tune", ""),
+        id=str(data["id"]),
+        title=data.get("title", str(data["id"])),
+        duration=duration,
+        reference=reference,
+        plant=plant,
+        candidates=tuple(cands),
+        figure=data.get("figure", ""),
+        description=data.get("description", ""),
+        variants=variants,
+        pso=pso,
+        pso_tune=extra.get("tune", ""),
         pso_duration=float(extra.get("duration", duration)),
-        long_duration=float(extra.get("long_duration", 0.0)), source=source,
-    )  # fmt: skip
+        long_duration=float(extra.get("long_duration", 0.0)),
+        source=source,
+    )
 
 
 def available() -> list[str]:

@@ -29,9 +29,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
+
 from adrc_controller.config import G_H, G_MPR, ControllerConfig
 from adrc_controller.controller import N_STATE, S_UCMD, S_V1, S_Z1, controller_step
-from numba import njit, prange
 from theodolite_plant.config import P_H, P_RAD, PlantConfig
 from theodolite_plant.model import encoder_reading, plant_sample
 
@@ -43,8 +44,9 @@ def _row(a, i):
 
 
 @njit(cache=True, parallel=True)
-def _traces_kernel(G, C, R, V, NOISE, X0, S0, n_samples, record_state,
-                   Y, VR, UCMD, UA, TH, OM, PR, ST):  # fmt: skip
+def _traces_kernel(
+    G, C, R, V, NOISE, X0, S0, n_samples, record_state, Y, VR, UCMD, UA, TH, OM, PR, ST
+):
     """Run every candidate for ``n_samples`` samples, recording all signals (SI).
 
     Per candidate ``i`` (rows of length 1 are shared by all candidates):
@@ -53,7 +55,8 @@ def _traces_kernel(G, C, R, V, NOISE, X0, S0, n_samples, record_state,
     state, ``S0[i]`` controller state. Outputs (n x n_samples): ``Y`` encoder angle,
     ``VR`` reference, ``UCMD`` voltage commanded before the limit, ``UA`` voltage the
     driver applied, ``TH``/``OM`` true angle/velocity at the sample instant, ``PR``
-    the TD profile v1 (rad) after the sample; ``ST`` (n x n_samples x N_STATE) the controller state after the sample.
+    the TD profile v1 (rad) after the sample; ``ST`` (n x n_samples x N_STATE) the
+    controller state after the sample (written only if ``record_state``).
     """
     n = Y.shape[0]
     for i in prange(n):
@@ -133,8 +136,9 @@ class Traces:
     controller read, ``v`` the reference (rad), ``u_cmd`` the voltage commanded before
     the limit (V), ``u`` the voltage applied during the sample (V), ``theta`` and
     ``omega`` the true angle (rad) and velocity (rad/s) at the sample instant,
-    ``profile`` the TD's transient v1 (rad) after the sample; ``state`` (n x n_samples x N_STATE, model units; :data:`STATE_FIELDS`) the
-    controller state after each sample, if asked for.
+    ``profile`` the TD's transient v1 (rad) after the sample; ``state``
+    (n x n_samples x N_STATE, model units, in ``STATE_FIELDS`` order) the controller
+    state after each sample, if asked for.
     """
 
     t: np.ndarray
@@ -163,8 +167,15 @@ class Traces:
         """:func:`metrics.episode_metrics` of candidate ``i`` on the true angle (SI)."""
         from .metrics import episode_metrics
 
-        return episode_metrics(self.t, self.v[i], self.theta[i], self.u_cmd[i],
-                               self.omega[i], u=self.u[i], profile=self.profile[i])  # fmt: skip
+        return episode_metrics(
+            self.t,
+            self.v[i],
+            self.theta[i],
+            self.u_cmd[i],
+            self.omega[i],
+            u=self.u[i],
+            profile=self.profile[i],
+        )
 
 
 @dataclass
@@ -259,17 +270,42 @@ def run_traces(batch: Batch, record_state: bool = False, labels=()) -> Traces:
     n, N = batch.n, batch.n_samples
     out = [np.empty((n, N)) for _ in range(7)]
     ST = np.empty((n, N, N_STATE) if record_state else (1, 1, N_STATE))
-    _traces_kernel(batch.G, batch.C, batch.R, batch.V, batch.NOISE, batch.X0, batch.S0, N,
-                   record_state, *out, ST)  # fmt: skip
+    _traces_kernel(
+        batch.G,
+        batch.C,
+        batch.R,
+        batch.V,
+        batch.NOISE,
+        batch.X0,
+        batch.S0,
+        N,
+        record_state,
+        *out,
+        ST,
+    )
     Y, VR, UCMD, UA, TH, OM, PR = out
     # k * T exactly as the kernel (and the node's clock) forms it
     t = np.arange(N) * batch.sample_time
-    return Traces(t=t, y=Y, v=VR, u_cmd=UCMD, u=UA, theta=TH, omega=OM, profile=PR,
-                  state=ST if record_state else None, labels=tuple(labels))  # fmt: skip
+    return Traces(
+        t=t,
+        y=Y,
+        v=VR,
+        u_cmd=UCMD,
+        u=UA,
+        theta=TH,
+        omega=OM,
+        profile=PR,
+        state=ST if record_state else None,
+        labels=tuple(labels),
+    )
 
 
-def run_itae(batch: Batch, active: np.ndarray | None = None, bound: np.ndarray | None = None,
-             return_used: bool = False):  # fmt: skip
+def run_itae(
+    batch: Batch,
+    active: np.ndarray | None = None,
+    bound: np.ndarray | None = None,
+    return_used: bool = False,
+):
     """ITAE (rad s^2) of every candidate of ``batch``; inactive ones score inf.
 
     With ``bound`` (one per candidate), an episode stops as soon as its ITAE is sure
@@ -282,7 +318,18 @@ def run_itae(batch: Batch, active: np.ndarray | None = None, bound: np.ndarray |
     bound = np.full(n, np.inf) if bound is None else np.asarray(bound, dtype=np.float64)
     W = np.empty(n)
     used = np.empty(n, dtype=np.int64)
-    _itae_kernel(batch.G, batch.C, batch.R, batch.V, batch.NOISE, batch.X0, batch.S0,
-                 batch.n_samples, np.ascontiguousarray(active, dtype=np.bool_),
-                 np.ascontiguousarray(bound), W, used)  # fmt: skip
+    _itae_kernel(
+        batch.G,
+        batch.C,
+        batch.R,
+        batch.V,
+        batch.NOISE,
+        batch.X0,
+        batch.S0,
+        batch.n_samples,
+        np.ascontiguousarray(active, dtype=np.bool_),
+        np.ascontiguousarray(bound),
+        W,
+        used,
+    )
     return (W, used) if return_used else W

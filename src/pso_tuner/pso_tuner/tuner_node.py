@@ -29,6 +29,7 @@ from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
+from adrc_controller.config import SCHEMA as CONTROLLER_SCHEMA
 from theodolite_common import node_main
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
@@ -68,7 +69,8 @@ RECORDED = ("encoder", "motor_voltage", "applied_voltage", "reference", "control
 
 def controller_values(cfg, reference: scenario.Reference) -> dict:
     """The controller parameters of a scenario candidate, reference profile included."""
-    values = dataclasses.asdict(cfg)
+    values = {k: v for k, v in dataclasses.asdict(cfg).items()
+              if not CONTROLLER_SCHEMA.specs[k].read_only}  # fixed at node start
     values.update(reference_mode=reference.mode, reference_target=reference.target,
                   reference_rate=reference.rate)
     return values

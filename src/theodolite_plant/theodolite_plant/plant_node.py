@@ -134,6 +134,7 @@ class PlantNode(Node):
         self.dropped_commands = 0
         self.clamped_commands = 0
         self.watchdog_trips = 0
+        self.skipped_samples = 0  # realtime samples never produced: the node fell behind
         self.discarded_commands = 0
         self._u_hold = 0.0
         self._published_wall = time.monotonic()
@@ -263,6 +264,7 @@ class PlantNode(Node):
                 throttle_duration_sec=1.0,
             )
             self._t0 += (todo - 1) * self._period_ns
+            self.skipped_samples += todo - 1
             todo = 1
         for _ in range(todo):
             stamp = self._t0 + self._next * self._period_ns

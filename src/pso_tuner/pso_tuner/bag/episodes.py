@@ -96,8 +96,11 @@ def windows(rec: Recording) -> list[Episode]:
             if plant_ep is None and enc is not None:
                 inside = (enc.log >= t0) & (enc.log <= t1)
                 plant_ep = _mode(enc.cols["episode"][inside])
-            name = str(sm.get("candidate") if sm.get("candidate") is not None
-                       else f"episode {sm.get('episode', i)}")
+            name = str(
+                sm.get("candidate")
+                if sm.get("candidate") is not None
+                else f"episode {sm.get('episode', i)}"
+            )
             out.append(Episode(i, name, plant_ep, t0, t1, sm, em))
         return out
     if enc is not None and len(enc):
@@ -276,8 +279,9 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
         cs_rows = np.full(len(rows), -1)
         if cs is not None and "stamp" in cs.cols:
             # the controller answers after the sample arrives: look a little past it
-            in_window = np.flatnonzero((cs.log >= log[0] - 50_000_000)
-                                       & (cs.log <= log[-1] + 500_000_000))
+            in_window = np.flatnonzero(
+                (cs.log >= log[0] - 50_000_000) & (cs.log <= log[-1] + 500_000_000)
+            )
             if in_window.size:
                 cs_ns = np.rint(cs.cols["stamp"] * 1e9).astype(np.int64)
                 uniq, first = _first_unique(cs_ns, in_window)

@@ -39,8 +39,14 @@ def episodes_csv(episodes, path) -> int:
         for ep in episodes:
             cols = [ep.data.get(k) for k in names]
             for i in range(ep.n):
-                w.writerow([ep.index, ep.name, "" if ep.plant_episode is None else ep.plant_episode,
-                            *("" if c is None else _cell(c[i]) for c in cols)])
+                w.writerow(
+                    [
+                        ep.index,
+                        ep.name,
+                        "" if ep.plant_episode is None else ep.plant_episode,
+                        *("" if c is None else _cell(c[i]) for c in cols),
+                    ]
+                )
                 rows += 1
     return rows
 

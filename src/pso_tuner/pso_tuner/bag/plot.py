@@ -23,35 +23,47 @@ def _plt():
 
 
 def _draw(axes, ep, color=None, overlay=False, deg=True):
+    """One episode's curves. Overlaid, only the angle carries the episode's name (the
+    legend would grow with every curve of every episode otherwise); dashed lines are
+    the reference and the true disturbance throughout."""
     d = ep.data
     k = 180.0 / math.pi if deg else 1.0
     t = d["t"]
-    tag = f"{ep.name}: " if overlay else ""
+
+    def label(text):
+        return None if overlay else text
+
     a_angle, a_err, a_u, a_w, a_f = axes
-    a_angle.plot(t, d["y"] * k, color=color, label=f"{tag}angle")
+    a_angle.plot(t, d["y"] * k, color=color, label=ep.name if overlay else "angle")
     if "ref" in d:
-        a_angle.plot(t, d["ref"] * k, color=color or "k", ls="--", lw=0.8,
-                     label=f"{tag}reference")
-        a_err.plot(t, (d["ref"] - d["y"]) * k, color=color, label=f"{tag}error")
+        a_angle.plot(t, d["ref"] * k, color=color or "k", ls="--", lw=0.8, label=label("reference"))
+        a_err.plot(t, (d["ref"] - d["y"]) * k, color=color, label=label("error"))
     if "u_cmd" in d:
-        a_u.plot(t, d["u_cmd"], color=color, lw=0.8, label=f"{tag}commanded")
+        a_u.plot(t, d["u_cmd"], color=color, lw=0.8, label=label("commanded"))
     if "u" in d and not overlay:
         a_u.plot(t, d["u"], lw=0.8, label="limited")
     applied = d.get("true_u_applied", d.get("applied_voltage"))
     if applied is not None and not overlay:
         a_u.plot(t, applied, lw=0.8, ls=":", label="applied")
-    a_w.plot(t, d["omega"] * k, color=color, label=f"{tag}encoder")
+    a_w.plot(t, d["omega"] * k, color=color, label=label("encoder"))
     if "true_omega" in d and not overlay:
         a_w.plot(t, d["true_omega"] * k, lw=0.8, ls=":", label="true")
     if "z3" in d:
-        a_f.plot(t, d["z3"] * k, color=color, label=f"{tag}ESO z3")
+        a_f.plot(t, d["z3"] * k, color=color, label=label("ESO estimate z3"))
     if "f_true" in d:
-        a_f.plot(t, d["f_true"] * k, color=color or "k", ls="--", lw=0.8,
-                 label=f"{tag}true total disturbance")
+        a_f.plot(
+            t,
+            d["f_true"] * k,
+            color=color or "k",
+            ls="--",
+            lw=0.8,
+            label=label("true total disturbance"),
+        )
 
 
-def plot_episodes(episodes, path, overlay: bool = False, deg: bool = True,
-                  title: str = "") -> list[Path]:
+def plot_episodes(
+    episodes, path, overlay: bool = False, deg: bool = True, title: str = ""
+) -> list[Path]:
     """Write the PNG(s); returns the files written.
 
     Per episode, ``path`` gets ``_<index>`` before its suffix when there is more
@@ -60,8 +72,13 @@ def plot_episodes(episodes, path, overlay: bool = False, deg: bool = True,
     plt = _plt()
     path = Path(path)
     unit = "deg" if deg else "rad"
-    labels = (f"angle ({unit})", f"error ({unit})", "voltage (V)", f"velocity ({unit}/s)",
-              f"disturbance ({unit}/s²)")
+    labels = (
+        f"angle ({unit})",
+        f"error ({unit})",
+        "voltage (V)",
+        f"velocity ({unit}/s)",
+        f"disturbance ({unit}/s²)",
+    )
     episodes = [ep for ep in episodes if ep.n >= 2]
     if not episodes:
         raise ValueError("no episode with samples to plot")
@@ -75,11 +92,22 @@ def plot_episodes(episodes, path, overlay: bool = False, deg: bool = True,
         for ax, label in zip(axes, labels, strict=True):
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
-            if ax.lines:
-                ax.legend(fontsize=7, loc="best")
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7, loc="best", ncol=1 + len(group) // 8)
+        if overlay:
+            axes[-1].text(
+                0.01,
+                0.92,
+                "solid: ESO z3, dashed: true total disturbance",
+                transform=axes[-1].transAxes,
+                fontsize=7,
+                va="top",
+            )
         axes[-1].set_xlabel("episode time (s)")
         head = title or path.stem
-        if not overlay:
+        if overlay:
+            head += f": {len(group)} episodes (dashed: reference)"
+        else:
             ep = group[0]
             head += f": {ep.name} (plant episode {ep.plant_episode}, {ep.n} samples)"
         axes[0].set_title(head, fontsize=10)

@@ -14,12 +14,28 @@ from __future__ import annotations
 import yaml
 
 HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
-               4: "best_available"}
-DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
-              4: "best_available"}
-LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic",
-              4: "unknown", 5: "best_available"}
+RELIABILITY = {
+    0: "system_default",
+    1: "reliable",
+    2: "best_effort",
+    3: "unknown",
+    4: "best_available",
+}
+DURABILITY = {
+    0: "system_default",
+    1: "transient_local",
+    2: "volatile",
+    3: "unknown",
+    4: "best_available",
+}
+LIVELINESS = {
+    0: "system_default",
+    1: "automatic",
+    2: "manual_by_node",
+    3: "manual_by_topic",
+    4: "unknown",
+    5: "best_available",
+}
 
 DURATION_INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE
 
@@ -43,8 +59,10 @@ def qos_dict(profile) -> dict:
     if isinstance(profile, dict):
         get = profile.get
     else:
+
         def get(key, default=None):
             return getattr(profile, key, default)
+
     return {
         "history": _policy_name(get("history", 3), HISTORY),
         "depth": int(get("depth", 0) or 0),

@@ -35,15 +35,19 @@ def open_reader(path) -> AnyReader:
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     if path.is_dir() and not (path / "metadata.yaml").exists():
-        raise BagError(f"{path}: no metadata.yaml, the recording was not closed; "
-                       f"run `theodolite-bag recover {path}` first")
+        raise BagError(
+            f"{path}: no metadata.yaml, the recording was not closed; "
+            f"run `theodolite-bag recover {path}` first"
+        )
     # the default typestore serves bags that carry no message definitions
     reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
     try:
         reader.open()
     except Exception as err:
-        raise BagError(f"{path}: cannot read the bag ({err}); if its recording was "
-                       f"killed, run `theodolite-bag recover {path}`") from err
+        raise BagError(
+            f"{path}: cannot read the bag ({err}); if its recording was "
+            f"killed, run `theodolite-bag recover {path}`"
+        ) from err
     return reader
 
 
@@ -93,7 +97,9 @@ class Bag:
         for conn, log_ns, data in self.reader.messages(connections=conns):
             yield conn.topic, conn.msgtype, log_ns, data
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, object]]:
+    def messages(
+        self, topics: Iterable[str] | None = None
+    ) -> Iterator[tuple[str, str, int, object]]:
         """(topic, type, log_time_ns, decoded message) in log-time order."""
         conns = self.connections(topics)
         if not conns:

@@ -57,8 +57,7 @@ def _records(path: Path, report: RecoverReport):
     """Stream the complete records of ``path``; stop quietly at the first broken one."""
     with open(path, "rb") as f:
         try:
-            for record in StreamReader(f, validate_crcs=True).records:
-                yield record
+            yield from StreamReader(f, validate_crcs=True).records
         except Exception as err:  # noqa: BLE001 (any failure is the truncated tail)
             report.reached_footer = False
             report.stopped_by = f"{type(err).__name__}: {err}".strip()
@@ -91,17 +90,23 @@ def rewrite(src: Path, out_dir: Path, mcap_file: str | None = None) -> RecoverRe
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel):
                 if writer is None:
-                    writer = BagWriter(out_dir, custom_data=custom, background_flush=False,
-                                       mcap_file=mcap_file)
+                    writer = BagWriter(
+                        out_dir, custom_data=custom, background_flush=False, mcap_file=mcap_file
+                    )
                 sch = schemas.get(rec.schema_id)
                 schema = MessageSchema(
-                    sch.name if sch else "", sch.encoding if sch else "",
+                    sch.name if sch else "",
+                    sch.encoding if sch else "",
                     sch.data.decode("utf-8", "replace") if sch else "",
                     rec.metadata.get("topic_type_hash", ""),
                 )
                 channels[rec.id] = writer.add_topic(
-                    rec.topic, schema.name, parse_qos_yaml(rec.metadata.get("offered_qos_profiles", "")),
-                    schema.type_hash, schema=schema)
+                    rec.topic,
+                    schema.name,
+                    parse_qos_yaml(rec.metadata.get("offered_qos_profiles", "")),
+                    schema.type_hash,
+                    schema=schema,
+                )
             elif isinstance(rec, Message):
                 new = channels.get(rec.channel_id)
                 if new is None:
@@ -110,8 +115,9 @@ def rewrite(src: Path, out_dir: Path, mcap_file: str | None = None) -> RecoverRe
                 report.messages += 1
                 report.last_log_ns = max(report.last_log_ns, rec.log_time)
         if writer is None:
-            writer = BagWriter(out_dir, custom_data=custom, background_flush=False,
-                               mcap_file=mcap_file)
+            writer = BagWriter(
+                out_dir, custom_data=custom, background_flush=False, mcap_file=mcap_file
+            )
         writer.set_custom_data("recovered_from", src.name)
     finally:
         if writer is not None:

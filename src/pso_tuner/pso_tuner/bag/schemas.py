@@ -82,7 +82,7 @@ def _dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)  # rosbag2 keeps them in a std::set
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _msg_text(type_name: str) -> tuple[str, str]:
     pkg, sub, name = split_type(type_name)
     return find_interface_file(pkg, sub, name, ".msg").read_text(encoding="utf-8"), pkg
@@ -106,7 +106,7 @@ def msg_definition(type_name: str) -> str:
     return append(type_name, _MAX_DEPTH)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_hash(type_name: str) -> str:
     """``RIHS01_...`` of ``pkg/msg/Type`` from its type description JSON ("" if absent)."""
     pkg, sub, name = split_type(type_name)
@@ -121,7 +121,7 @@ def type_hash(type_name: str) -> str:
     return ""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def schema_for(type_name: str) -> MessageSchema:
     """The schema record rosbag2 would write for ``type_name`` (``pkg/msg/Type``).
 

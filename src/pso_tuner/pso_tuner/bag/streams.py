@@ -87,9 +87,17 @@ def find_roles(topics, prefix: str = "") -> dict[str, str]:
 def parameter_value(v):
     """rcl_interfaces/ParameterValue -> a Python value (None when not set)."""
     t = int(v.type)
-    attr = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
-            5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
-            8: "double_array_value", 9: "string_array_value"}.get(t)
+    attr = {
+        1: "bool_value",
+        2: "integer_value",
+        3: "double_value",
+        4: "string_value",
+        5: "byte_array_value",
+        6: "bool_array_value",
+        7: "integer_array_value",
+        8: "double_array_value",
+        9: "string_array_value",
+    }.get(t)
     if attr is None:
         return None
     value = getattr(v, attr)
@@ -155,8 +163,14 @@ def load(path, prefix: str = "") -> Recording:
         param_topics = {t.name for t in topics if t.type == PARAMETER_EVENT}
         wanted = set(rec.roles.values()) | param_topics
         by_topic = {v: k for k, v in rec.roles.items()}
-        enc = {"log": [], "stamp_ns": [], "episode": [], "position": [], "velocity": [],
-               "effort": []}
+        enc = {
+            "log": [],
+            "stamp_ns": [],
+            "episode": [],
+            "position": [],
+            "velocity": [],
+            "effort": [],
+        }
         arrays = {"controller_state": _ArrayRows(), "plant_truth": _ArrayRows()}
         scalars = {"reference": ([], []), "motor_voltage": ([], []), "applied_voltage": ([], [])}
         nan = float("nan")
@@ -164,8 +178,9 @@ def load(path, prefix: str = "") -> Recording:
             role = by_topic.get(topic)
             if role == "encoder":
                 enc["log"].append(log)
-                enc["stamp_ns"].append(msg.header.stamp.sec * 1_000_000_000
-                                       + msg.header.stamp.nanosec)
+                enc["stamp_ns"].append(
+                    msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                )
                 try:
                     enc["episode"].append(int(msg.header.frame_id))
                 except ValueError:
@@ -181,22 +196,29 @@ def load(path, prefix: str = "") -> Recording:
             elif role == "episode":
                 rec.markers.append(_marker(msg.data, log))
             elif topic in param_topics:
-                values = {p.name: parameter_value(p.value)
-                          for p in list(msg.new_parameters) + list(msg.changed_parameters)}
+                values = {
+                    p.name: parameter_value(p.value)
+                    for p in list(msg.new_parameters) + list(msg.changed_parameters)
+                }
                 if values:
                     rec.params.append(ParamEvent(log, msg.node, values))
     if enc["log"]:
         log = np.asarray(enc.pop("log"), dtype=np.int64)
-        cols = {k: np.asarray(v, dtype=np.int64 if k in ("stamp_ns", "episode") else float)
-                for k, v in enc.items()}
+        cols = {
+            k: np.asarray(v, dtype=np.int64 if k in ("stamp_ns", "episode") else float)
+            for k, v in enc.items()
+        }
         rec.streams["encoder"] = Stream(rec.roles["encoder"], log, cols)
     for role, rows in arrays.items():
         if rows.log:
             rec.streams[role] = rows.stream(rec.roles[role])
     for role, (log, values) in scalars.items():
         if log:
-            rec.streams[role] = Stream(rec.roles[role], np.asarray(log, dtype=np.int64),
-                                       {"value": np.asarray(values, dtype=float)})
+            rec.streams[role] = Stream(
+                rec.roles[role],
+                np.asarray(log, dtype=np.int64),
+                {"value": np.asarray(values, dtype=float)},
+            )
     return rec
 
 

@@ -33,8 +33,12 @@ from .schemas import MessageSchema, schema_for
 
 METADATA_VERSION = 9
 LIBRARY = "pso_tuner.bag"
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE, "": CompressionType.NONE}
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+    "": CompressionType.NONE,
+}
 
 
 @dataclass
@@ -54,7 +58,12 @@ def mcap_name(bag_dir: Path) -> str:
 
 
 def bag_metadata(
-    topics, *, relative_path: str, start_ns: int, end_ns: int, custom_data=None,
+    topics,
+    *,
+    relative_path: str,
+    start_ns: int,
+    end_ns: int,
+    custom_data=None,
     ros_distro: str | None = None,
 ) -> dict:
     """The ``rosbag2_bagfile_information`` mapping (without that root key)."""
@@ -147,8 +156,9 @@ class BagWriter:
         self._closed = False
         self._lock = threading.Lock()
         self._file = open(self.mcap_path, "wb")
-        self._mcap = Writer(self._file, chunk_size=chunk_size,
-                            compression=_COMPRESSION[compression.lower()])
+        self._mcap = Writer(
+            self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression.lower()]
+        )
         self._mcap.start(profile="ros2", library=LIBRARY)
         self._mcap.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(self.metadata())})
         self._mcap.flush()
@@ -156,14 +166,19 @@ class BagWriter:
         self._stop = threading.Event()
         self._flusher = None
         if background_flush and self.flush_interval > 0:
-            self._flusher = threading.Thread(target=self._flush_loop, name="bag-flush",
-                                             daemon=True)
+            self._flusher = threading.Thread(target=self._flush_loop, name="bag-flush", daemon=True)
             self._flusher.start()
 
     # -- topics and messages -------------------------------------------------------
 
-    def add_topic(self, name: str, type_name: str, offered_qos=(), type_hash: str | None = None,
-                  schema: MessageSchema | None = None) -> int:
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        offered_qos=(),
+        type_hash: str | None = None,
+        schema: MessageSchema | None = None,
+    ) -> int:
         """Register ``name`` (type ``pkg/msg/Type``); return its channel id.
 
         ``offered_qos`` lists the publishers' profiles (rclpy QoSProfile or dicts);
@@ -181,10 +196,13 @@ class BagWriter:
             schema_id = self._schemas.get(schema.name)
             if schema_id is None:
                 schema_id = self._mcap.register_schema(
-                    schema.name, schema.encoding, schema.text.encode("utf-8"))
+                    schema.name, schema.encoding, schema.text.encode("utf-8")
+                )
                 self._schemas[schema.name] = schema_id
             channel_id = self._mcap.register_channel(
-                name, "cdr", schema_id,
+                name,
+                "cdr",
+                schema_id,
                 {"offered_qos_profiles": qos_yaml(offered_qos), "topic_type_hash": type_hash},
             )
             rec = TopicRecord(channel_id, name, schema.name, qos_list(offered_qos), type_hash)
@@ -192,14 +210,16 @@ class BagWriter:
             self._by_channel[channel_id] = rec
             return channel_id
 
-    def write(self, channel_id: int, data: bytes, log_time: int,
-              publish_time: int | None = None) -> None:
+    def write(
+        self, channel_id: int, data: bytes, log_time: int, publish_time: int | None = None
+    ) -> None:
         """Append one CDR message; times in ns since the epoch (publish defaults to log)."""
         with self._lock:
             if self._closed:
                 return  # a late callback during shutdown: nowhere to put it
-            self._mcap.add_message(channel_id, log_time, data,
-                                   log_time if publish_time is None else publish_time, 0)
+            self._mcap.add_message(
+                channel_id, log_time, data, log_time if publish_time is None else publish_time, 0
+            )
             self._by_channel[channel_id].count += 1
             if self._start is None or log_time < self._start:
                 self._start = log_time
@@ -233,8 +253,11 @@ class BagWriter:
 
     def metadata(self) -> dict:
         return bag_metadata(
-            list(self.topics.values()), relative_path=self.mcap_path.name,
-            start_ns=self._start or 0, end_ns=self._end or 0, custom_data=self.custom_data,
+            list(self.topics.values()),
+            relative_path=self.mcap_path.name,
+            start_ns=self._start or 0,
+            end_ns=self._end or 0,
+            custom_data=self.custom_data,
         )
 
     def set_custom_data(self, key: str, value: str) -> None:
