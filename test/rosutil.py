@@ -158,21 +158,23 @@ class Probe(Node):
 
     def __init__(self, name: str, context: Context, **kwargs):
         super().__init__(name, context=context, **kwargs)
+        self._clients: dict = {}
 
     def log(self, msg_type, topic: str, qos) -> MessageLog:
         return MessageLog(self, msg_type, topic, qos)
 
     def call(self, srv_type, name: str, request=None, timeout: float = 10.0):
         """Call service ``name`` and return its response."""
-        client = self.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                known = sorted(n for n, _ in self.get_service_names_and_types())
-                raise TimeoutError(f"service {name} not available within {timeout} s; {known}")
-            future = client.call_async(request if request is not None else srv_type.Request())
-            return result(future, timeout)
-        finally:
-            self.destroy_client(client)
+        # clients live as long as the probe: destroying one while the executor thread
+        # waits on it is a race in rclpy (InvalidHandle in the spin thread)
+        client = self._clients.get((srv_type, name))
+        if client is None:
+            client = self._clients[srv_type, name] = self.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            known = sorted(n for n, _ in self.get_service_names_and_types())
+            raise TimeoutError(f"service {name} not available within {timeout} s; {known}")
+        future = client.call_async(request if request is not None else srv_type.Request())
+        return result(future, timeout)
 
     def set_parameters(self, node_name: str, values: dict, timeout: float = 10.0) -> list:
         """Set parameters of ``node_name`` in one ``set_parameters`` request; one

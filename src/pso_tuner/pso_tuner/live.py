@@ -140,7 +140,7 @@ class EpisodeClient:
         for _ in range(attempts):
             future = client.call_async(request)
             done = threading.Event()
-            future.add_done_callback(lambda _: done.set())
+            future.add_done_callback(lambda _, done=done: done.set())
             # a request sent just after discovery can be lost in DDS before the
             # server's reader has matched; asking again is the known remedy
             if done.wait(self.timeout / attempts):

@@ -81,8 +81,8 @@ def tuned_yaml(node_name: str, values: dict) -> str:
 
 
 class Tuner(Node):
-    def __init__(self):
-        super().__init__("tuner")
+    def __init__(self, **kwargs):
+        super().__init__("tuner", **kwargs)
         self.guard = ParameterGuard(self, SCHEMA, dict, lambda *_: None)
         p = self.guard.values
         self.client = EpisodeClient(self, p["controller"], p["plant"])

@@ -1,0 +1,96 @@
+"""The tuner on the live graph: plant, controller and tuner in one executor, lockstep.
+
+An online PSO with a tiny budget (every evaluation a live episode) tunes S4's ESO
+gains and records everything; the bag is then read back by two independent readers
+(rosbags: the bag directory and the bare .mcap; mcap-ros2-support's decoder) and must
+hold what the graph published.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import rosutil
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.parameter import Parameter
+
+from adrc_controller.controller_node import ControllerNode
+from pso_tuner.tuner_node import Tuner
+from theodolite_plant.plant_node import PlantNode
+
+SIM_TIME = Parameter("use_sim_time", value=True)
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    bag = tmp_path_factory.mktemp("tune") / "online"
+    with rosutil.ros_context() as ctx:
+        plant = PlantNode(context=ctx, parameter_overrides=[
+            SIM_TIME, Parameter("clock_mode", value="lockstep")])
+        controller = ControllerNode(context=ctx, parameter_overrides=[SIM_TIME])
+        tuner = Tuner(context=ctx, parameter_overrides=[
+            SIM_TIME, Parameter("mode", value="online"), Parameter("iterations", value=2),
+            Parameter("particles", value=3), Parameter("episode_duration", value=0.5),
+            Parameter("bag", value=str(bag)), Parameter("seed", value=3)])
+        with rosutil.Spinner(rosutil.executor(ctx, plant, controller, tuner)):
+            assert rosutil.wait_for(lambda: tuner.result is not None, timeout=240)
+            # the bag is closed by the node's shutdown hook, as on Ctrl-C
+            tuner.shutdown()
+    assert "error" not in tuner.result, tuner.result
+    return bag, tuner.result
+
+
+def test_summary_and_params_file(tuned):
+    bag, result = tuned
+    summary = json.loads((bag / "summary.json").read_text())
+    assert summary == json.loads(json.dumps(result))
+    # 2 iterations x 3 particles live, plus before and after
+    assert len(summary["pso_history"]) == 2
+    assert np.all(np.diff(summary["pso_history"]) <= 0)  # the best only improves
+    params = yaml.safe_load((bag / "tuned.yaml").read_text())
+    gains = params["controller"]["ros__parameters"]
+    assert set(gains) == {"beta1", "beta2", "beta3"}
+    assert (bag / "before_after.png").stat().st_size > 10_000
+
+
+def _mcap(bag):
+    files = sorted(bag.glob("*.mcap"))
+    assert len(files) == 1
+    return files[0]
+
+
+def test_bag_read_by_rosbags(tuned):
+    from rosbags.highlevel import AnyReader
+
+    bag, _ = tuned
+    for path in (bag, _mcap(bag)):
+        with AnyReader([path]) as reader:
+            topics = {c.topic: c.msgtype for c in reader.connections}
+            assert topics["/encoder"] == "sensor_msgs/msg/JointState"
+            assert topics["/controller_state"] == "std_msgs/msg/Float64MultiArray"
+            markers = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                       for c, _, raw in reader.messages()
+                       if c.topic == "/tuner/episode"]
+    starts = [m for m in markers if m["label"] == "episode_start"]
+    assert [m["candidate"] for m in starts] == ["before"] + [f"online {i}" for i in range(6)] + [
+        "after"]
+
+
+def test_bag_values_match_the_episode(tuned):
+    """The encoder angles in the bag are the ones the tuner scored (same samples)."""
+    bag, result = tuned
+    with open(_mcap(bag), "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        enc = [(msg.header.frame_id, msg.position[0])
+               for _, _, _, msg in reader.iter_decoded_messages(topics=["/encoder"])]
+    episodes = {}
+    for ep, pos in enc:
+        episodes.setdefault(ep, []).append(pos)
+    # 8 live episodes (before, 6 online, after), each at least its 500 samples
+    assert sum(len(v) >= 500 for v in episodes.values()) >= 8
+    final = max(episodes, key=int)
+    assert abs(np.degrees(episodes[final][499]) - 0.4) < 0.4
