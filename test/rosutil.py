@@ -158,7 +158,7 @@ class Probe(Node):
 
     def __init__(self, name: str, context: Context, **kwargs):
         super().__init__(name, context=context, **kwargs)
-        self._clients: dict = {}
+        self._probe_clients: dict = {}
 
     def log(self, msg_type, topic: str, qos) -> MessageLog:
         return MessageLog(self, msg_type, topic, qos)
@@ -167,9 +167,9 @@ class Probe(Node):
         """Call service ``name`` and return its response."""
         # clients live as long as the probe: destroying one while the executor thread
         # waits on it is a race in rclpy (InvalidHandle in the spin thread)
-        client = self._clients.get((srv_type, name))
+        client = self._probe_clients.get((srv_type, name))
         if client is None:
-            client = self._clients[srv_type, name] = self.create_client(srv_type, name)
+            client = self._probe_clients[srv_type, name] = self.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             known = sorted(n for n, _ in self.get_service_names_and_types())
             raise TimeoutError(f"service {name} not available within {timeout} s; {known}")

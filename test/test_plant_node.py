@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import TRUTH_FIELDS, Plant
-from theodolite_plant.plant_node import LOCKSTEP_EPOCH_NS, PlantNode
+from theodolite_plant.plant_node import GIVE_UP_DISCARD, LOCKSTEP_EPOCH_NS, PlantNode
 
 T_NS = 1_000_000
 
@@ -188,6 +188,22 @@ def test_lockstep_reset_discards_the_owed_command(ctx):
         assert rosutil.wait_for(lambda: len(driver.samples) == 53, 5.0)
         assert rosutil.wait_for(lambda: 1 in driver.truth_rows(), 5.0)
         assert driver.truth_rows()[1][TRUTH_FIELDS.index("u_applied")] == -4.0
+
+
+def test_lockstep_reset_without_a_late_answer_does_not_deadlock(ctx):
+    """If the owed answer never comes, the one command discarded after the reset was
+    the answer to the new sample: after GIVE_UP_DISCARD the plant applies it."""
+    plant, driver, spinner = run_lockstep(ctx, [3.0] * 5)
+    with spinner:
+        assert driver.call(Trigger, "/plant/reset").success
+        assert rosutil.wait_for(lambda: driver.samples[-1].header.frame_id == "1", 5.0)
+        n = len(driver.samples)
+        driver.truth.clear()
+        driver.send(-6.0)
+        assert rosutil.wait_for(lambda: plant.discarded_commands == 1, 5.0)
+        assert rosutil.wait_for(lambda: len(driver.samples) == n + 1, GIVE_UP_DISCARD + 5.0)
+        assert rosutil.wait_for(lambda: 1 in driver.truth_rows(), 5.0)
+        assert driver.truth_rows()[1][TRUTH_FIELDS.index("u_applied")] == -6.0
 
 
 # --- parameters ---------------------------------------------------------------------

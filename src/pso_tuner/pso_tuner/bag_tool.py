@@ -140,7 +140,7 @@ def metrics_cmd(args) -> list[dict]:
         else:
             row.update(m.in_degrees(values) if args.deg else values)
         reported = (ep.end_marker or {}).get("itae")
-        if reported is not None:
+        if isinstance(reported, int | float):  # the tuner's own figure, to compare
             row["marker_itae"] = math.degrees(reported) if args.deg else reported
         rows.append(row)
     if args.json:
@@ -216,7 +216,7 @@ def recover_cmd(args):
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="theodolite-bag",
-        description=__doc__.split("\n\n")[0],
+        description=__doc__.split("\n\n")[0].replace("``", ""),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=__doc__.split("\n\n", 1)[1],
     )

@@ -21,8 +21,14 @@ from theodolite_common.node_main import run
 DEFAULT_DIR = Path("bags")
 
 
+def _plain(text: str) -> str:
+    return text.replace("``", "")
+
+
 def parse_args(argv):
-    p = argparse.ArgumentParser(prog="theodolite-record", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="theodolite-record", description=_plain(__doc__.split("\n\n")[0])
+    )
     p.add_argument("topics", nargs="*", help="topics to record (default: all)")
     p.add_argument(
         "-o",

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import re
 import time
 from collections.abc import Iterable
@@ -268,7 +269,10 @@ class Recorder:
             "ros_time_ns": self.node.get_clock().now().nanoseconds,
         }
         payload.update(data or {})
-        msg = message_class("std_msgs/msg/String")(data=json.dumps(payload, default=_jsonable))
+        if self._closed:
+            return payload  # a mark racing the shutdown: the bag is already finished
+        text = json.dumps(_finite(payload), default=_jsonable, allow_nan=False)
+        msg = message_class("std_msgs/msg/String")(data=text)
         qos = [MARKER_QOS] if self._marker_pub is not None else []
         channel = self.writer.add_topic(self.marker_topic, "std_msgs/msg/String", qos)
         self.writer.write(channel, serialize_message(msg), now, now)
@@ -409,8 +413,20 @@ class Recorder:
         self.close()
 
 
+def _finite(value):
+    """Strict JSON has no NaN or infinity (a refused candidate's ITAE is inf): such
+    floats become the strings "nan", "inf", "-inf"."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
 def _jsonable(value):
     """numpy scalars/arrays and other odd values in marker payloads."""
     if hasattr(value, "tolist"):
-        return value.tolist()
+        return _finite(value.tolist())
     return str(value)

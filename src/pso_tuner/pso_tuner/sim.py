@@ -34,7 +34,7 @@ from numba import njit, prange
 from adrc_controller.config import G_H, G_MPR, ControllerConfig
 from adrc_controller.controller import N_STATE, S_UCMD, S_V1, S_Z1, controller_step
 from theodolite_plant.config import P_H, P_RAD, PlantConfig
-from theodolite_plant.model import encoder_reading, plant_sample
+from theodolite_plant.model import encoder_reading, noise_sequence, plant_sample
 
 
 @njit(cache=True, inline="always")
@@ -194,14 +194,10 @@ class Batch:
     sample_time: float
 
 
-def _as_rows(a, width: int | None = None) -> np.ndarray:
+def _as_rows(a) -> np.ndarray:
     """``a`` as a C-contiguous float64 2-D array (a 1-D input becomes one shared row)."""
     a = np.asarray(a, dtype=np.float64)
-    if a.ndim == 1 and width is not None and a.shape[0] == width:
-        a = a[None, :]
-    elif a.ndim == 1:
-        a = a[None, :]
-    return np.ascontiguousarray(a)
+    return np.ascontiguousarray(a[None, :] if a.ndim == 1 else a)
 
 
 def make_batch(
@@ -221,8 +217,6 @@ def make_batch(
     :func:`theodolite_plant.model.noise_sequence` (one draw per sample, common to all
     candidates of a plant configuration, as :class:`Plant` gives it).
     """
-    from theodolite_plant.model import noise_sequence
-
     plant_list = [plants] if isinstance(plants, PlantConfig) else list(plants)
     if isinstance(controllers, ControllerConfig):
         G = controllers.gains()[None, :]

@@ -151,7 +151,8 @@ class PlantNode(Node):
         if self.lockstep:
             self._clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
             self._discard = False
-            self._discarded: float | None = None
+            self._discarded: float | None = None  # the command discarded at the last reset
+            self._discarded_at = 0.0
             # wall time: the node clock may be the /clock this node itself drives
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = self.create_timer(RESEND_PERIOD / 2, self._on_resend, clock=wall)
@@ -296,7 +297,7 @@ class PlantNode(Node):
     def _lockstep_command(self, u: float):
         if self._discard:
             self._discard = False
-            self._discarded = u
+            self._discarded, self._discarded_at = u, time.monotonic()
             self.discarded_commands += 1
             return
         self._discarded = None
@@ -306,15 +307,15 @@ class PlantNode(Node):
         self._publish_sample()
 
     def _on_resend(self):
-        waited = time.monotonic() - self._published_wall
-        if self._discarded is not None and waited >= GIVE_UP_DISCARD:
+        now = time.monotonic()
+        if self._discarded is not None and now - self._discarded_at >= GIVE_UP_DISCARD:
             # nothing followed the discarded command: it was the answer to the new sample
             # (the old one was never answered), so apply it rather than wait forever
             self.get_logger().warning("no command followed the one discarded at reset: using it")
             u, self._discarded = self._discarded, None
             self._lockstep_command(u)
             return
-        if waited >= RESEND_PERIOD:
+        if now - self._published_wall >= RESEND_PERIOD:
             self._clock_pub.publish(self._clock_msg)
             self._enc_pub.publish(self._enc)
             self._published_wall = time.monotonic()

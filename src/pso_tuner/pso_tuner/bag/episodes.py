@@ -258,7 +258,6 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
     limit = None
     if ep.end_marker:
         limit = ep.end_marker.get("samples", ep.end_marker.get("n_samples"))
-    in_window = None
     d: dict[str, np.ndarray] = {}
 
     if enc is not None and len(enc):
@@ -283,8 +282,10 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
                 (cs.log >= log[0] - 50_000_000) & (cs.log <= log[-1] + 500_000_000)
             )
             if in_window.size:
-                cs_ns = np.rint(cs.cols["stamp"] * 1e9).astype(np.int64)
-                uniq, first = _first_unique(cs_ns, in_window)
+                # float64 seconds: wall-clock stamps come back a few hundred ns off
+                cs_ns = np.rint(cs.cols["stamp"][in_window] * 1e9).astype(np.int64)
+                uniq, first = np.unique(cs_ns, return_index=True)
+                first = in_window[first]
                 near = _nearest(uniq, stamps)
                 ok = np.abs(uniq[near] - stamps) <= STAMP_TOLERANCE_NS
                 cs_rows[ok] = first[near[ok]]
