@@ -94,8 +94,8 @@ def run_lockstep(ctx, volts, hook=None, timeout=30.0, **params):
 
 
 def test_lockstep_steps_sample_by_sample_like_the_model(ctx):
-    params = dict(encoder_noise=1e-6, noise_seed=3, load_sine_amplitude=0.4,
-                  load_sine_frequency=3.0, initial_angle=0.05)  # fmt: skip
+    params = dict(encoder_noise=1e-6, noise_seed=3, initial_angle=0.05)
+    params.update(load_sine_amplitude=0.4, load_sine_frequency=3.0)
     rng = np.random.default_rng(7)
     volts = np.repeat(rng.uniform(-12.0, 12.0, 12), 50)  # breakaways, sticking, clamping
     change_at = 300

@@ -24,6 +24,12 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 
 
+def _key(stamp_ns: int) -> float:
+    """A sample's key: its stamp in float64 seconds, formed as the controller forms the
+    ``stamp`` field of controller_state (int ns * 1e-9), so the two match bit for bit."""
+    return stamp_ns * 1e-9
+
+
 def _wait(predicate, timeout: float, period: float = 0.01) -> bool:
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -100,11 +106,11 @@ class EpisodeClient:
         c = self._c
         if ep != c.episode:
             return
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        key = _key(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         with c.lock:
-            if len(c.encoder) < c.n and ns not in c.encoder:
-                c.encoder[ns] = (msg.position[0], msg.velocity[0])
-                self._matched(ns in c.state)
+            if len(c.encoder) < c.n and key not in c.encoder:
+                c.encoder[key] = (msg.position[0], msg.velocity[0])
+                self._matched(key in c.state)
 
     def _on_state(self, msg: Float64MultiArray):
         if not self.state_fields:
@@ -112,12 +118,12 @@ class EpisodeClient:
         c = self._c
         if c.episode < 0:
             return
-        ns = round(msg.data[self.state_fields.index("stamp")] * 1e9)
+        key = msg.data[self.state_fields.index("stamp")]
         with c.lock:
             # the two topics arrive in either order: keep states until their sample shows
-            if ns not in c.state:
-                c.state[ns] = tuple(msg.data)
-                self._matched(ns in c.encoder)
+            if key not in c.state:
+                c.state[key] = tuple(msg.data)
+                self._matched(key in c.encoder)
 
     def _matched(self, pair: bool):
         c = self._c
@@ -178,7 +184,7 @@ class EpisodeClient:
             st = np.array([c.state[s] for s in stamps])
         return Episode(
             episode=episode,
-            stamp=np.array(stamps) * 1e-9,
+            stamp=np.array(stamps),
             y=enc[:, 0],
             omega=enc[:, 1],
             state={name: st[:, i] for i, name in enumerate(self.state_fields)},

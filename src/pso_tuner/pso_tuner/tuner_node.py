@@ -108,7 +108,7 @@ class Tuner(Node):
         m = metrics.episode_metrics(ep.t, ep.state["ref"], ep.y, ep.state["u_cmd"], ep.omega)
         if self.recorder:
             self.recorder.end_episode(candidate=label, itae=m["itae"],
-                                      plant_episode=ep.episode)
+                                      plant_episode=ep.episode, samples=n)
         return ep, m
 
     def _set_plant(self, values: dict):

@@ -380,10 +380,8 @@ def test_load_step_changes_the_steady_speed_at_its_time():
 def test_sine_load_frequency_response(units):
     """Frictionless, no ripple, 0 V: dw/dt = a*w - Tl/J, a first-order low pass."""
     amp, freq = 1.0, 1.0
-    cfg = PlantConfig(
-        model_units=units, fc=0.0, fs=0.0, ripple_amplitude=0.0,
-        load_sine_amplitude=amp, load_sine_frequency=freq,
-    )  # fmt: skip
+    cfg = PlantConfig(model_units=units, fc=0.0, fs=0.0, ripple_amplitude=0.0)
+    cfg = cfg.replace(load_sine_amplitude=amp, load_sine_frequency=freq)
     n = 10000
     _, omega, _ = run(cfg, np.zeros(n))
     w = 2 * math.pi * freq
@@ -417,8 +415,8 @@ def test_load_can_change_between_samples():
 
 @pytest.mark.parametrize("friction", FRICTIONS)
 def test_batch_of_n_equals_n_batches_of_one(friction):
-    cfg = PlantConfig(friction=friction, encoder_noise=1e-6, noise_seed=3, load_sine_amplitude=0.5,
-                      load_sine_frequency=3.0)  # fmt: skip
+    cfg = PlantConfig(friction=friction, encoder_noise=1e-6, noise_seed=3)
+    cfg = cfg.replace(load_sine_amplitude=0.5, load_sine_frequency=3.0)
     n, steps = 6, 1500
     rng = np.random.default_rng(11)
     volts = rng.uniform(-12, 12, (steps, n)).round(0)  # whole volts: some stick, some slip
@@ -515,9 +513,14 @@ def golden_trajectories() -> dict[str, np.ndarray]:
     volts = np.repeat(rng.uniform(-11, 11, 20), 100)  # 100 ms steps, some beyond U0
     volts[:300] = 9.0
     configs = {
-        "stick": PlantConfig(encoder_noise=1e-6, noise_seed=9, load_step_time=1.2,
-                             load_step_torque=0.4, load_sine_amplitude=0.3,
-                             load_sine_frequency=2.5),  # fmt: skip
+        "stick": PlantConfig(
+            encoder_noise=1e-6,
+            noise_seed=9,
+            load_step_time=1.2,
+            load_step_torque=0.4,
+            load_sine_amplitude=0.3,
+            load_sine_frequency=2.5,
+        ),
         "slide": PlantConfig(friction="slide"),
         "si": PlantConfig(model_units="si", encoder_cpr=2**16),
     }
