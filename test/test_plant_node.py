@@ -331,6 +331,10 @@ def test_realtime_reset_and_clamp(ctx):
         assert rosutil.wait_for(lambda: truth.last.data[0] > 0.0, 5.0)
         assert truth.last.data[0] < 1.0  # episode time restarted
         assert truth.last.layout.dim[0].label == ",".join(TRUTH_FIELDS)
+        plant.shutdown()  # what node_main.run calls on Ctrl-C/SIGTERM: sampling stops
+        stopped = plant.samples
+        time.sleep(0.05)
+        assert plant.samples == stopped
 
 
 def test_realtime_follows_sim_time(ctx):

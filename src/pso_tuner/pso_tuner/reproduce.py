@@ -314,7 +314,8 @@ def s1_claims(runs: dict, noise_free: dict) -> list[Claim]:
             _per_friction(lambda v: f"{fnum(v)} s", c20),
             verdict({f: close(c20[f], 28.0) for f in FRICTIONS}),
             "Our ω0 = 20 loop follows the 0.3 °/s ramp inside the 2 % band (0.03°) from "
-            "0.85 s on and then hunts within ±0.022°. The paper's 28 s implies a slow final "
+            f"{fnum(c20['stick'])} s on and then hunts within about "
+            f"±{fnum(steady['stick'][-1] * DEG, 2)}°. The paper's 28 s implies a slow final "
             "creep that neither friction model produces; its plant evidently responded more "
             "slowly (see S2-3, S3-1).",
         )
@@ -428,8 +429,9 @@ def s2_claims(runs: dict) -> list[Claim]:
                 {f: tu[f] == "overall" for f in FRICTIONS},
             ),
             "Undulation: total variation of ω beyond one rise and stop. It peaks at "
-            "ωc = 5 (most hunting slips) and is smallest at ωc = 20; with slide friction "
-            "the axis never rests, so every loop undulates more.",
+            "ωc = 5 (most hunting slips) and is smallest at ωc = 20. With slide friction the "
+            "velocity chatters about zero at rest (sgn(0) = 0, no stick test), which adds "
+            "to every loop's figure.",
         ),
     ]
 
@@ -609,7 +611,8 @@ def s4_claims(s4: dict) -> list[Claim]:
             verdict({f: os_p[f] > os_c[f] for f in runs}),
             "Here the NTSM law climbs to the target in stick-slip steps (Fig. 10a) and barely "
             "overshoots, while the conventional law's ESO lags the breakaway and overshoots "
-            "7.5 %. Why the paper's NTSM overshoots more is not identified.",
+            + per(lambda f: f"{fnum(os_c[f], 2)} %")
+            + ". Why the paper's NTSM overshoots more is not identified.",
         )
     )
     pk = {f: m(f, "conventional", "peak_time") for f in runs}
@@ -621,8 +624,8 @@ def s4_claims(s4: dict) -> list[Claim]:
             "1.72 s",
             per(lambda f: f"{fnum(pk[f])} s"),
             verdict({f: close(pk[f], 1.72, 0.2) for f in runs}),
-            "With stiction the axis stops dead at its first peak (0.77 s); without, it keeps "
-            "creeping upward for a while, which moves the peak later.",
+            "With stiction the axis stops dead at its first peak; without, it keeps creeping "
+            "upward for a while, which moves the peak later.",
         )
     )
     cc = {f: m(f, "conventional", "convergence_time") for f in runs}

@@ -14,11 +14,16 @@ Clock modes (parameter ``clock_mode``, fixed at start):
   catches up instead of shifting the schedule; stamps are the due times. More than
   ``MAX_CATCH_UP`` samples behind (a stall), it skips ahead and says so. The command
   watchdog applies 0 V after ``command_timeout`` without a valid command.
-* ``lockstep``: the plant is the time source. It publishes /clock and sample g, then
-  integrates sample g+1 only when the next command arrives; while it waits it publishes
-  /clock and the encoder sample again (same stamp) every ``RESEND_PERIOD`` of wall
-  time. A reset while a command is owed discards the next command (the answer to the
-  old sample). There is no watchdog: time does not pass without commands.
+* ``lockstep``: the plant is the time source. It publishes /clock and sample g (sim
+  time ``LOCKSTEP_EPOCH_NS`` + g*T, monotonic across resets), then integrates sample
+  g+1 only when the next command arrives; while it waits it publishes /clock and the
+  encoder sample again (same stamp; applied_voltage and plant_truth are not repeated)
+  every ``RESEND_PERIOD`` of wall time. A reset publishes the new episode's first
+  sample at once, with a new stamp, and discards the next command: the answer to the
+  sample before the reset (not when nothing publishes motor_voltage). Should nothing
+  follow the discarded command for ``GIVE_UP_DISCARD``, it was the answer to the new
+  sample after all and is applied, so a reset never deadlocks the loop. There is no
+  watchdog: time does not pass without commands.
 
 Invalid commands: NaN/inf are dropped with a throttled warning and the held voltage
 stays (in lockstep the dropped command still answers its sample); values beyond
@@ -155,7 +160,7 @@ class PlantNode(Node):
             self._discarded_at = 0.0
             # wall time: the node clock may be the /clock this node itself drives
             wall = Clock(clock_type=ClockType.STEADY_TIME)
-            self._timer = self.create_timer(RESEND_PERIOD / 2, self._on_resend, clock=wall)
+            self._timer = self.create_timer(RESEND_PERIOD / 5, self._on_resend, clock=wall)
             self._publish_sample()
         else:
             self._t0: int | None = None
