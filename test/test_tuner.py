@@ -19,6 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.parameter import Parameter
 
 from adrc_controller.controller_node import ControllerNode
+from pso_tuner import metrics
 from pso_tuner.tuner_node import Tuner
 from theodolite_plant.plant_node import PlantNode
 
@@ -81,16 +82,33 @@ def test_bag_read_by_rosbags(tuned):
 
 
 def test_bag_values_match_the_episode(tuned):
-    """The encoder angles in the bag are the ones the tuner scored (same samples)."""
-    bag, result = tuned
+    """The bag holds the samples the tuner scored: each live episode has exactly its
+    500 samples (the lockstep plant holds between episodes), and the ITAE recomputed
+    from the bag's encoder angles and controller references equals the tuner's own
+    score in the episode-end marker, to the last bit."""
+    bag, _ = tuned
+    encoder, state, ends = {}, {}, []
     with open(_mcap(bag), "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        enc = [(msg.header.frame_id, msg.position[0])
-               for _, _, _, msg in reader.iter_decoded_messages(topics=["/encoder"])]
-    episodes = {}
-    for ep, pos in enc:
-        episodes.setdefault(ep, []).append(pos)
-    # 8 live episodes (before, 6 online, after), each at least its 500 samples
-    assert sum(len(v) >= 500 for v in episodes.values()) >= 8
-    final = max(episodes, key=int)
-    assert abs(np.degrees(episodes[final][499]) - 0.4) < 0.4
+        for _, channel, _, msg in reader.iter_decoded_messages(
+                topics=["/encoder", "/controller_state", "/tuner/episode"]):
+            if channel.topic == "/encoder":
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                # a republished sample counts once
+                encoder.setdefault(int(msg.header.frame_id), {})[stamp * 1e-9] = msg.position[0]
+            elif channel.topic == "/controller_state":
+                fields = msg.layout.dim[0].label.split(",")
+                row = dict(zip(fields, msg.data, strict=True))
+                state[row["stamp"]] = row
+            elif json.loads(msg.data)["label"] == "episode_end":
+                ends.append(json.loads(msg.data))
+    assert len(ends) == 8
+    for end in ends:
+        samples = encoder[end["plant_episode"]]
+        assert len(samples) == 500
+        stamps = sorted(samples)
+        t = np.array(stamps) - stamps[0]
+        y = np.array([samples[s] for s in stamps])
+        ref = np.array([state[s]["ref"] for s in stamps])
+        assert np.array_equal(y, [state[s]["y"] for s in stamps])
+        assert metrics.itae(t, ref, y) == end["itae"]

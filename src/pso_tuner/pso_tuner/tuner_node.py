@@ -137,8 +137,11 @@ class Tuner(Node):
         base = sc.candidate(key).controller
         T = sc.sample_time
         n = int(round(p["episode_duration"] / T))
+        # episode_samples: in lockstep the plant holds after each episode, so nothing
+        # runs (or is recorded) between episodes
         self._set_plant({"model_units": sc.plant.model_units, "friction": sc.plant.friction,
-                         "U0": sc.plant.U0, "initial_angle": sc.reference.initial})
+                         "U0": sc.plant.U0, "initial_angle": sc.reference.initial,
+                         "episode_samples": n})
         settings = (sc.pso or pso.PSOSettings()).replace(
             iterations=p["iterations"], particles=p["particles"], seed=p["seed"])
         names = settings.parameters

@@ -84,6 +84,16 @@ NODE_SCHEMA = Schema(
             hi=1e6,
         ),
         ParamSpec("publish_truth", True, "publish plant_truth every sample", ""),
+        ParamSpec(
+            "episode_samples",
+            0,
+            "lockstep: after this many samples of an episode the plant holds (time stops, "
+            "nothing is published) until the next ~/reset; 0 runs on",
+            "",
+            lo=0,
+            hi=10**9,
+            integer=True,
+        ),
     ]
 )
 FULL_SCHEMA = Schema([*SCHEMA, *NODE_SCHEMA])
@@ -103,6 +113,7 @@ class NodeSettings:
     command_timeout: float
     initial_angle: float
     publish_truth: bool
+    episode_samples: int
 
 
 def build(values: dict) -> tuple[PlantConfig, NodeSettings]:
@@ -158,6 +169,8 @@ class PlantNode(Node):
             self._discard = False
             self._discarded: float | None = None  # the command discarded at the last reset
             self._discarded_at = 0.0
+            self._held = False  # episode_samples reached: wait for a reset
+            self._episode_index = 0  # index within the episode of the sample published last
             # wall time: the node clock may be the /clock this node itself drives
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self._timer = self.create_timer(RESEND_PERIOD / 5, self._on_resend, clock=wall)
@@ -300,6 +313,8 @@ class PlantNode(Node):
     # --- lockstep -----------------------------------------------------------------------
 
     def _lockstep_command(self, u: float):
+        if self._held:
+            return  # the episode is over; nothing is owed
         if self._discard:
             self._discard = False
             self._discarded, self._discarded_at = u, time.monotonic()
@@ -309,6 +324,13 @@ class PlantNode(Node):
         self._hold(u)  # a dropped command still answers its sample: the old one is held
         self._integrate(self._u_hold)
         self.samples += 1
+        self._episode_index += 1
+        limit = self._settings.episode_samples
+        if limit and self._episode_index >= limit:
+            # an episode of exactly `limit` samples: no more load on the machine or
+            # the recorder between episodes, and a bag that ends where the episode does
+            self._held = True
+            return
         self._publish_sample()
 
     def _on_resend(self):
@@ -320,7 +342,7 @@ class PlantNode(Node):
             u, self._discarded = self._discarded, None
             self._lockstep_command(u)
             return
-        if now - self._published_wall >= RESEND_PERIOD:
+        if not self._held and now - self._published_wall >= RESEND_PERIOD:
             self._clock_pub.publish(self._clock_msg)
             self._enc_pub.publish(self._enc)
             self._published_wall = time.monotonic()
@@ -338,8 +360,11 @@ class PlantNode(Node):
         self._u_hold = 0.0
         if self.lockstep:
             # the answer to the sample published last may still be on its way
-            self._discard = self._cmd_sub.get_publisher_count() > 0
+            # (nothing is owed once an episode has ended on episode_samples)
+            self._discard = self._cmd_sub.get_publisher_count() > 0 and not self._held
             self._discarded = None
+            self._held = False
+            self._episode_index = 0
             self.samples += 1  # a new stamp, so that a controller sees a new sample
             self._publish_sample()
         else:
