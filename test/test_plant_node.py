@@ -231,7 +231,7 @@ def test_parameters_have_descriptors_and_documented_defaults(ctx):
     probe = rosutil.Probe("probe", ctx)
     with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
         values = probe.get_parameters("/plant", ["command_timeout", "substeps", "J", "U0"])
-        assert values == {"command_timeout": 0.05, "substeps": 16, "J": 0.2, "U0": 9.0}
+        assert values == {"command_timeout": 0.05, "substeps": 4, "J": 0.2, "U0": 9.0}
         d = plant.describe_parameter("J")
         assert "inertia" in d.description and "kg*m^2" in d.description
         assert "range: (0, inf)" in d.additional_constraints

@@ -199,12 +199,13 @@ def test_ripple_is_locked_to_the_physical_angle(units):
 
 
 def test_slide_equals_stick_while_sliding():
-    """Away from w = 0 the two friction models are the same equations, bit for bit."""
+    """Away from w = 0 the two friction models are the same equations, bit for bit
+    (at the same sub-step count: their defaults differ)."""
     t = np.arange(4000) * T
     volts = 7.0 + 2.0 * np.sin(2 * np.pi * t)  # steady speed stays above 0.3 deg/s
     x0 = np.array([0.5, 3.0])  # moving at 3 deg/s
-    stick = run(PlantConfig(friction="stick"), volts, x0=x0)
-    slide = run(PlantConfig(friction="slide"), volts, x0=x0)
+    stick = run(PlantConfig(friction="stick", substeps=16), volts, x0=x0)
+    slide = run(PlantConfig(friction="slide", substeps_slide=16), volts, x0=x0)
     assert stick[1].min() > 0.0
     for a, b in zip(stick, slide, strict=True):
         np.testing.assert_array_equal(a, b)
@@ -244,7 +245,7 @@ def test_breakaway_differs_by_slides_sgn0_only_first_order():
     diffs = []
     for n in (8, 16, 32):
         th_stick = run(PlantConfig(friction="stick", substeps=n), volts)[0]
-        th_slide = run(PlantConfig(friction="slide", substeps=n), volts)[0]
+        th_slide = run(PlantConfig(friction="slide", substeps_slide=n), volts)[0]
         diffs.append(np.max(np.abs(th_slide - th_stick)))
     assert diffs[0] > 0
     assert diffs[0] / diffs[1] == pytest.approx(2.0, rel=0.05)
@@ -270,16 +271,17 @@ def convergence_trajectories():
 
 def halving_change(config: PlantConfig, volts, substeps: int) -> float:
     """max |theta_n - theta_2n| (rad) over the trajectory."""
-    a = run(config.replace(substeps=substeps), volts)[0]
-    b = run(config.replace(substeps=2 * substeps), volts)[0]
+    a = run(config.replace(substeps=substeps, substeps_slide=substeps), volts)[0]
+    b = run(config.replace(substeps=2 * substeps, substeps_slide=2 * substeps), volts)[0]
     return float(np.max(np.abs(a - b)))
 
 
 @pytest.mark.parametrize("name", ["frictionless", "frictionless_si", "slide", "stick"])
 def test_default_substeps_converged(name):
     config, volts = convergence_trajectories()[name]
-    assert config.substeps == SCHEMA.specs["substeps"].default
-    assert halving_change(config, volts, config.substeps) < 1e-6
+    key = "substeps_slide" if config.friction == "slide" else "substeps"
+    assert config.effective_substeps == SCHEMA.specs[key].default
+    assert halving_change(config, volts, config.effective_substeps) < 1e-6
 
 
 # --- invalid commands ---------------------------------------------------------------

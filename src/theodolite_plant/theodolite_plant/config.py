@@ -60,12 +60,23 @@ SCHEMA = Schema(
         ParamSpec("load_sine_amplitude", 0.0, "amplitude of a sinusoidal load", "N*m", lo=0.0),
         ParamSpec("load_sine_frequency", 0.0, "frequency of the sinusoidal load", "Hz", lo=0.0),
         ParamSpec("load_sine_phase", 0.0, "phase of the sinusoidal load", "rad"),
-        # 16: slide's sgn(0) = 0 at breakaway makes its error first order in the sub-step;
-        # stick and frictionless runs would converge with 1 (test_model.py measures both)
+        # The count is chosen per friction model by measurement (test_model.py): stick
+        # and frictionless runs converge at 4th order (halving 4 -> 8 changes a 5 s
+        # closed loop by 1e-14 rad), slide's sgn(0) = 0 at every breakaway makes its error
+        # first order, and 16 is the smallest count that keeps it under 1e-6 rad.
         ParamSpec(
             "substeps",
+            4,
+            "RK4 integration sub-steps per 1 ms sample with stick friction",
+            "",
+            lo=1,
+            hi=1000,
+            integer=True,
+        ),
+        ParamSpec(
+            "substeps_slide",
             16,
-            "RK4 integration sub-steps per 1 ms sample",
+            "RK4 integration sub-steps per 1 ms sample with slide friction",
             "",
             lo=1,
             hi=1000,
@@ -120,7 +131,8 @@ class PlantConfig:
     load_sine_amplitude: float = 0.0
     load_sine_frequency: float = 0.0
     load_sine_phase: float = 0.0
-    substeps: int = 16
+    substeps: int = 4
+    substeps_slide: int = 16
     encoder_cpr: int = 2**23
     encoder_noise: float = 0.0
     noise_seed: int = 0
@@ -159,6 +171,11 @@ class PlantConfig:
         return model_per_rad(self.model_units)
 
     @property
+    def effective_substeps(self) -> int:
+        """The sub-step count in force for this friction model."""
+        return self.substeps_slide if self.friction == "slide" else self.substeps
+
+    @property
     def encoder_resolution(self) -> float:
         """One encoder count in rad (0 for an ideal encoder)."""
         return 0.0 if self.encoder_cpr == 0 else 2.0 * math.pi / self.encoder_cpr
@@ -187,6 +204,6 @@ class PlantConfig:
             2.0 * math.pi * self.load_sine_frequency,
             self.load_sine_phase,
         )
-        c[P_SUBSTEPS] = self.substeps
+        c[P_SUBSTEPS] = self.effective_substeps
         c[P_H] = self.sample_time
         return c

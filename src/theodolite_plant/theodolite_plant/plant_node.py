@@ -184,7 +184,7 @@ class PlantNode(Node):
             self._timer = self.create_timer(self._config.sample_time, self._on_tick)
         self.get_logger().info(
             f"plant up: {self._settings.clock_mode}, {self._config.model_units} units, "
-            f"{self._config.friction} friction, {self._config.substeps} sub-steps, "
+            f"{self._config.friction} friction, {self._config.effective_substeps} sub-steps, "
             f"at {self._settings.initial_angle:g} rad"
         )
 
