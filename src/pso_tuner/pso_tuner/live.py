@@ -8,6 +8,7 @@ from a thread other than the one spinning the node's executor.
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from dataclasses import dataclass
@@ -17,11 +18,18 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
+
+
+def _deep(profile: QoSProfile, depth: int = 20_000) -> QoSProfile:
+    deep = copy.copy(profile)
+    deep.depth = depth
+    return deep
 
 
 def _key(stamp_ns: int) -> float:
@@ -95,9 +103,11 @@ class EpisodeClient:
         self._c = _Collector()
         self.state_fields: tuple[str, ...] = ()
         self.last_episode = -1
-        node.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+        # A Python client can fall seconds behind two 1 kHz streams on a busy machine; a
+        # deep reader history lets it catch up instead of losing the episode's start.
+        node.create_subscription(JointState, "encoder", self._on_encoder, _deep(qos.LOOP))
         node.create_subscription(Float64MultiArray, "controller_state", self._on_state,
-                                 qos.DIAGNOSTIC)
+                                 _deep(qos.DIAGNOSTIC))
 
     # --- callbacks (executor thread) ---------------------------------------------
     def _on_encoder(self, msg: JointState):
@@ -173,9 +183,9 @@ class EpisodeClient:
         if not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
         if not c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01):
-            c.episode = -1
+            episode, c.episode = c.episode, -1
             raise EpisodeError(
-                f"episode {c.episode}: {c.pairs} of {n_samples} samples arrived in time")
+                f"episode {episode}: {c.pairs} of {n_samples} samples arrived in time")
         with c.lock:
             episode = c.episode
             c.episode = -1  # collect nothing until the next run

@@ -1,0 +1,52 @@
+"""The loop on the wall clock, as three processes (plant, controller, and a client in
+the role of the tuner), follows the offline simulation closely.
+
+Not exactly: over DDS in Python a command reaches the plant about one sample after the
+encoder sample it answers (../shared/notes/ros-platform.md: round trip p50 0.5-0.7 ms,
+p99 ~2 ms at 1 kHz), so the loop runs with a transport delay of one sample, sometimes
+two, and under load a late sample can be missed. The tolerance below is what such a
+delay does to S4 (measured offline by delaying the simulated command by one and two
+samples): the step's trajectory moves by well under 0.02 deg, a twentieth of the
+0.4 deg step, while a broken loop (no control, wrong sign, wrong units) misses by the
+whole step.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rosutil
+
+from pso_tuner import metrics, scenario
+from pso_tuner.live import EpisodeClient
+from pso_tuner.tuner_node import controller_values
+
+BIN = Path(sys.executable).parent
+DURATION = 2.0
+TOLERANCE_DEG = 0.02
+
+
+@pytest.mark.timeout(240)
+def test_realtime_trajectory_close_to_offline(processes):
+    sc = scenario.load("S4")
+    cand = sc.candidate("conventional")
+    sim = sc.simulate(duration=DURATION, candidates=[cand]).candidate(0)
+    processes.start([str(BIN / "theodolite-plant")])
+    processes.start([str(BIN / "theodolite-controller")])
+    with rosutil.ros_context() as ctx:
+        node = rosutil.Probe("realtime_client", ctx)
+        client = EpisodeClient(node, timeout=60.0)
+        with rosutil.Spinner(rosutil.executor(ctx, node)):
+            ok, reason = client.set_gains(controller_values(cand.controller, sc.reference))
+            assert ok, reason
+            ep = client.run(sc.n_samples(DURATION), timeout=120.0)
+    # the samples are 1 ms apart on the wall clock (stamps are the plant's deadlines)
+    assert np.allclose(np.diff(ep.t), 1e-3, atol=1e-6)
+    err = np.degrees(np.abs(ep.y - sim["y"]))
+    assert err.max() < TOLERANCE_DEG, f"max deviation {err.max():.4f} deg"
+    live = metrics.itae(ep.t, ep.state["ref"], ep.y)
+    offline = metrics.itae(sim["t"], sim["v"], sim["y"])
+    assert live / offline == pytest.approx(1.0, abs=0.25)
