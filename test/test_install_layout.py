@@ -27,9 +27,18 @@ PACKAGES = {
 
 
 def _pip_install(prefix: Path, pkg: str, editable: bool):
-    cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-           "--ignore-installed",  # never uninstall the project's own venv install
-           "--prefix", str(prefix)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pip",
+        "install",
+        "-q",
+        "--no-deps",
+        "--no-build-isolation",
+        "--ignore-installed",  # never uninstall the project's own venv install
+        "--prefix",
+        str(prefix),
+    ]
     cmd += ["-e", str(ROOT / "src" / pkg)] if editable else [str(ROOT / "src" / pkg)]
     subprocess.run(cmd, check=True, cwd=prefix, capture_output=True)
 
@@ -46,9 +55,16 @@ def _executables(prefix: Path, pkg: str) -> list[str]:
     """ros2pkg.api.get_executable_paths, with the index lookup ros2 run does first."""
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
     found = subprocess.run(
-        [sys.executable, "-c",
-         f"from ament_index_python.packages import get_package_prefix as g; print(g({pkg!r}))"],
-        env=env, check=True, capture_output=True, text=True).stdout.strip()
+        [
+            sys.executable,
+            "-c",
+            f"from ament_index_python.packages import get_package_prefix as g; print(g({pkg!r}))",
+        ],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     assert Path(found) == prefix
     base = prefix / "lib" / pkg
     return sorted(p.name for p in base.iterdir() if p.is_file() and os.access(p, os.X_OK))
@@ -72,11 +88,13 @@ def _site_packages(prefix: Path) -> str:
 def test_executable_starts_node(prefix, pkg, exe, ros_graph):
     name = f"layout_probe_{exe}_{os.getpid()}"
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=_site_packages(prefix))
-    proc = procutil.start([str(prefix / "lib" / pkg / exe), "--ros-args", "-r",
-                           f"__node:={name}"], env=env)
+    proc = procutil.start(
+        [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"], env=env
+    )
     try:
         up = procutil.wait_until(
-            lambda: proc.poll() is not None or name in ros_graph.node_names(), 60.0, 0.2)
+            lambda: proc.poll() is not None or name in ros_graph.node_names(), 60.0, 0.2
+        )
         assert up and proc.poll() is None, procutil.output(proc)
     finally:
         ros_graph.stop(proc)

@@ -46,8 +46,9 @@ def _episodes(ctx, sc, nodes=()) -> dict:
     with rosutil.Spinner(rosutil.executor(ctx, *nodes, client_node)):
         n = sc.n_samples(DURATION)
         for key in CANDIDATES:
-            ok, reason = client.set_gains(controller_values(sc.candidate(key).controller,
-                                                            sc.reference))
+            ok, reason = client.set_gains(
+                controller_values(sc.candidate(key).controller, sc.reference)
+            )
             assert ok, reason
             out[key] = client.run(n, timeout=100.0)
     return out
@@ -60,8 +61,9 @@ def _check(sc, sim, episodes):
         assert len(ep.y) == n
         np.testing.assert_allclose(ep.t, ref["t"], rtol=0, atol=1e-12)
         np.testing.assert_allclose(ep.y, ref["y"], rtol=0, atol=1e-9, err_msg=f"{key}: angle")
-        np.testing.assert_allclose(ep.state["u"], ref["u"], rtol=0, atol=1e-9,
-                                   err_msg=f"{key}: voltage")
+        np.testing.assert_allclose(
+            ep.state["u"], ref["u"], rtol=0, atol=1e-9, err_msg=f"{key}: voltage"
+        )
         # not a trivial loop: the axis moved most of the way to the 0.4 deg step
         assert np.degrees(ep.y[-1]) > 0.3
 
@@ -69,8 +71,9 @@ def _check(sc, sim, episodes):
 def test_one_executor(s4):
     sc, sim = s4
     with rosutil.ros_context() as ctx:
-        plant = PlantNode(context=ctx, parameter_overrides=[
-            SIM_TIME, Parameter("clock_mode", value="lockstep")])
+        plant = PlantNode(
+            context=ctx, parameter_overrides=[SIM_TIME, Parameter("clock_mode", value="lockstep")]
+        )
         controller = ControllerNode(context=ctx, parameter_overrides=[SIM_TIME])
         episodes = _episodes(ctx, sc, (plant, controller))
     _check(sc, sim, episodes)
@@ -79,10 +82,17 @@ def test_one_executor(s4):
 @pytest.mark.timeout(300)
 def test_separate_processes(s4, processes):
     sc, sim = s4
-    processes.start([str(BIN / "theodolite-plant"), "--ros-args", "-p", "use_sim_time:=true",
-                     "-p", "clock_mode:=lockstep"])
-    processes.start([str(BIN / "theodolite-controller"), "--ros-args",
-                     "-p", "use_sim_time:=true"])
+    processes.start(
+        [
+            str(BIN / "theodolite-plant"),
+            "--ros-args",
+            "-p",
+            "use_sim_time:=true",
+            "-p",
+            "clock_mode:=lockstep",
+        ]
+    )
+    processes.start([str(BIN / "theodolite-controller"), "--ros-args", "-p", "use_sim_time:=true"])
     with rosutil.ros_context() as ctx:
         episodes = _episodes(ctx, sc)
     _check(sc, sim, episodes)

@@ -30,13 +30,22 @@ SIM_TIME = Parameter("use_sim_time", value=True)
 def tuned(tmp_path_factory):
     bag = tmp_path_factory.mktemp("tune") / "online"
     with rosutil.ros_context() as ctx:
-        plant = PlantNode(context=ctx, parameter_overrides=[
-            SIM_TIME, Parameter("clock_mode", value="lockstep")])
+        plant = PlantNode(
+            context=ctx, parameter_overrides=[SIM_TIME, Parameter("clock_mode", value="lockstep")]
+        )
         controller = ControllerNode(context=ctx, parameter_overrides=[SIM_TIME])
-        tuner = Tuner(context=ctx, parameter_overrides=[
-            SIM_TIME, Parameter("mode", value="online"), Parameter("iterations", value=2),
-            Parameter("particles", value=3), Parameter("episode_duration", value=0.5),
-            Parameter("bag", value=str(bag)), Parameter("seed", value=3)])
+        tuner = Tuner(
+            context=ctx,
+            parameter_overrides=[
+                SIM_TIME,
+                Parameter("mode", value="online"),
+                Parameter("iterations", value=2),
+                Parameter("particles", value=3),
+                Parameter("episode_duration", value=0.5),
+                Parameter("bag", value=str(bag)),
+                Parameter("seed", value=3),
+            ],
+        )
         with rosutil.Spinner(rosutil.executor(ctx, plant, controller, tuner)):
             assert rosutil.wait_for(lambda: tuner.result is not None, timeout=240)
             # the bag is closed by the node's shutdown hook, as on Ctrl-C
@@ -73,12 +82,15 @@ def test_bag_read_by_rosbags(tuned):
             topics = {c.topic: c.msgtype for c in reader.connections}
             assert topics["/encoder"] == "sensor_msgs/msg/JointState"
             assert topics["/controller_state"] == "std_msgs/msg/Float64MultiArray"
-            markers = [json.loads(reader.deserialize(raw, c.msgtype).data)
-                       for c, _, raw in reader.messages()
-                       if c.topic == "/tuner/episode"]
+            markers = [
+                json.loads(reader.deserialize(raw, c.msgtype).data)
+                for c, _, raw in reader.messages()
+                if c.topic == "/tuner/episode"
+            ]
     starts = [m for m in markers if m["label"] == "episode_start"]
     assert [m["candidate"] for m in starts] == ["before"] + [f"online {i}" for i in range(6)] + [
-        "after"]
+        "after"
+    ]
 
 
 def test_bag_values_match_the_episode(tuned):
@@ -91,7 +103,8 @@ def test_bag_values_match_the_episode(tuned):
     with open(_mcap(bag), "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _, channel, _, msg in reader.iter_decoded_messages(
-                topics=["/encoder", "/controller_state", "/tuner/episode"]):
+            topics=["/encoder", "/controller_state", "/tuner/episode"]
+        ):
             if channel.topic == "/encoder":
                 stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
                 # a republished sample counts once

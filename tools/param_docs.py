@@ -31,14 +31,19 @@ def render() -> str:
         "",
     ]
     for node, schema in _schemas():
-        lines += [f"## {node}", "", "| name | default | unit | range | description |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            f"## {node}",
+            "",
+            "| name | default | unit | range | description |",
+            "|---|---|---|---|---|",
+        ]
         for s in schema:
             ro = " (read-only)" if s.read_only else ""
             default = f"`{s.default!r}`" if isinstance(s.default, str) else f"`{s.default}`"
             desc = s.description.replace("|", "\\|")
-            lines.append(f"| `{s.name}` | {default} | {s.unit or '-'} | {s.range_text()} | "
-                         f"{desc}{ro} |")
+            lines.append(
+                f"| `{s.name}` | {default} | {s.unit or '-'} | {s.range_text()} | {desc}{ro} |"
+            )
         lines.append("")
     return "\n".join(lines)
 

@@ -30,10 +30,17 @@ def main() -> int:
     sim = Parameter("use_sim_time", value=True)
     plant = PlantNode(parameter_overrides=[sim, Parameter("clock_mode", value="lockstep")])
     controller = ControllerNode(parameter_overrides=[sim])
-    tuner = Tuner(parameter_overrides=[
-        sim, Parameter("mode", value="online"), Parameter("iterations", value=2),
-        Parameter("particles", value=2), Parameter("episode_duration", value=0.5),
-        Parameter("bag", value=str(OUT)), Parameter("seed", value=7)])
+    tuner = Tuner(
+        parameter_overrides=[
+            sim,
+            Parameter("mode", value="online"),
+            Parameter("iterations", value=2),
+            Parameter("particles", value=2),
+            Parameter("episode_duration", value=0.5),
+            Parameter("bag", value=str(OUT)),
+            Parameter("seed", value=7),
+        ]
+    )
     ex = SingleThreadedExecutor()
     for n in (plant, controller, tuner):
         ex.add_node(n)

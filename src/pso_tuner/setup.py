@@ -9,9 +9,11 @@ import ament_setup  # noqa: E402
 
 ament_setup.package(
     "pso_tuner",
-    "Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the theodolite servo.",
+    "Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the "
+    "theodolite servo.",
     HERE,
-    nodes={"tuner": "theodolite-tuner"},  # `ros2 run pso_tuner <key>` runs console script <value>
+    # `ros2 run pso_tuner <key>` runs console script <value>
+    nodes={"tuner": "theodolite-tuner"},
     scripts={
         "theodolite-tuner": "pso_tuner.tuner_node:main",
         "theodolite-record": "pso_tuner.record:main",

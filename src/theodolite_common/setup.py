@@ -11,6 +11,7 @@ ament_setup.package(
     "theodolite_common",
     "Shared parameter schema, units and ROS glue for the theodolite servo workspace.",
     HERE,
-    nodes={},  # `ros2 run theodolite_common <key>` runs console script <value>
+    # `ros2 run theodolite_common <key>` runs console script <value>
+    nodes={},
     scripts={},
 )

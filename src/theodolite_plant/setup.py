@@ -9,8 +9,10 @@ import ament_setup  # noqa: E402
 
 ament_setup.package(
     "theodolite_plant",
-    "Theodolite DC torque motor model (Stribeck friction, stiction, cogging, load) and the plant node that emulates the servo hardware.",
+    "Theodolite DC torque motor model (Stribeck friction, stiction, cogging, load) "
+    "and the plant node that emulates the servo hardware.",
     HERE,
-    nodes={"plant": "theodolite-plant"},  # `ros2 run theodolite_plant <key>` runs console script <value>
+    # `ros2 run theodolite_plant <key>` runs console script <value>
+    nodes={"plant": "theodolite-plant"},
     scripts={"theodolite-plant": "theodolite_plant.plant_node:main"},
 )

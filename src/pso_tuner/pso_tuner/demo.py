@@ -37,9 +37,13 @@ def _stop(proc: subprocess.Popen, timeout: float = 10.0):
 
 
 def table(summary: dict) -> str:
-    rows = [("ITAE", "itae", "deg*s^2", 1.0), ("convergence time", "convergence_time", "s", 1.0),
-            ("overshoot", "overshoot", "%", 1.0), ("steady error", "steady_error", "deg", 1.0),
-            ("peak voltage", "max_control", "V", 1.0)]
+    rows = [
+        ("ITAE", "itae", "deg*s^2", 1.0),
+        ("convergence time", "convergence_time", "s", 1.0),
+        ("overshoot", "overshoot", "%", 1.0),
+        ("steady error", "steady_error", "deg", 1.0),
+        ("peak voltage", "max_control", "V", 1.0),
+    ]
     before, after = summary["before"]["metrics"], summary["after"]["metrics"]
     lines = [f"{'':18} {'before':>12} {'after':>12}  unit", "-" * 52]
     for label, key, unit, _ in rows:
@@ -67,14 +71,37 @@ def main(argv=None) -> int:
     bindir = Path(sys.executable).parent
     procs = []
     try:
-        procs.append(_start([str(bindir / "theodolite-plant"), "--ros-args", "-p",
-                             f"clock_mode:={mode}", *sim], logs / "plant.log"))
-        procs.append(_start([str(bindir / "theodolite-controller"), "--ros-args", *sim],
-                            logs / "controller.log"))
-        tuner = _start([str(bindir / "theodolite-tuner"), "--ros-args", *sim,
-                        "-p", "scenario:=S4", "-p", f"iterations:={args.iterations}",
-                        "-p", f"particles:={args.particles}", "-p", f"seed:={args.seed}",
-                        "-p", f"bag:={out}", "-p", "exit_when_done:=true"], logs / "tuner.log")
+        procs.append(
+            _start(
+                [str(bindir / "theodolite-plant"), "--ros-args", "-p", f"clock_mode:={mode}", *sim],
+                logs / "plant.log",
+            )
+        )
+        procs.append(
+            _start(
+                [str(bindir / "theodolite-controller"), "--ros-args", *sim], logs / "controller.log"
+            )
+        )
+        tuner = _start(
+            [
+                str(bindir / "theodolite-tuner"),
+                "--ros-args",
+                *sim,
+                "-p",
+                "scenario:=S4",
+                "-p",
+                f"iterations:={args.iterations}",
+                "-p",
+                f"particles:={args.particles}",
+                "-p",
+                f"seed:={args.seed}",
+                "-p",
+                f"bag:={out}",
+                "-p",
+                "exit_when_done:=true",
+            ],
+            logs / "tuner.log",
+        )
         procs.append(tuner)
         print(f"plant, controller and tuner running ({mode}); logs in {logs}/")
         with open(logs / "tuner.log") as follow:

@@ -93,12 +93,18 @@ class _Collector:
 class EpisodeClient:
     """Drives episodes of the controller named ``controller`` on plant ``plant``."""
 
-    def __init__(self, node: Node, controller: str = "controller", plant: str = "plant",
-                 timeout: float = 10.0):
+    def __init__(
+        self,
+        node: Node,
+        controller: str = "controller",
+        plant: str = "plant",
+        timeout: float = 10.0,
+    ):
         self.node = node
         self.timeout = timeout
         self._params = node.create_client(
-            SetParametersAtomically, f"{controller}/set_parameters_atomically")
+            SetParametersAtomically, f"{controller}/set_parameters_atomically"
+        )
         self._reset = node.create_client(Trigger, f"{plant}/reset")
         self._c = _Collector()
         self.state_fields: tuple[str, ...] = ()
@@ -106,8 +112,9 @@ class EpisodeClient:
         # A Python client can fall seconds behind two 1 kHz streams on a busy machine; a
         # deep reader history lets it catch up instead of losing the episode's start.
         node.create_subscription(JointState, "encoder", self._on_encoder, _deep(qos.LOOP))
-        node.create_subscription(Float64MultiArray, "controller_state", self._on_state,
-                                 _deep(qos.DIAGNOSTIC))
+        node.create_subscription(
+            Float64MultiArray, "controller_state", self._on_state, _deep(qos.DIAGNOSTIC)
+        )
 
     # --- callbacks (executor thread) ---------------------------------------------
     def _on_encoder(self, msg: JointState):
@@ -147,8 +154,10 @@ class EpisodeClient:
         """Block until plant and controller are both spinning (their topics flow)."""
         timeout = self.timeout if timeout is None else timeout
         if not _wait(lambda: self.last_episode >= 0 and self.state_fields, timeout):
-            raise EpisodeError("no encoder sample from the plant or no controller_state "
-                               f"from the controller within {timeout:g} s")
+            raise EpisodeError(
+                "no encoder sample from the plant or no controller_state "
+                f"from the controller within {timeout:g} s"
+            )
 
     def _call(self, client, request, attempts: int = 3):
         if not client.wait_for_service(timeout_sec=self.timeout):
@@ -168,7 +177,8 @@ class EpisodeClient:
         """Set ``values`` on the controller as one atomic set; (accepted, reason)."""
         self.wait_ready()
         req = SetParametersAtomically.Request(
-            parameters=[parameter(k, v) for k, v in values.items()])
+            parameters=[parameter(k, v) for k, v in values.items()]
+        )
         result = self._call(self._params, req).result
         return result.successful, result.reason
 
@@ -185,7 +195,8 @@ class EpisodeClient:
         if not c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01):
             episode, c.episode = c.episode, -1
             raise EpisodeError(
-                f"episode {episode}: {c.pairs} of {n_samples} samples arrived in time")
+                f"episode {episode}: {c.pairs} of {n_samples} samples arrived in time"
+            )
         with c.lock:
             episode = c.episode
             c.episode = -1  # collect nothing until the next run

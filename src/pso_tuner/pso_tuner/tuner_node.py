@@ -41,18 +41,37 @@ from .recorder import Recorder
 
 SCHEMA = Schema(
     [
-        ParamSpec("mode", "offline", "offline: PSO on the batch simulator, then live "
-                  "confirmation; online: every evaluation a live episode", "",
-                  choices=("offline", "online")),
+        ParamSpec(
+            "mode",
+            "offline",
+            "offline: PSO on the batch simulator, then live "
+            "confirmation; online: every evaluation a live episode",
+            "",
+            choices=("offline", "online"),
+        ),
         ParamSpec("scenario", "S4", "scenario name (S1..S4) or path to a scenario TOML", ""),
         ParamSpec("candidate", "", "scenario candidate to tune (default: its [pso] tune)", ""),
         ParamSpec("iterations", 40, "PSO iterations G", "", lo=1, hi=100000, integer=True),
         ParamSpec("particles", 30, "PSO swarm size m", "", lo=1, hi=10000, integer=True),
         ParamSpec("seed", 1, "PSO random seed", "", lo=0, hi=2**62, integer=True),
-        ParamSpec("episode_duration", 5.0, "length of one tuning episode", "s", lo=0.0,
-                  lo_open=True, hi=3600.0),
-        ParamSpec("confirm", 3, "offline mode: best candidates confirmed live", "", lo=1,
-                  hi=100, integer=True),
+        ParamSpec(
+            "episode_duration",
+            5.0,
+            "length of one tuning episode",
+            "s",
+            lo=0.0,
+            lo_open=True,
+            hi=3600.0,
+        ),
+        ParamSpec(
+            "confirm",
+            3,
+            "offline mode: best candidates confirmed live",
+            "",
+            lo=1,
+            hi=100,
+            integer=True,
+        ),
         ParamSpec("bag", "", "bag folder to record to ('' = bags/tune-DATE)", ""),
         ParamSpec("record", True, "record every episode to the bag", ""),
         ParamSpec("controller", "controller", "name of the controller node", ""),
@@ -63,16 +82,27 @@ SCHEMA = Schema(
 )
 
 #: topics every tuning bag holds (relative names resolve like the node's own)
-RECORDED = ("encoder", "motor_voltage", "applied_voltage", "reference", "controller_state",
-            "plant_truth", "/clock")
+RECORDED = (
+    "encoder",
+    "motor_voltage",
+    "applied_voltage",
+    "reference",
+    "controller_state",
+    "plant_truth",
+    "/clock",
+)
 
 
 def controller_values(cfg, reference: scenario.Reference) -> dict:
     """The controller parameters of a scenario candidate, reference profile included."""
-    values = {k: v for k, v in dataclasses.asdict(cfg).items()
-              if not CONTROLLER_SCHEMA.specs[k].read_only}  # fixed at node start
-    values.update(reference_mode=reference.mode, reference_target=reference.target,
-                  reference_rate=reference.rate)
+    values = {
+        k: v for k, v in dataclasses.asdict(cfg).items() if not CONTROLLER_SCHEMA.specs[k].read_only
+    }  # fixed at node start
+    values.update(
+        reference_mode=reference.mode,
+        reference_target=reference.target,
+        reference_rate=reference.rate,
+    )
     return values
 
 
@@ -87,7 +117,8 @@ class Tuner(Node):
         p = self.guard.values
         self.client = EpisodeClient(self, p["controller"], p["plant"])
         self._plant_params = self.create_client(
-            SetParametersAtomically, f"{p['plant']}/set_parameters_atomically")
+            SetParametersAtomically, f"{p['plant']}/set_parameters_atomically"
+        )
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         self.bag = Path(p["bag"] or f"bags/tune-{stamp}")
         self.recorder = Recorder(self, self.bag, RECORDED) if p["record"] else None
@@ -107,13 +138,15 @@ class Tuner(Node):
         ep = self.client.run(n)
         m = metrics.episode_metrics(ep.t, ep.state["ref"], ep.y, ep.state["u_cmd"], ep.omega)
         if self.recorder:
-            self.recorder.end_episode(candidate=label, itae=m["itae"],
-                                      plant_episode=ep.episode, samples=n)
+            self.recorder.end_episode(
+                candidate=label, itae=m["itae"], plant_episode=ep.episode, samples=n
+            )
         return ep, m
 
     def _set_plant(self, values: dict):
         req = SetParametersAtomically.Request(
-            parameters=[parameter(k, v) for k, v in values.items()])
+            parameters=[parameter(k, v) for k, v in values.items()]
+        )
         res = self.client._call(self._plant_params, req).result  # noqa: SLF001
         if not res.successful:
             raise EpisodeError(f"plant refused {values}: {res.reason}")
@@ -139,14 +172,23 @@ class Tuner(Node):
         n = int(round(p["episode_duration"] / T))
         # episode_samples: in lockstep the plant holds after each episode, so nothing
         # runs (or is recorded) between episodes
-        self._set_plant({"model_units": sc.plant.model_units, "friction": sc.plant.friction,
-                         "U0": sc.plant.U0, "initial_angle": sc.reference.initial,
-                         "episode_samples": n})
+        self._set_plant(
+            {
+                "model_units": sc.plant.model_units,
+                "friction": sc.plant.friction,
+                "U0": sc.plant.U0,
+                "initial_angle": sc.reference.initial,
+                "episode_samples": n,
+            }
+        )
         settings = (sc.pso or pso.PSOSettings()).replace(
-            iterations=p["iterations"], particles=p["particles"], seed=p["seed"])
+            iterations=p["iterations"], particles=p["particles"], seed=p["seed"]
+        )
         names = settings.parameters
-        log.info(f"scenario {sc.id}, candidate {key}: tuning {names} over "
-                 f"{p['episode_duration']:g} s episodes ({p['mode']})")
+        log.info(
+            f"scenario {sc.id}, candidate {key}: tuning {names} over "
+            f"{p['episode_duration']:g} s episodes ({p['mode']})"
+        )
 
         def values_of(position) -> dict:
             cfg = base.replace(**dict(zip(names, map(float, position), strict=True)))
@@ -159,8 +201,10 @@ class Tuner(Node):
         if p["mode"] == "offline":
             ref = sc.reference.series(n, T)
             res = pso.tune(sc.plant, base, ref, settings, initial_angle=sc.reference.initial)
-            log.info(f"offline PSO: {settings.iterations} x {settings.particles} episodes "
-                     f"in {res.wall_time:.2f} s, best simulated ITAE {res.best_fitness:.6g}")
+            log.info(
+                f"offline PSO: {settings.iterations} x {settings.particles} episodes "
+                f"in {res.wall_time:.2f} s, best simulated ITAE {res.best_fitness:.6g}"
+            )
             flat_f = res.fitness.reshape(-1)
             flat_x = res.positions.reshape(-1, len(names))
             order = np.argsort(flat_f, kind="stable")
@@ -176,8 +220,9 @@ class Tuner(Node):
             for i, (x, simulated) in enumerate(picks):
                 _, m = self.episode(f"confirm {i}", values_of(x), n)
                 gains = ", ".join(f"{k}={v:.4f}" for k, v in zip(names, x, strict=True))
-                log.info(f"confirm {i}: {gains}: live ITAE {m['itae']:.6g}, "
-                         f"simulated {simulated:.6g}")
+                log.info(
+                    f"confirm {i}: {gains}: live ITAE {m['itae']:.6g}, simulated {simulated:.6g}"
+                )
                 trials.append((m["itae"], i, x))
             best_x = min(trials, key=lambda tr: (tr[0], tr[1]))[2]
             history = res.history
@@ -206,7 +251,9 @@ class Tuner(Node):
     def _write(self, sc, key, before_ep, before, after_ep, after, tuned, history) -> dict:
         self.bag.mkdir(parents=True, exist_ok=True)
         summary = {
-            "scenario": sc.id, "candidate": key, "tuned": tuned,
+            "scenario": sc.id,
+            "candidate": key,
+            "tuned": tuned,
             "pso_history": [float(h) for h in history],
             "before": {"metrics": metrics.in_degrees(before)},
             "after": {"metrics": metrics.in_degrees(after)},
