@@ -57,8 +57,9 @@ def setup(args):
     sc = scenario.load("S4")
     if args.friction:
         sc = sc.variant(friction=args.friction)
-    if args.substeps:
-        sc = sc.replace(plant=sc.plant.replace(substeps=args.substeps))
+    if args.substeps:  # the count in force for either friction model
+        plant = sc.plant.replace(substeps=args.substeps, substeps_slide=args.substeps)
+        sc = sc.replace(plant=plant)
     settings = sc.pso.replace(iterations=args.iterations, particles=args.particles)
     base = sc.candidate(sc.pso_tune).controller
     ref = sc.reference.series(sc.n_samples(sc.pso_duration), sc.sample_time)
@@ -208,7 +209,7 @@ def main(argv=None) -> int:
         "--substeps",
         type=int,
         default=None,
-        help="override the plant's integration sub-steps (default: its default)",
+        help="override the plant's sub-steps (default: its default for the friction model)",
     )
     ap.add_argument(
         "--scalar-episodes",
@@ -229,7 +230,7 @@ def main(argv=None) -> int:
     print(
         f"PSO: {settings.iterations} x {settings.particles} = {n_ep} episodes of "
         f"{ref.size} samples ({ref.size * sc.sample_time:g} s), plant friction "
-        f"{sc.plant.friction}, {sc.plant.substeps} sub-steps per sample, "
+        f"{sc.plant.friction}, {sc.plant.effective_substeps} sub-steps per sample, "
         f"pruning {'on' if settings.prune else 'off'}"
     )
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from adrc_controller.eso import hurwitz_stable, small_signal_gains
+from theodolite_plant.config import PlantConfig
 
 from . import plots, pso, scenario, sim
 from .metrics import in_degrees
@@ -555,7 +556,12 @@ def s4_claims(s4: dict) -> list[Claim]:
                 )
             )
             + ". ITAE is dominated by the TD-limited rise (0.32 s for 0.4° at r = 16), so "
-            "its optimum is flat; β3 runs into its upper bound (20000).",
+            "its optimum is flat"
+            + (
+                "; β3 runs into its upper bound."
+                if any(b[2] >= 0.99 * runs[f].result.settings.upper[2] for f, b in best.items())
+                else "."
+            ),
         )
     )
     st = next(iter(runs.values())).stability["proposed"]
@@ -611,8 +617,8 @@ def s4_claims(s4: dict) -> list[Claim]:
             verdict({f: os_p[f] > os_c[f] for f in runs}),
             "Here the NTSM law climbs to the target in stick-slip steps (Fig. 10a) and barely "
             "overshoots, while the conventional law's ESO lags the breakaway and overshoots "
-            + per(lambda f: f"{fnum(os_c[f], 2)} %")
-            + ". Why the paper's NTSM overshoots more is not identified.",
+            + f"about {fnum(max(os_c.values()), 2)} %. Why the paper's NTSM overshoots more "
+            "is not identified.",
         )
     )
     pk = {f: m(f, "conventional", "peak_time") for f in runs}
@@ -855,8 +861,8 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
     ]
     md += [
         "| variant | best β1 | β2 | β3 | best W (deg·s²) | paper's gains W (deg·s²) "
-        "| episodes | small-signal unstable candidates | tuned observer stable? "
-        "| wall time (s) |",
+        "| episodes (stopped early) | small-signal unstable candidates "
+        "| tuned observer stable? | wall time (s) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (units, friction), run in s4.items():
@@ -864,12 +870,18 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
         md.append(
             f"| {variant_name(units, friction)} | {r.best[0]:.4f} | {r.best[1]:.4f} | "
             f"{r.best[2]:.4f} | {fnum(r.best_fitness * DEG, 4)} | "
-            f"{fnum(_pso_episode_itae(run, 'proposed') * DEG, 4)} | {r.info['simulated']} | "
-            f"{r.info['small_signal_unstable']} | "
+            f"{fnum(_pso_episode_itae(run, 'proposed') * DEG, 4)} | {r.info['simulated']} "
+            f"({r.info['pruned']}) | {r.info['small_signal_unstable']} | "
             f"{'yes' if r.info['observer_stable'] else 'no (small-signal test fails)'} | "
             f"{r.wall_time:.1f} |"
         )
-    md.append("")
+    md += [
+        "",
+        "Wall times are from a machine shared with other jobs; [SPEED.md](SPEED.md) has the "
+        "benchmark. An episode stops early once it is sure to score worse than its "
+        "particle's best (exact: the swarm moves as without it).",
+        "",
+    ]
     panels = {}
     for (u, f), run in s4.items():
         panels.setdefault(f"{u} units", {})[f"{f} friction"] = run.result.history * DEG
@@ -1067,7 +1079,10 @@ def write_report(
         "centred moving average (smooth moves and slow ramps score ~0, sign switching and "
         "noise score their jumps). Velocity undulation: total variation of ω beyond one "
         "rise and stop. S1 adds 1 arcsec of Gaussian encoder noise (the "
-        "paper's chatter claim is 'with noise'); the encoder has 2^23 counts per turn.",
+        "paper's chatter claim is 'with noise'); the encoder has 2^23 counts per turn. "
+        f"The plant integrates each 1 ms sample in {PlantConfig().substeps} RK4 sub-steps "
+        f"with stick friction and {PlantConfig(friction='slide').effective_substeps} with "
+        "slide friction (its defaults).",
         "",
         "Wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in wall.items()) + ".",
         "",
@@ -1085,12 +1100,15 @@ def write_report(
         md.append(f"| {c.id} | {c.text} | {c.paper} | {c.ours} | **{c.verdict}** | {cause} |")
     md += [
         "",
-        "In short: the trends of the sweeps (ω0, ωc, r) and the voltages reproduce; "
-        "the paper's convergence times do not: our loops settle several times faster, "
-        "and the paper's Table 2 velocities sit below its own TD profile, so its plant "
-        "responded more slowly than Table 1 and model.md's reading give. The PSO-tuned "
-        "gains of the paper fail the observer stability test and, in our model, leave "
-        "a limit cycle that shows in episodes longer than the tuning one.",
+        "In short: the directions of the sweeps largely reproduce (a larger ω0 chatters "
+        "more with noise; a larger ωc settles faster with less overshoot; a larger r moves "
+        "faster and commands more voltage), and so do the voltages (S2-4, S3-4) and, with "
+        "ESO gains PSO-tuned on this model, the proposed law's steady error (S4-8). The "
+        "paper's time scales do not: our loops converge several times sooner, and the "
+        "paper's Table 2 velocities sit below its own TD profile, so its plant lagged its "
+        "reference far more than Table 1 read as model.md says gives. The paper's PSO "
+        "gains fail the observer stability test and leave a limit cycle that a 5 s tuning "
+        "episode cannot see (S4-3). How the simulator is made fast: [SPEED.md](SPEED.md).",
         "",
     ]
     for name in SWEEPS:
