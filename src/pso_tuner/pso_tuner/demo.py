@@ -2,7 +2,7 @@
 would start them in three terminals; the tuner tunes S4 and the demo prints its
 before/after table. Every process is stopped on exit, also on Ctrl-C.
 
-    theodolite-demo [--out bags/demo-NAME] [--iterations 40] [--particles 30] [--realtime]
+    theodolite-demo [--out bags/demo-NAME] [--iterations 250] [--particles 30] [--realtime]
 """
 
 from __future__ import annotations
@@ -54,8 +54,10 @@ def table(summary: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=None, help="bag folder (default bags/demo-DATE)")
-    ap.add_argument("--iterations", type=int, default=40, help="offline PSO iterations")
-    ap.add_argument("--particles", type=int, default=30, help="PSO swarm size")
+    ap.add_argument(
+        "--iterations", type=int, default=250, help="offline PSO iterations (paper: 250)"
+    )
+    ap.add_argument("--particles", type=int, default=30, help="PSO swarm size (paper: 30)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
     args = ap.parse_args(argv)
