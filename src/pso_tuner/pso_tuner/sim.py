@@ -43,6 +43,19 @@ def _row(a, i):
     return a[i] if a.shape[0] > 1 else a[0]
 
 
+@njit(cache=True, inline="always")
+def _sample(x, S, g, c, res, noise, v, t):
+    """Sample k of one loop in the node's order: encoder, controller, plant.
+
+    Returns the encoder angle the controller read (rad) and the voltage the driver
+    applied; ``x`` and ``S`` advance in place. Both kernels run this, so the order of
+    operations exists once.
+    """
+    y, _ = encoder_reading(x[0], x[1], noise, res, c)
+    u = controller_step(S, g, y, v)
+    return y, plant_sample(x, u, t, c)
+
+
 @njit(cache=True, parallel=True)
 def _traces_kernel(
     G, C, R, V, NOISE, X0, S0, n_samples, record_state, Y, VR, UCMD, UA, TH, OM, PR, ST
@@ -74,10 +87,7 @@ def _traces_kernel(
             t = k * T
             TH[i, k] = x[0] * to_rad
             OM[i, k] = x[1] * to_rad
-            y, _ = encoder_reading(x[0], x[1], noise[k], res, c)
-            u = controller_step(S, g, y, v[k])
-            UA[i, k] = plant_sample(x, u, t, c)
-            Y[i, k] = y
+            Y[i, k], UA[i, k] = _sample(x, S, g, c, res, noise[k], v[k], t)
             VR[i, k] = v[k]
             UCMD[i, k] = S[S_UCMD]
             PR[i, k] = S[S_V1] * ctrl_to_rad
@@ -87,10 +97,11 @@ def _traces_kernel(
 
 @njit(cache=True, parallel=True)
 def _itae_kernel(G, C, R, V, NOISE, X0, S0, n_samples, active, bound, W, used):
-    """PSO fast path: ITAE ``W[i] = sum_k t_k |v_k - theta_k| T`` (rad s^2) only.
+    """PSO fast path: ITAE ``W[i] = sum_k t_k |v_k - y_k| T`` (rad s^2) only.
 
-    The loop is the one of :func:`_traces_kernel`; ``theta_k`` is the true angle at
-    sample ``k``. Candidates with ``active[i] == False`` are skipped (W = inf).
+    The loop is the one of :func:`_traces_kernel`; ``y_k`` is the encoder angle at
+    sample ``k``, the signal the live tuner scores (metrics.itae on the bag's encoder).
+    Candidates with ``active[i] == False`` are skipped (W = inf).
 
     Early exit, exact: every term of the sum is >= 0, so once the partial sum exceeds
     ``bound[i]`` the full ITAE does too. The episode stops there and ``W[i]`` is that
@@ -111,19 +122,16 @@ def _itae_kernel(G, C, R, V, NOISE, X0, S0, n_samples, active, bound, W, used):
         x = _row(X0, i).copy()
         S = _row(S0, i).copy()
         T = c[P_H]
-        to_rad = c[P_RAD]
         limit = bound[i]
         acc = 0.0
         k = 0
         while k < n_samples:
             t = k * T
-            acc += t * abs(v[k] - x[0] * to_rad)
+            y, _ = _sample(x, S, g, c, res, noise[k], v[k], t)
+            acc += t * abs(v[k] - y)
+            k += 1
             if acc * T > limit:  # the very product W is formed with: exact, monotone
                 break
-            y, _ = encoder_reading(x[0], x[1], noise[k], res, c)
-            u = controller_step(S, g, y, v[k])
-            plant_sample(x, u, t, c)
-            k += 1
         used[i] = k
         W[i] = acc * T if math.isfinite(acc) else math.inf
 

@@ -100,7 +100,7 @@ def test_fast_path_itae_equals_the_metric_on_the_traces():
     fast = sim.run_itae(batch)
     tr = sim.run_traces(batch)
     for i in range(batch.n):
-        assert fast[i] == pytest.approx(metrics.itae(tr.t, tr.v[i], tr.theta[i]), rel=1e-12)
+        assert fast[i] == pytest.approx(metrics.itae(tr.t, tr.v[i], tr.y[i]), rel=1e-12)
 
 
 def test_early_exit_is_exact_below_the_bound_and_a_lower_bound_above_it():
