@@ -50,7 +50,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
-from theodolite_common.node_main import run
+from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 
 from .config import G_MPR, LAW_CODE, SCHEMA, ControllerConfig
@@ -269,7 +269,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return run(ControllerNode, args)
+    return run(ControllerNode, args, executor_factory=EventsLoop)
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
-from theodolite_common.node_main import run
+from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
 
@@ -386,7 +386,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    return run(PlantNode, args=args)
+    return run(PlantNode, args=args, executor_factory=EventsLoop)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,269 @@
+"""Lockstep speed: simulated seconds per wall second of the closed loop (issue 8).
+
+    .venv/bin/python benchmarks/lockstep_speed.py                # both layouts, 10 s episodes
+    .venv/bin/python benchmarks/lockstep_speed.py --layout processes --record -s 20
+
+The loop is S4's conventional ADRC on its 0.4 deg step, plant in lockstep
+(``clock_mode = lockstep``, ``episode_samples`` = the episode, so the plant holds at
+its end), everything on ``use_sim_time``.
+
+* ``processes``: ``theodolite-plant`` and ``theodolite-controller`` as two processes
+  (optionally ``theodolite-record`` on the loop topics as a third), in a ROS domain of
+  their own, each in its own process group, always stopped. This script waits for the
+  plant to hold, resets it and watches ``/clock`` (best effort, raw, never deserialised)
+  until the stamp of the episode's last sample; wall time runs from the reset request
+  to that sample.
+* ``one``: both nodes in one executor in this process; the episode is done when the
+  plant has published its last sample (``PlantNode.samples``).
+
+Each layout runs ``--episodes`` episodes and prints each and the best; goal >= 3x real
+time across processes. Load average is printed: the machine is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import struct
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import graphproc  # noqa: E402
+from loop_health import LOOP_TOPICS, controller_params, ros_params  # noqa: E402
+
+GOAL = 3.0  # x real time, across processes
+T = 0.001
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("-s", "--seconds", type=float, default=10.0, help="simulated s per episode")
+    p.add_argument("-e", "--episodes", type=int, default=3)
+    p.add_argument("--layout", choices=("processes", "one", "both"), default="both")
+    p.add_argument("--executor", choices=graphproc.EXECUTORS, help="default: the nodes' own")
+    p.add_argument("--record", action="store_true", help="processes: a recorder too")
+    p.add_argument("--nice", type=int, help="processes: nice value of plant and controller")
+    p.add_argument("--affinity", help="processes: CPU sets plant/controller, e.g. 0/1")
+    return p.parse_args(argv)
+
+
+def _executor(kind: str | None, context):
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+    from theodolite_common.node_main import EventsLoop
+
+    if kind in (None, "events"):
+        return EventsLoop(context=context)
+    cls = {"single": SingleThreadedExecutor, "multi": MultiThreadedExecutor}[kind]
+    return cls(context=context)
+
+
+def across_processes(args, n: int) -> list[float]:
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import Trigger
+
+    env = dict(os.environ)
+    graphproc.claim_domain(env)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    _, _, values = controller_params()
+    logs = graphproc.logdir("lockstep_speed-")
+    speeds = []
+    with graphproc.Processes(env, logs) as procs:
+        if args.record:
+            procs.start(
+                "recorder",
+                [
+                    str(graphproc.BIN / "theodolite-record"),
+                    "-o",
+                    str(logs / "bag"),
+                    "--no-snapshot",
+                    *LOOP_TOPICS,
+                ],
+            )
+        procs.start(
+            "controller",
+            graphproc.node_command(
+                "controller", args.executor, ["-p", "use_sim_time:=true", *ros_params(values)]
+            ),
+        )
+        procs.start(
+            "plant",
+            graphproc.node_command(
+                "plant",
+                args.executor,
+                [
+                    "-p",
+                    "use_sim_time:=true",
+                    "-p",
+                    "clock_mode:=lockstep",
+                    "-p",
+                    f"episode_samples:={n}",
+                ],
+            ),
+        )
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        try:
+            node = rclpy.create_node("lockstep_speed", context=ctx)
+            # (EventsExecutor delivered no raw /clock message here: the observer spins
+            # the executor that does)
+            ex = _executor("single", ctx)
+            ex.add_node(node)
+            seen = {"stamp": 0, "wall": 0.0}
+
+            def on_clock(data: bytes):
+                sec, nsec = struct.unpack_from("<iI", data, 4)
+                seen["stamp"], seen["wall"] = sec * 1_000_000_000 + nsec, time.monotonic()
+
+            # best effort: a reliable reader here (as first written) slowed the loop ten
+            # times over, the plant's /clock writer waiting on its acknowledgements
+            watch = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+            node.create_subscription(Clock, "/clock", on_clock, watch, raw=True)
+
+            def idle(quiet=0.3, timeout=300.0):
+                # the plant holds (publishes nothing) once an episode has its samples
+                end = time.monotonic() + timeout
+                while time.monotonic() - max(seen["wall"], t_start) < quiet:
+                    ex.spin_once(timeout_sec=0.05)
+                    if time.monotonic() > end:
+                        raise RuntimeError("the plant never went idle")
+
+            reset = node.create_client(Trigger, "plant/reset")
+            deadline = time.monotonic() + 30
+            while node.count_subscribers("encoder") < 1 + args.record or not (
+                reset.service_is_ready()
+            ):
+                if time.monotonic() > deadline:
+                    raise RuntimeError("graph not up")
+                ex.spin_once(timeout_sec=0.05)
+            time.sleep(1.0)  # the recorder subscribes to every topic
+            pids = {name: p.pid for name, p in procs.procs.items()}
+            cpus = (
+                [{int(c) for c in part.split(",")} for part in args.affinity.split("/")]
+                if args.affinity
+                else None
+            )
+            for i, name in enumerate(("plant", "controller")):
+                graphproc.apply_scheduling(
+                    pids[name], nice=args.nice, cpus=cpus[i] if cpus else None
+                )
+            for _ in range(args.episodes):
+                t_start = time.monotonic()
+                idle()
+                procs.check_alive()
+                cpu0 = {k: graphproc.cpu_seconds(p) for k, p in pids.items()}
+                # the reset publishes the episode's sample 0 one period after the last
+                target = seen["stamp"] + n * round(T * 1e9)
+                t0 = time.monotonic()
+                fut = reset.call_async(Trigger.Request())
+                while seen["stamp"] < target:
+                    ex.spin_once(timeout_sec=0.1)
+                    if time.monotonic() - t0 > 30 + n * T * 10:
+                        raise RuntimeError(
+                            f"episode stuck {(target - seen['stamp']) / 1e6:g} "
+                            "ms of sim time before its end"
+                        )
+                wall = seen["wall"] - t0
+                assert fut.done()
+                cpu = {
+                    k: 100 * (graphproc.cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()
+                }
+                speeds.append(n * T / wall)
+                print(
+                    f"  processes: {n * T:g} s simulated in {wall:.2f} s wall = "
+                    f"{n * T / wall:.2f}x real time; CPU % "
+                    + ", ".join(f"{k} {v:.0f}" for k, v in cpu.items())
+                    + f"; load {graphproc.load()}",
+                    flush=True,
+                )
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+    return speeds
+
+
+def one_process(args, n: int) -> list[float]:
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    from adrc_controller.controller_node import ControllerNode
+    from theodolite_plant.plant_node import PlantNode
+
+    env = dict(os.environ)
+    graphproc.claim_domain(env)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    _, _, values = controller_params()
+    sim = Parameter("use_sim_time", value=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    speeds = []
+    try:
+        plant = PlantNode(
+            context=ctx,
+            parameter_overrides=[
+                sim,
+                Parameter("clock_mode", value="lockstep"),
+                Parameter("episode_samples", value=n),
+            ],
+        )
+        controller = ControllerNode(
+            context=ctx,
+            parameter_overrides=[sim, *(Parameter(k, value=v) for k, v in values.items())],
+        )
+        ex = _executor(args.executor, ctx)
+        ex.add_node(plant)
+        ex.add_node(controller)
+        for _ in range(args.episodes):
+            t0 = time.monotonic()
+            plant._on_reset(Trigger.Request(), Trigger.Response())  # as the service would
+            last = plant.samples + n - 1
+            while plant.samples < last:
+                ex.spin_once(timeout_sec=0.1)
+                if time.monotonic() - t0 > 30 + n * T * 10:
+                    raise RuntimeError("episode stuck")
+            wall = time.monotonic() - t0
+            speeds.append(n * T / wall)
+            print(
+                f"  one process: {n * T:g} s simulated in {wall:.2f} s wall = "
+                f"{n * T / wall:.2f}x real time; load {graphproc.load()}",
+                flush=True,
+            )
+        plant.destroy_node()
+        controller.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return speeds
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    n = int(round(args.seconds / T))
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    print(f"machine: {graphproc.machine()}; load average {graphproc.load()}")
+    print(
+        f"executor {args.executor or 'the nodes own'}, {args.seconds:g} s episodes, "
+        f"recorder {'on' if args.record else 'off'}"
+    )
+    try:
+        if args.layout in ("processes", "both"):
+            best = max(across_processes(args, n))
+            verdict = "MET" if best >= GOAL else "MISSED"
+            print(f"across processes: best {best:.2f}x real time   goal >= {GOAL:g}x: {verdict}")
+        if args.layout in ("one", "both"):
+            best = max(one_process(args, n))
+            print(f"one process: best {best:.2f}x real time")
+    except KeyboardInterrupt:
+        print("interrupted: nodes stopped", file=sys.stderr)
+        return 130
+    print(f"load average after {graphproc.load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

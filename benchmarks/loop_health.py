@@ -1,0 +1,461 @@
+"""Real-time loop health: plant, controller and recorder as three processes at 1 kHz.
+
+    .venv/bin/python benchmarks/loop_health.py                 # 60 s, the nodes as shipped
+    .venv/bin/python benchmarks/loop_health.py -d 20 --executor events --fifo 50
+
+Starts ``theodolite-plant`` (realtime), ``theodolite-controller`` (S4's conventional
+ADRC gains and its 0.4 deg step as parameters, ``reference_mode = step``) and
+``theodolite-record`` on the loop topics, each in a process group of its own, in a ROS
+domain of its own. Once the recorder has subscribed it resets the plant (episode 1:
+the controller restarts its TD, ESO and step profile on it), lets the loop run for
+``--duration`` s, stops everything (also on Ctrl-C) and reports from the bag:
+
+* encoder period: differences of the encoder messages' publish (source) times, i.e.
+  when the plant really sent each sample; the stamps themselves are the due times,
+  exactly 1 ms apart by construction.
+* fresh ticks: a controller tick (one controller_state message) is fresh when the
+  sample it used was at most one period old when it acted: publish time of the
+  controller_state minus its ``stamp`` field <= T. Older means a newer sample was
+  already due while the controller still worked on this one.
+* sample-to-command latency: for each motor_voltage, the stamp of the sample it
+  answers (from the controller_state published right after it: same ``u``, source time
+  not earlier) to its log time, the time the recorder, a third process like the
+  plant, received it. Its source time (controller's send) is given too.
+* commands in time: plant_truth at sample k+1 carries the voltage the plant applied
+  from k to k+1; it equals the controller's u for sample k when the command arrived
+  before the plant integrated on. This is what decides whether the loop equals the
+  offline simulation, which applies u(k) from k to k+1.
+* missed / doubled ticks: episode samples without, or with more than one, command;
+  samples the plant skipped (gaps in the stamps) or produced late in a catch-up burst.
+* CPU per process: utime + stime from /proc/<pid>/stat over the episode, as a share
+  of one core.
+* ITAE of the episode (true angle from plant_truth against the step) over the ITAE the
+  batch simulator computes for the same gains, scenario and duration.
+
+Scheduling options (priority, affinity, executor kind) exist to compare them; the
+defaults are what a user gets from the console scripts. Load average is printed
+before and after: the machine is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import signal
+import struct
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import graphproc  # noqa: E402
+
+T_NS = 1_000_000  # 1 kHz
+GOAL_FRESH = 99.9  # % of ticks
+GOAL_P99_LATENCY = 1.0  # ms
+GOAL_ITAE_RATIO = 1.05
+LOOP_TOPICS = ("encoder", "motor_voltage", "controller_state", "plant_truth", "applied_voltage")
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("-d", "--duration", type=float, default=60.0, help="episode length, s")
+    p.add_argument("--executor", choices=graphproc.EXECUTORS, help="plant+controller")
+    p.add_argument("--plant-executor", choices=graphproc.EXECUTORS, help="the plant's only")
+    p.add_argument("--nice", type=int, help="nice value of plant and controller")
+    p.add_argument("--fifo", type=int, help="SCHED_FIFO priority of plant and controller")
+    p.add_argument("--recorder-nice", type=int, help="nice value of the recorder")
+    p.add_argument("--recorder-fifo", type=int, help="SCHED_FIFO priority of the recorder")
+    p.add_argument(
+        "--affinity",
+        help="CPU sets as plant/controller/recorder, e.g. 0/1/0 or 0,1/0,1/0,1",
+    )
+    p.add_argument("--bag", type=Path, help="keep the bag here (default: a temporary one)")
+    p.add_argument("--json", type=Path, help="also write the figures to this file")
+    p.add_argument("--plant-arg", action="append", default=[], help="extra -p for the plant")
+    p.add_argument("--controller-arg", action="append", default=[], help="extra -p, controller")
+    return p.parse_args(argv)
+
+
+# --- the run ------------------------------------------------------------------------
+
+
+def controller_params():
+    from pso_tuner import scenario
+    from pso_tuner.tuner_node import controller_values
+
+    sc = scenario.load("S4")
+    cand = sc.candidate("conventional")
+    return sc, cand, controller_values(cand.controller, sc.reference)
+
+
+def ros_params(values: dict) -> list[str]:
+    out = []
+    for k, v in values.items():
+        out += ["-p", f"{k}:={v!r}" if isinstance(v, float) else f"{k}:={v}"]
+    return out
+
+
+def wait_graph_and_reset(timeout: float = 30.0) -> None:
+    """Wait until the recorder and controller have matched the loop's publishers, then
+    start episode 1 by resetting the plant. This process leaves ROS afterwards so that
+    it takes no part in the loop."""
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("loop_health", context=ctx)
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        want = {
+            "encoder": 2,
+            "motor_voltage": 2,
+            "controller_state": 1,
+            "plant_truth": 1,
+            "applied_voltage": 1,
+        }
+        deadline = time.monotonic() + timeout
+        while any(node.count_subscribers(t) < n for t, n in want.items()):
+            if time.monotonic() > deadline:
+                raise RuntimeError(
+                    "graph not up: " + ", ".join(f"{t} {node.count_subscribers(t)}" for t in want)
+                )
+            ex.spin_once(timeout_sec=0.05)
+        cli = node.create_client(Trigger, "plant/reset")
+        if not cli.wait_for_service(timeout_sec=timeout):
+            raise RuntimeError("plant/reset not available")
+        fut = cli.call_async(Trigger.Request())
+        ex.spin_until_future_complete(fut, timeout_sec=timeout)
+        if not fut.done() or not fut.result().success:
+            raise RuntimeError("plant/reset failed")
+        ex.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def run_graph(args, bag: Path, logs: Path) -> dict:
+    env = dict(os.environ)
+    domain = graphproc.claim_domain(env)
+    sc, cand, values = controller_params()
+    cpus = None
+    if args.affinity:
+        cpus = [{int(c) for c in part.split(",")} for part in args.affinity.split("/")]
+    run = {"domain": domain, "load_before": graphproc.load()}
+    with graphproc.Processes(env, logs) as procs:
+        procs.start(
+            "recorder",
+            [
+                str(graphproc.BIN / "theodolite-record"),
+                "-o",
+                str(bag),
+                "--no-snapshot",
+                *LOOP_TOPICS,
+            ],
+        )
+        procs.start(
+            "controller",
+            graphproc.node_command(
+                "controller",
+                args.executor,
+                ros_params(values) + [x for a in args.controller_arg for x in ("-p", a)],
+            ),
+        )
+        procs.start(
+            "plant",
+            graphproc.node_command(
+                "plant",
+                args.plant_executor or args.executor,
+                [x for a in args.plant_arg for x in ("-p", a)],
+            ),
+        )
+        # os.environ must carry the domain for this process's own ROS context
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+        wait_graph_and_reset()
+        time.sleep(0.5)  # the plant and the controller settle into their first episode
+        procs.check_alive()
+        pids = {n: p.pid for n, p in procs.procs.items()}
+        for i, name in enumerate(("plant", "controller", "recorder")):
+            graphproc.apply_scheduling(
+                pids[name],
+                nice=args.recorder_nice if name == "recorder" else args.nice,
+                fifo=args.recorder_fifo if name == "recorder" else args.fifo,
+                cpus=cpus[i] if cpus else None,
+            )
+        cpu0 = {n: graphproc.cpu_seconds(p) for n, p in pids.items()}
+        w0 = time.monotonic()
+        time.sleep(args.duration + 0.5)
+        wall = time.monotonic() - w0
+        cpu1 = {n: graphproc.cpu_seconds(p) for n, p in pids.items()}
+        procs.check_alive()
+        run["load_after"] = graphproc.load()
+        # the loop first, the recorder last, so the bag holds everything they sent
+        procs.stop_all(order=("plant", "controller", "recorder"))
+        run["plant_log"] = procs.tail("plant", 600)
+    run["cpu"] = {n: 100.0 * (cpu1[n] - cpu0[n]) / wall for n in pids}
+    run["scenario"], run["candidate"] = sc, cand
+    return run
+
+
+# --- reading the bag ------------------------------------------------------------------
+
+
+def _f64_array(data: bytes) -> np.ndarray:
+    """data[] of a CDR Float64MultiArray (layout with one dimension, as both nodes send)."""
+    o = 4  # encapsulation header; alignment counts from here
+    (ndim,) = struct.unpack_from("<I", data, o)
+    o += 4
+    for _ in range(ndim):
+        (n,) = struct.unpack_from("<I", data, o)
+        o += 4 + n
+        o = 4 + ((o - 4 + 3) & ~3)
+        o += 8  # size, stride
+    o += 4  # data_offset
+    (count,) = struct.unpack_from("<I", data, o)
+    o += 4
+    o = 4 + ((o - 4 + 7) & ~7)
+    return np.frombuffer(data, "<f8", count, o)
+
+
+def _labels(data: bytes) -> list[str]:
+    (n,) = struct.unpack_from("<I", data, 8)
+    return data[12 : 12 + n - 1].decode().split(",")
+
+
+def read_bag(bag: Path) -> dict:
+    """Per topic: log times, publish times, and the decoded fields the figures need."""
+    from mcap.reader import make_reader
+
+    out = {t: {"log": [], "pub": [], "val": []} for t in LOOP_TOPICS}
+    labels = {}
+    with open(bag / f"{bag.name}_0.mcap", "rb") as f:
+        for _schema, channel, msg in make_reader(f).iter_messages():
+            topic = channel.topic.lstrip("/")
+            if topic not in out:
+                continue
+            d, rec = msg.data, out[topic]
+            if topic == "encoder":
+                sec, nsec, n = struct.unpack_from("<iII", d, 4)
+                val = (sec * 1_000_000_000 + nsec, int(d[16 : 16 + n - 1] or -1))
+            elif topic in ("motor_voltage", "applied_voltage"):
+                val = struct.unpack_from("<d", d, 4)[0]
+            else:
+                if topic not in labels:
+                    labels[topic] = _labels(d)
+                val = _f64_array(d).copy()
+            rec["log"].append(msg.log_time)
+            rec["pub"].append(msg.publish_time)
+            rec["val"].append(val)
+    for t, rec in out.items():
+        rec["log"] = np.array(rec["log"], dtype=np.int64)
+        rec["pub"] = np.array(rec["pub"], dtype=np.int64)
+        if rec["val"] and isinstance(rec["val"][0], np.ndarray):
+            rec["val"] = np.vstack(rec["val"])
+        else:
+            rec["val"] = np.array(rec["val"])
+        if t in labels:
+            rec["fields"] = {name: i for i, name in enumerate(labels[t])}
+    return out
+
+
+# --- the figures ----------------------------------------------------------------------
+
+
+def pct(a, q) -> float:
+    return float(np.percentile(a, q)) if len(a) else math.nan
+
+
+def analyse(rec: dict, run: dict, duration: float) -> dict:
+    n = int(round(duration * 1e9 / T_NS))
+    enc = rec["encoder"]
+    stamps = enc["val"][:, 0].astype(np.int64)
+    episode = enc["val"][:, 1]
+    sel = np.flatnonzero(episode == 1)
+    # a plant that stalled skipped samples (its schedule jumps ahead, its episode time
+    # does not): the figures then cover the samples it did produce in the run
+    n_due = n
+    n = min(n, len(sel))
+    if n < 1000:
+        raise RuntimeError(f"episode 1 has only {len(sel)} encoder samples in the bag")
+    sel = sel[:n]
+    e_stamp, e_pub, e_log = stamps[sel], enc["pub"][sel], enc["log"][sel]
+    stamp_set = set(e_stamp.tolist())
+    fig = {"samples": n, "samples_due": n_due}
+
+    period = np.diff(e_pub) / 1e6
+    fig["encoder_period_ms"] = {
+        "p50": pct(period, 50),
+        "p99": pct(period, 99),
+        "max": float(period.max()),
+    }
+    fig["encoder_period_recv_ms"] = {
+        "p50": pct(np.diff(e_log) / 1e6, 50),
+        "p99": pct(np.diff(e_log) / 1e6, 99),
+        "max": float((np.diff(e_log) / 1e6).max()),
+    }
+    late = (e_pub - e_stamp) / 1e6  # the plant's own lateness against its schedule
+    fig["plant_publish_late_ms"] = {"p50": pct(late, 50), "p99": pct(late, 99)}
+    fig["plant_skipped_samples"] = int(np.sum(np.diff(e_stamp) // T_NS - 1))
+    fig["plant_late_over_period"] = int(np.sum(late > T_NS / 1e6))
+
+    st = rec["controller_state"]
+    fi = st["fields"]
+    # the controller sends the stamp as int ns * 1e-9 (float64, ~0.2 us resolution at
+    # today's epoch): form the encoder's the same way and match them exactly
+    e_key = e_stamp * 1e-9
+    s_key = st["val"][:, fi["stamp"]]
+    in_ep = np.isin(s_key, e_key)
+    s_stamp = e_stamp[np.searchsorted(e_key, s_key[in_ep])]
+    s_pub = st["pub"][in_ep]
+    s_u = st["val"][in_ep, fi["u"]]
+    s_t = st["val"][in_ep, fi["t"]]
+    age = (s_pub - s_stamp) / 1e6
+    fig["ticks"] = len(s_stamp)
+    fig["fresh_pct"] = 100.0 * float(np.mean(age <= T_NS / 1e6))
+    fig["sample_age_at_tick_ms"] = {"p50": pct(age, 50), "p99": pct(age, 99)}
+    uniq, counts = np.unique(s_stamp, return_counts=True)
+    fig["missed_ticks"] = int(len(stamp_set) - len(uniq))
+    fig["doubled_ticks"] = int(np.sum(counts > 1))
+
+    # each controller_state follows the motor_voltage it describes in the same callback
+    mv = rec["motor_voltage"]
+    order = np.argsort(mv["pub"], kind="stable")
+    m_pub, m_log, m_u = mv["pub"][order], mv["log"][order], mv["val"][order]
+    j = np.searchsorted(m_pub, s_pub, side="right") - 1
+    ok = (j >= 0) & (m_u[np.maximum(j, 0)] == s_u)
+    j = j[ok]
+    lat_recv = (m_log[j] - s_stamp[ok]) / 1e6
+    lat_send = (m_pub[j] - s_stamp[ok]) / 1e6
+    fig["matched_commands"] = int(ok.sum())
+    fig["latency_ms"] = {
+        "p50": pct(lat_recv, 50),
+        "p99": pct(lat_recv, 99),
+        "max": float(lat_recv.max()),
+    }
+    fig["latency_send_ms"] = {"p50": pct(lat_send, 50), "p99": pct(lat_send, 99)}
+    fig["transport_ms"] = {"p50": pct(lat_recv - lat_send, 50), "p99": pct(lat_recv - lat_send, 99)}
+    fig["controller_wait_ms"] = {  # encoder received (by the recorder) -> command sent
+        "p50": pct((m_pub[j] - np.interp(s_stamp[ok], e_stamp, e_log)) / 1e6, 50),
+        "p99": pct((m_pub[j] - np.interp(s_stamp[ok], e_stamp, e_log)) / 1e6, 99),
+    }
+
+    pt = rec["plant_truth"]
+    pf = pt["fields"]
+    p_t, p_theta, p_u = (pt["val"][:, pf[k]] for k in ("t", "theta", "u_applied"))
+    p_k = np.rint(p_t * 1000).astype(np.int64)
+    # the last n samples of the episode whose truth starts at t = 0 (episode 1's first)
+    starts = np.flatnonzero(p_k == 0)
+    start = starts[-1] if len(starts) else 0
+    seg = slice(start, start + n)
+    p_k, p_theta, p_u = p_k[seg], p_theta[seg], p_u[seg]
+    fig["truth_missing"] = int(n - len(np.intersect1d(p_k, np.arange(n))))
+    if fig["truth_missing"]:
+        # the recorder lost messages (it was starved): no exact ITAE for this run
+        print(f"plant_truth lacks {fig['truth_missing']} samples of the episode", file=sys.stderr)
+        n = int(np.argmax(p_k != np.arange(len(p_k)))) if len(p_k) else 0
+        n = n or len(p_k)
+        p_k, p_theta, p_u = p_k[:n], p_theta[:n], p_u[:n]
+    # sample index in the episode = position of the stamp among the samples produced
+    # (the truth is numbered the same way, also across skips)
+    s_idx = np.searchsorted(e_stamp, s_stamp)
+    u_by_k = dict(zip(s_idx.tolist(), s_u.tolist(), strict=True))
+    fig["controller_first_t"] = float(s_t.min()) if len(s_t) else math.nan
+    in_time = [u_by_k.get(k - 1) == p_u[k] for k in range(1, n)]
+    fig["commands_in_time_pct"] = 100.0 * float(np.mean(in_time))
+
+    from pso_tuner import metrics
+
+    sc, cand = run["scenario"], run["candidate"]
+    h = sc.sample_time
+    t = np.arange(n) * h
+    ref = sc.reference.series(n, h)
+    itae_rt = metrics.itae(t, ref, p_theta, h)
+    traces = sc.simulate(duration=n * h, candidates=[cand])
+    itae_sim = metrics.itae(traces.t, traces.v[0], traces.theta[0], h)
+    fig["itae_realtime"], fig["itae_offline"] = itae_rt, itae_sim
+    fig["itae_samples"] = n
+    fig["itae_ratio"] = itae_rt / itae_sim
+    fig["final_angle_deg"] = float(np.degrees(p_theta[-1]))
+    fig["cpu_pct"] = run["cpu"]
+    return fig
+
+
+def report(fig: dict, run: dict, args) -> str:
+    def trio(d, keys=("p50", "p99", "max")):
+        return " / ".join(f"{d[k]:.3f}" for k in keys if k in d)
+
+    def verdict(ok):
+        return "MET" if ok else "MISSED"
+
+    lat = fig["latency_ms"]
+    lines = [
+        f"machine: {graphproc.machine()}",
+        f"load average before {run['load_before']}, after {run['load_after']}",
+        f"run: {args.duration:g} s at 1 kHz, executor {args.executor or 'console script'}, "
+        f"nice {args.nice}, fifo {args.fifo}, recorder fifo {args.recorder_fifo}, "
+        f"affinity {args.affinity}",
+        f"samples produced {fig['samples']} of {fig['samples_due']} due, "
+        f"controller ticks {fig['ticks']}",
+        f"encoder period (publish) p50/p99/max ms: {trio(fig['encoder_period_ms'])}",
+        f"encoder period (receive) p50/p99/max ms: {trio(fig['encoder_period_recv_ms'])}",
+        f"plant publish after due p50/p99 ms: {trio(fig['plant_publish_late_ms'])}",
+        f"fresh ticks (sample <= 1 period old): {fig['fresh_pct']:.3f} %   "
+        f"goal >= {GOAL_FRESH} %: {verdict(fig['fresh_pct'] >= GOAL_FRESH)}",
+        f"  sample age at tick p50/p99 ms: {trio(fig['sample_age_at_tick_ms'])}",
+        f"sample-to-command latency (receive) p50/p99/max ms: {trio(lat)}   "
+        f"goal p99 <= {GOAL_P99_LATENCY} ms: {verdict(lat['p99'] <= GOAL_P99_LATENCY)}",
+        f"  stamp -> controller sends p50/p99 ms: {trio(fig['latency_send_ms'])}",
+        f"  controller sends -> received p50/p99 ms: {trio(fig['transport_ms'])}",
+        f"  encoder received -> command sent p50/p99 ms: {trio(fig['controller_wait_ms'])}",
+        f"commands applied in time by the plant: {fig['commands_in_time_pct']:.3f} %",
+        f"ITAE over the first {fig['itae_samples']} samples (truth missing in the bag: "
+        f"{fig['truth_missing']})",
+        f"missed ticks {fig['missed_ticks']}, doubled {fig['doubled_ticks']}, "
+        f"plant skipped samples {fig['plant_skipped_samples']}, "
+        f"plant late by > 1 period {fig['plant_late_over_period']}",
+        "CPU (% of one core): " + ", ".join(f"{k} {v:.1f}" for k, v in fig["cpu_pct"].items()),
+        f"ITAE realtime {fig['itae_realtime']:.6g} / offline {fig['itae_offline']:.6g} = "
+        f"{fig['itae_ratio']:.4f}   goal <= {GOAL_ITAE_RATIO}: "
+        f"{verdict(fig['itae_ratio'] <= GOAL_ITAE_RATIO)}",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="loop_health-"))
+    bag = args.bag or tmp / "bag"
+    # Ctrl-C and SIGTERM unwind through the Processes block, which stops every node
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        run = run_graph(args, bag, tmp)
+        fig = analyse(read_bag(bag), run, args.duration)
+    except KeyboardInterrupt:
+        print("interrupted: nodes stopped", file=sys.stderr)
+        return 130
+    finally:
+        if args.bag is None:
+            shutil.rmtree(tmp / "bag", ignore_errors=True)
+    print(report(fig, run, args))
+    if args.json:
+        out = {k: v for k, v in fig.items()}
+        out.update(
+            load_before=run["load_before"],
+            load_after=run["load_after"],
+            options={k: str(v) for k, v in vars(args).items()},
+        )
+        args.json.write_text(json.dumps(out, indent=1))
+    print(f"node logs: {tmp}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
