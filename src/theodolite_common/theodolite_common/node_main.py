@@ -13,11 +13,11 @@ raw subscriptions) must not use it: rclpy 7.1's EventsExecutor fails on those.
 
 from __future__ import annotations
 
-import signal
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 
 class EventsLoop:
@@ -63,9 +63,12 @@ class EventsLoop:
 
 
 def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    # SIGTERM is what process managers and tests send; treat it like Ctrl-C
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    # rclpy's own handlers (SIGINT and SIGTERM) shut the context down and wake a
+    # blocked wait; a Python-level handler would only run once the wait returns, which
+    # on use_sim_time without /clock is never
+    rclpy.init(
+        args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.ALL
+    )
     node = None
     try:
         node = node_factory()
