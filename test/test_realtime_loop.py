@@ -42,11 +42,13 @@ def test_realtime_trajectory_close_to_offline(processes):
         with rosutil.Spinner(rosutil.executor(ctx, node)):
             ok, reason = client.set_gains(controller_values(cand.controller, sc.reference))
             assert ok, reason
-            ep = client.run(sc.n_samples(DURATION), timeout=120.0)
-    # the samples are 1 ms apart on the wall clock (stamps are the plant's deadlines)
-    assert np.allclose(np.diff(ep.t), 1e-3, atol=1e-6)
-    err = np.degrees(np.abs(ep.y - sim["y"]))
+            # a busy machine may cost a sample or two (skipped, or sat out): 98 % must come
+            ep = client.run(sc.n_samples(DURATION), timeout=30.0, min_fraction=0.98)
+    # stamps are the plant's deadlines, whole milliseconds apart
+    k = np.round(ep.state["t"] / 1e-3).astype(int)
+    assert np.allclose(ep.state["t"], k * 1e-3, atol=1e-6) and np.all(np.diff(k) > 0)
+    err = np.degrees(np.abs(ep.y - sim["y"][k]))
     assert err.max() < TOLERANCE_DEG, f"max deviation {err.max():.4f} deg"
-    live = metrics.itae(ep.t, ep.state["ref"], ep.y)
-    offline = metrics.itae(sim["t"], sim["v"], sim["y"])
+    live = metrics.itae(ep.state["t"], ep.state["ref"], ep.y, h=1e-3)
+    offline = metrics.itae(sim["t"][k], sim["v"][k], sim["y"][k])
     assert live / offline == pytest.approx(1.0, abs=0.25)

@@ -182,8 +182,16 @@ class EpisodeClient:
         result = self._call(self._params, req).result
         return result.successful, result.reason
 
-    def run(self, n_samples: int, timeout: float | None = None) -> Episode:
-        """Reset the plant and collect the first ``n_samples`` of the new episode."""
+    def run(
+        self, n_samples: int, timeout: float | None = None, min_fraction: float = 1.0
+    ) -> Episode:
+        """Reset the plant and collect the first ``n_samples`` of the new episode.
+
+        In lockstep every sample arrives. On the wall clock a loaded machine can make
+        the plant skip a sample or the controller sit one out (stale feedback); with
+        ``min_fraction`` < 1 the episode is returned at the timeout if at least that
+        share of its samples came, and ``state["t"]`` tells each one's episode time.
+        """
         c = self._c
         self.wait_ready()
         with c.lock:
@@ -192,7 +200,8 @@ class EpisodeClient:
         res = self._call(self._reset, Trigger.Request())
         if not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
-        if not c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01):
+        done = c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01)
+        if not done and c.pairs < min_fraction * n_samples:
             episode, c.episode = c.episode, -1
             raise EpisodeError(
                 f"episode {episode}: {c.pairs} of {n_samples} samples arrived in time"
