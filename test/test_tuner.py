@@ -65,6 +65,16 @@ def test_summary_and_params_file(tuned):
     gains = params["controller"]["ros__parameters"]
     assert set(gains) == {"beta1", "beta2", "beta3"}
     assert (bag / "before_after.png").stat().st_size > 10_000
+    # and it is a real parameter file: a controller started with it runs those gains
+    with rosutil.ros_context() as ctx:
+        node = ControllerNode(
+            context=ctx, cli_args=["--ros-args", "--params-file", str(bag / "tuned.yaml")]
+        )
+        try:
+            assert {k: node.get_parameter(k).value for k in gains} == gains
+            assert node.config.beta == tuple(gains[k] for k in ("beta1", "beta2", "beta3"))
+        finally:
+            node.destroy_node()
 
 
 def _mcap(bag):
