@@ -64,17 +64,25 @@ class Spinner:
 
     An exception raised in a callback ends the spin and is raised again by ``stop()``,
     so a broken callback fails the test instead of hanging it; ``error`` shows it early.
+
+    It spins by ``spin_once`` until a flag is set, and joins the thread before it shuts
+    the executor down: rclpy 7.1.6's Executor.shutdown() does not wait for the callback
+    in progress (it sets ``_is_shutdown`` and then tests ``if not self._is_shutdown``)
+    and destroys the guard condition that callback still triggers, so a plain
+    ``spin()`` thread now and then dies with InvalidHandle at the end of a test.
     """
 
     def __init__(self, executor: Executor, destroy_nodes: bool = True):
         self.executor = executor
         self.destroy_nodes = destroy_nodes
         self.error: BaseException | None = None
+        self._halt = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="rosutil-spinner", daemon=True)
 
     def _spin(self):
         try:
-            self.executor.spin()
+            while not self._halt.is_set():
+                self.executor.spin_once(timeout_sec=0.02)
         except BaseException as err:  # handed to the test thread by stop()
             self.error = err
 
@@ -86,10 +94,11 @@ class Spinner:
         return self
 
     def stop(self, timeout: float = 10.0):
-        self.executor.shutdown(timeout_sec=timeout)
+        self._halt.set()
         self._thread.join(timeout)
         if self._thread.is_alive():
             raise RuntimeError("executor did not stop spinning")
+        self.executor.shutdown(timeout_sec=timeout)  # safe now: nothing spins
         if self.destroy_nodes:
             for node in self.executor.get_nodes():
                 node.destroy_node()

@@ -11,7 +11,6 @@ tests see which gains a sample was computed with, without any wall-clock timing.
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
@@ -42,32 +41,6 @@ S0 = COL["v1"]  # the controller state vector starts here, in STATE_FIELDS order
 SIM = Parameter("use_sim_time", value=True)
 
 
-class Spinner(rosutil.Spinner):
-    """rosutil.Spinner, but stopped by a flag and joined before the executor shuts down.
-
-    rclpy 7.1.6's Executor.shutdown() does not wait for the callback in progress (it sets
-    ``_is_shutdown`` and then tests ``if not self._is_shutdown`` before waiting, which is
-    never true) and destroys the guard condition that callback still triggers: the spin
-    thread then dies with InvalidHandle, now and then, at the end of a test.
-    """
-
-    def __init__(self, executor):
-        super().__init__(executor)
-        self._halt = threading.Event()
-
-    def _spin(self):
-        try:
-            while not self._halt.is_set():
-                self.executor.spin_once(timeout_sec=0.02)
-        except BaseException as err:  # handed to the test thread by stop()
-            self.error = err
-
-    def stop(self, timeout: float = 10.0):
-        self._halt.set()
-        self._thread.join(timeout)
-        super().stop(timeout)  # now safe: nothing spins any more
-
-
 @pytest.fixture
 def ctx():
     with rosutil.ros_context() as context:
@@ -91,7 +64,9 @@ class Loop:
         self.state = self.probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
         self.voltage = self.probe.log(Float64, "motor_voltage", qos.LOOP)
         self.encoder = self.probe.log(JointState, "encoder", qos.LOOP)
-        self.spinner = Spinner(rosutil.executor(ctx, self.plant, self.controller, self.probe))
+        self.spinner = rosutil.Spinner(
+            rosutil.executor(ctx, self.plant, self.controller, self.probe)
+        )
 
     def __enter__(self):
         self.spinner.start()
@@ -356,7 +331,7 @@ def test_feedback_timeout_gives_zero_volts_and_control_resumes(ctx):
     voltage = probe.log(Float64, "motor_voltage", qos.LOOP)
     state = probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
     fake = _FakeEncoder(probe)
-    with Spinner(rosutil.executor(ctx, controller, probe)):
+    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
         assert rosutil.wait_for(lambda: controller.count_publishers("encoder") > 0, 10)
         assert rosutil.wait_for(lambda: probe.count_subscribers("/clock") > 0, 10)
         for k in range(50):  # a live encoder: one answer per sample
@@ -403,7 +378,7 @@ def test_reference_topic_and_unusable_samples(ctx):
         fake.tick(y, **kw)
         assert rosutil.wait_for(lambda: len(voltage) > n, 10)
 
-    with Spinner(rosutil.executor(ctx, controller, probe)):
+    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
         assert rosutil.wait_for(lambda: controller.count_publishers("encoder") > 0, 10)
         assert rosutil.wait_for(lambda: probe.count_subscribers("/clock") > 0, 10)
         for _ in range(20):
@@ -434,7 +409,7 @@ def test_reference_topic_and_unusable_samples(ctx):
 def test_parameters_are_described(ctx):
     controller = ControllerNode(context=ctx)
     probe = rosutil.Probe("probe", ctx)
-    with Spinner(rosutil.executor(ctx, controller, probe)):
+    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
         request = DescribeParameters.Request(names=["beta1", "omega_o", "law", "ntsm_p"])
         d = probe.call(DescribeParameters, "controller/describe_parameters", request).descriptors
     assert "ESO" in d[0].description and "1/s" in d[0].description
@@ -460,7 +435,7 @@ def test_realtime_loop_runs_on_the_wall_clock(ctx):
     )
     probe = rosutil.Probe("probe", ctx)
     state = probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
-    with Spinner(rosutil.executor(ctx, plant, controller, probe)):
+    with rosutil.Spinner(rosutil.executor(ctx, plant, controller, probe)):
         # samples answered with control: the plant's stamps and the controller's clock
         # agree to within feedback_timeout (were they apart, every answer would be 0 V)
         assert rosutil.wait_for(lambda: len(state) >= 500, 60)

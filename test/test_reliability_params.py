@@ -24,7 +24,13 @@ the same ParamSpecs, refuses
 For every request: each result agrees with the oracle, a refusal carries a reason,
 the values read back through ``get_parameters`` are the oracle's (old values kept on
 refusal), the configuration in force in the node becomes the oracle's, and both nodes
-keep publishing. Each example starts from the defaults.
+keep publishing. Each example starts from the defaults. A node callback that raises
+stops the executor: that example fails (NodeCrashed, with the exception) and the next
+one gets fresh nodes, so that hypothesis shrinks to the set that did it.
+
+The last two properties need no ROS: whatever the libraries accept (and so the nodes
+accept), the loop must be able to run (configure, step), or the node dies at its next
+tick with the set already accepted.
 """
 
 from __future__ import annotations
@@ -59,7 +65,7 @@ WAIT = 10.0  # s: generous for service calls and 1 kHz traffic on a loaded 2-cor
 pytestmark = pytest.mark.timeout(240)
 
 HYPOTHESIS = settings(
-    max_examples=20,
+    max_examples=40,
     deadline=None,
     database=None,  # no .hypothesis folder in the workspace
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
@@ -239,17 +245,71 @@ class Counter:
         self.count += 1
 
 
+class NodeCrashed(AssertionError):
+    pass
+
+
+class Probe(rosutil.Probe):
+    """rosutil.Probe whose service calls give up at once when the executor died (a node
+    callback raised), instead of waiting out their timeout."""
+
+    spinner: Spinner | None = None
+
+    def call(self, srv_type, name: str, request=None, timeout: float = WAIT):
+        client = self._probe_clients.get((srv_type, name))
+        if client is None:
+            client = self._probe_clients[srv_type, name] = self.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            self._check_spinner(name)
+            raise TimeoutError(f"service {name} not available within {timeout} s")
+        future = client.call_async(request if request is not None else srv_type.Request())
+        rosutil.wait_for(lambda: future.done() or self.spinner.error is not None, timeout)
+        self._check_spinner(name)
+        if not future.done():
+            raise TimeoutError(f"no answer from {name} within {timeout} s")
+        return future.result()
+
+    def _check_spinner(self, name):
+        if self.spinner is not None and self.spinner.error is not None:
+            err = self.spinner.error
+            raise NodeCrashed(f"a node crashed (seen calling {name}): {err!r}") from err
+
+
 class Rig:
+    """Plant + controller + probe in one executor. A node whose callback raised (the
+    executor stops with the exception) fails the example that did it, and the next
+    example gets fresh nodes, so that hypothesis can shrink to the culprit."""
+
     def __init__(self, ctx):
+        self.ctx = ctx
+        self.crashes: list[str] = []
+        self.stats = {"accepted": 0, "refused": 0}
+        self._start()
+
+    def _start(self):
+        ctx = self.ctx
         self.plant = PlantNode(context=ctx)
         self.controller = ControllerNode(context=ctx)
-        self.probe = rosutil.Probe("param_probe", ctx)
+        self.probe = Probe("param_probe", ctx)
         self.encoder = Counter(self.probe, JointState, "encoder")
         self.voltage = Counter(self.probe, Float64, "motor_voltage")
         self.spinner = Spinner(rosutil.executor(ctx, self.plant, self.controller, self.probe))
         # what the oracle says each node holds now
         self.current = {CONTROLLER: CONTROLLER.defaults(), PLANT: PLANT.defaults()}
-        self.stats = {"accepted": 0, "refused": 0}
+        self.probe.spinner = self.spinner
+        self.spinner.start()
+        self.check_alive()
+
+    def stop(self):
+        try:
+            self.spinner.stop()
+        except Exception as err:  # noqa: BLE001 (a callback's exception: already reported)
+            self.crashes.append(repr(err))
+
+    def ensure_running(self):
+        if self.spinner.error is not None:
+            self.stop()
+            self._start()
 
     # the request kinds
 
@@ -265,7 +325,9 @@ class Rig:
         return self.probe.call(SetParametersAtomically, name, request, timeout=WAIT).result
 
     def restore(self, target: Target):
-        """Back to the defaults (one atomic set) if the last example changed anything."""
+        """Fresh nodes if the last example crashed one; back to the defaults (one atomic
+        set) if it changed anything."""
+        self.ensure_running()
         defaults = target.defaults()
         if self.current[target] != defaults:
             writable = [(k, v) for k, v in defaults.items() if not target.specs[k].read_only]
@@ -277,9 +339,14 @@ class Rig:
 
     # the checks after every request
 
-    def check_state(self, target: Target):
+    def check_state(self, target: Target, what):
         expected = self.current[target]
         got = self.probe.get_parameters(target.node_name, list(expected), timeout=WAIT)
+        for name, value in got.items():
+            # a float parameter set as an integer keeps its ROS integer value; the node
+            # runs with float(value) (which the oracle holds): 2**53 + 1 reads back as is
+            if target.specs[name].kind is float and type(value) is int:
+                got[name] = float(value)
         assert got == expected, {k: (got[k], v) for k, v in expected.items() if got[k] != v}
         if target is CONTROLLER:
             config = ControllerConfig.from_values(expected)
@@ -288,25 +355,34 @@ class Rig:
             physics = {k: v for k, v in expected.items() if k in plant_config.SCHEMA}
             config = PlantConfig.from_values(physics)
             in_force = lambda: self.plant.plant.config == config  # noqa: E731
-        assert rosutil.wait_for(in_force, WAIT), "the accepted configuration is not in force"
-        self.check_alive()
+        assert rosutil.wait_for(lambda: in_force() or self.spinner.error, WAIT)
+        self.check_alive(what)
+        assert in_force(), "the accepted configuration is not in force"
 
-    def check_alive(self):
-        assert self.spinner.error is None, self.spinner.error
+    def check_alive(self, what=None):
         enc, cmd = self.encoder.count, self.voltage.count
-        assert rosutil.wait_for(
-            lambda: self.encoder.count > enc + 5 and self.voltage.count > cmd + 5, WAIT
-        ), "a node stopped publishing"
+        publishing = rosutil.wait_for(
+            lambda: (
+                self.spinner.error is not None
+                or (self.encoder.count > enc + 5 and self.voltage.count > cmd + 5)
+            ),
+            WAIT,
+        )
+        error = self.spinner.error
+        if error is not None:
+            raise NodeCrashed(f"a node crashed after {what!r}: {error!r}") from error
+        assert publishing, f"a node stopped publishing after {what!r}"
 
 
 @pytest.fixture(scope="module")
 def rig():
     with rosutil.ros_context() as ctx:
         rig = Rig(ctx)
-        with rig.spinner:
-            rig.check_alive()
+        try:
             yield rig
-        print(f"parameter requests: {rig.stats}")
+        finally:
+            rig.stop()
+            print(f"parameter requests: {rig.stats}; node crashes: {rig.crashes}")
 
 
 # --- the properties -----------------------------------------------------------------------
@@ -331,7 +407,7 @@ def _single(rig: Rig, target: Target, pairs):
         else:
             assert res.reason.strip(), f"{name}={value!r} refused without a reason"
             rig.stats["refused"] += 1
-    rig.check_state(target)
+    rig.check_state(target, pairs)
 
 
 def _atomic(rig: Rig, target: Target, pairs):
@@ -349,7 +425,7 @@ def _atomic(rig: Rig, target: Target, pairs):
     else:
         assert res.reason.strip(), f"{pairs!r} refused without a reason"
         rig.stats["refused"] += 1
-    rig.check_state(target)
+    rig.check_state(target, pairs)
 
 
 NAN, INF = math.nan, math.inf
@@ -373,6 +449,8 @@ NAN, INF = math.nan, math.inf
 @example(pairs=[("sample_time", 0.002)])  # read-only
 @example(pairs=[("law", 1)])
 @example(pairs=[(UNKNOWN, 1.0)])
+@example(pairs=[("h0", 1e-200)])  # valid, but fhan's d = r*h0^2 underflows to 0
+@example(pairs=[("omega_c", 1e200)])  # valid, but kp = omega_c^2 overflows
 def test_controller_single_parameters(rig, pairs):
     _single(rig, CONTROLLER, pairs)
 
@@ -413,6 +491,7 @@ def test_controller_atomic_sets(rig, pairs):
 @example(pairs=[("clock_mode", "lockstep")])  # read-only
 @example(pairs=[("publish_truth", 1)])
 @example(pairs=[("friction", "slide")])
+@example(pairs=[("ra", 5e-324)])  # valid, but ra*J underflows to 0 in PlantConfig.a
 def test_plant_single_parameters(rig, pairs):
     _single(rig, PLANT, pairs)
 
@@ -433,3 +512,69 @@ def test_plant_several_parameters_in_one_request(rig, pairs):
 @example(pairs=[("J", 0.5), ("clock_mode", "realtime")])
 def test_plant_atomic_sets(rig, pairs):
     _atomic(rig, PLANT, pairs)
+
+
+# --- the libraries alone: what a schema accepts, the loop can run ---------------------------
+
+
+def _valid_values(spec: ParamSpec):
+    if spec.choices is not None:
+        return st.sampled_from(spec.choices)
+    if spec.kind is bool:
+        return st.booleans()
+    if spec.kind is int:
+        return st.integers(int(spec.lo), min(int(spec.hi), int(spec.lo) + 50))
+    lo = spec.lo if spec.lo is not None else -1e300
+    hi = spec.hi if spec.hi is not None else 1e300
+    extremes = [v for v in (5e-324, 1e-300, 1e-200, 1e200, 1e300) if lo <= v <= hi]
+    return st.one_of(st.floats(lo, hi), st.sampled_from(extremes or [float(spec.default)]))
+
+
+def _valid_sets(schema: Schema):
+    optional = {s.name: _valid_values(s) for s in schema if not s.read_only}
+    return st.fixed_dictionaries({}, optional=optional)
+
+
+@settings(HYPOTHESIS, max_examples=300)
+@given(values=_valid_sets(controller_config.SCHEMA))
+@example(values={"r": 5e-324})
+@example(values={"h0": 1e-200})
+@example(values={"omega_c": 1e200})
+@example(values={"eso": "linear", "omega_o": 1e200})
+def test_every_controller_config_the_library_accepts_runs(values):
+    """What ControllerConfig accepts (and so the node accepts), the node's tick must be
+    able to run: configure, reset, step. Anything raised there kills the node."""
+    from adrc_controller.controller import Controller
+
+    try:
+        config = ControllerConfig.from_values(values)
+    except ParameterError:
+        return
+    ctl = Controller(config)
+    ctl.reset(0.1)
+    for y, ref in ((0.1, 0.2), (0.12, 0.2), (0.0, -1.0), (1e3, 0.0)):
+        ctl.update(y, ref)
+
+
+@settings(HYPOTHESIS, max_examples=300)
+@given(values=_valid_sets(plant_config.SCHEMA))
+@example(values={"ra": 5e-324})
+@example(values={"ra": 1e-300, "J": 1e-300})
+def test_every_plant_config_the_library_accepts_runs(values):
+    """What PlantConfig accepts, the plant node's loop must be able to run:
+    reconfigure, step, measure, truth."""
+    import numpy as np
+
+    from theodolite_plant.model import TRUTH_FIELDS, Plant
+
+    try:
+        config = PlantConfig.from_values(values)
+    except ParameterError:
+        return
+    plant = Plant(PlantConfig())
+    plant.reconfigure(config)  # what the node does with an accepted set
+    out = np.empty(len(TRUTH_FIELDS))
+    for u in (9.0, -9.0, 0.0, 3.0):
+        plant.step_one(u)
+        plant.measure_one()
+        plant.truth_into(out)
