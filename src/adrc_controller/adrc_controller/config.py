@@ -177,6 +177,16 @@ class ControllerConfig:
             raise ParameterError(str(err)) from None
         if self.reference_mode == "ramp" and self.reference_rate <= 0:
             raise ParameterError("reference_rate must be > 0 in ramp mode")
+        # each value may be finite and in range and the gains they make still not:
+        # omega_c**2 overflows, r*h0^2 (fhan's d) underflows to 0
+        try:
+            g = self.gains()
+        except (OverflowError, ZeroDivisionError) as err:
+            raise ParameterError(f"these settings give no usable gains: {err}") from None
+        if not np.all(np.isfinite(g[np.arange(N_GAINS) != G_UMAX])):
+            raise ParameterError("these settings make a gain overflow (too large)")
+        if not self.r * self.h0 * self.h0 > 0.0:
+            raise ParameterError(f"r*h0^2 = {self.r * self.h0**2:g} underflows: TD unusable")
 
     @classmethod
     def from_values(cls, values: dict) -> ControllerConfig:

@@ -77,6 +77,9 @@ class ControllerNode(Node):
         self._ctl = Controller(self._config)
         self._S = self._ctl.S[0]  # a view: the state controller_step updates in place
         self._gains = self._ctl.G[0]
+        # load the JIT-compiled step now (~0.3 s the first time): at the first sample
+        # it would be a stall, answered as a feedback outage
+        Controller(self._config).update(0.0, 0.0)
 
         # the newest sample, and what has been answered
         self._y = 0.0

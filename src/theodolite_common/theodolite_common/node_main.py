@@ -77,6 +77,11 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # a signal can shut the context down between two waits; rclpy then raises
+        # an RCLError from the next one: that is a normal stop, anything else is not
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             hook = getattr(node, "shutdown", None)

@@ -2,8 +2,11 @@
 
 Every stream is reliable so that lockstep never loses a sample and a recording has
 no gaps. Reliable KEEP_LAST still drops the oldest samples when a reader falls more
-than ``depth`` behind, so the depths give a slow reader (a recorder, a tuner in a busy
-process) a second of slack at 1 kHz; a controller that keeps up is not delayed by them.
+than ``depth`` behind, so publishers keep 1 s at 1 kHz for a slow reader (a recorder,
+a tuner in a busy process). Deeper histories were tried: 10000 made Fast DDS slow to
+start and starved the nodes under bursts. Queued
+commands cannot drive the motor after a stall: the plant's watchdog ages each command
+from the time it was sent.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -148,6 +148,15 @@ class PlantConfig:
             raise ParameterError(f"fs ({self.fs:g} N*m) must be >= fc ({self.fc:g} N*m)")
         if not (math.isfinite(self.sample_time) and self.sample_time > 0):
             raise ParameterError(f"sample_time must be > 0, got {self.sample_time}")
+        # values in range can still make the model's coefficients overflow or divide
+        # by zero (ra*J underflowing, ...): refuse them here, not in the 1 kHz loop
+        try:
+            with np.errstate(all="raise"):
+                c = self.coeffs()
+        except (OverflowError, ZeroDivisionError, FloatingPointError) as err:
+            raise ParameterError(f"these plant parameters give no usable model: {err}") from None
+        if not np.all(np.isfinite(c)):
+            raise ParameterError("these plant parameters make a model coefficient overflow")
 
     @classmethod
     def from_values(cls, values: dict) -> PlantConfig:

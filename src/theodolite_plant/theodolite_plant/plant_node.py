@@ -46,7 +46,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
-from theodolite_common.node_main import EventsLoop, run
+from theodolite_common.node_main import run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
 
@@ -144,6 +144,7 @@ class PlantNode(Node):
         _warm_up(self._config)
         self._period_ns = round(self._config.sample_time * 1e9)
         self.lockstep = self._settings.clock_mode == "lockstep"
+        self._sim_time = self.get_parameter("use_sim_time").value
 
         self.episode = 0
         self.samples = 0  # index g of the sample published last, over all episodes
@@ -237,14 +238,19 @@ class PlantNode(Node):
 
     # --- commands ---------------------------------------------------------------------
 
-    def _on_command(self, msg: Float64):
+    def _on_command(self, msg: Float64, info):
         u = msg.data
         if self.lockstep:
             self._lockstep_command(u)
             return
         if not self._hold(u):
             return
-        self._last_cmd_ns = self.get_clock().now().nanoseconds
+        # the watchdog ages a command from when it was sent, not from when this node
+        # got round to it: after a stall of the plant itself, a command that waited in
+        # the queue is as old as the dead controller that sent it
+        now = self.get_clock().now().nanoseconds
+        sent = info["source_timestamp"] if not self._sim_time else now
+        self._last_cmd_ns = min(sent, now) if sent else now
         if self._tripped:
             self._tripped = False
             self.get_logger().info("motor_voltage commands are back: driver on")
@@ -386,7 +392,9 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    return run(PlantNode, args=args, executor_factory=EventsLoop)
+    # SingleThreadedExecutor, not EventsLoop: the command callback takes message info
+    # (send time, for the watchdog), which rclpy 7.1's EventsExecutor cannot deliver
+    return run(PlantNode, args=args)
 
 
 if __name__ == "__main__":
