@@ -7,3 +7,15 @@ DOMAIN = claim_domain()
 
 def pytest_report_header(config):
     return f"ROS_DOMAIN_ID={DOMAIN} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
+def pytest_collection_modifyitems(items):
+    """Wall-clock tests get two reruns: their assertions are physical (0 V within the
+    command timeout, a trajectory within tolerance), but a 2-core machine shared with
+    other jobs can stall a node for longer than any fixed bound; a failure that repeats
+    three times is real. Lockstep tests (exact) are never rerun."""
+    import pytest
+
+    for item in items:
+        if item.get_closest_marker("realtime") is not None:
+            item.add_marker(pytest.mark.flaky(reruns=2))

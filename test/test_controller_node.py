@@ -419,6 +419,7 @@ def test_parameters_are_described(ctx):
     assert d[3].integer_range[0].from_value == 1
 
 
+@pytest.mark.realtime
 def test_realtime_loop_runs_on_the_wall_clock(ctx):
     # no sim time: both nodes on the system clock, the plant deadline-scheduled. Loose
     # checks only: on 2 loaded cores the shared executor may stall, the plant then skips

@@ -184,6 +184,7 @@ class CommandProbe(rosutil.Probe):
         return rows
 
 
+@pytest.mark.realtime
 def test_realtime_plant_survives_bad_commands_and_bursts(ctx):
     plant = PlantNode(context=ctx, parameter_overrides=[Parameter("command_timeout", value=2.0)])
     probe = CommandProbe(ctx)
@@ -261,6 +262,7 @@ def test_lockstep_plant_survives_bursts(ctx):
     print(f"lockstep burst: {sent} commands at {rate:.0f}/s, {plant.samples} samples")
 
 
+@pytest.mark.realtime
 def test_watchdog_after_a_stall_does_not_apply_commands_that_waited_in_the_queue(ctx):
     """A stalled plant (a busy CPU, a GC pause: here its executor is blocked for 0.6 s)
     finds the commands that arrived meanwhile still queued in its subscription (depth
@@ -519,6 +521,7 @@ def start_loop(processes, probe, feedback_timeout):
     return plant, controller
 
 
+@pytest.mark.realtime
 @pytest.mark.timeout(240)
 def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx, processes):
     probe = LoopProbe(ctx)
@@ -589,6 +592,7 @@ def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx
     )
 
 
+@pytest.mark.realtime
 @pytest.mark.timeout(240)
 def test_plant_killed_controller_outputs_zero_then_resumes_with_a_new_plant(ctx, processes):
     probe = LoopProbe(ctx)

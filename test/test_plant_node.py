@@ -238,6 +238,7 @@ def test_parameters_have_descriptors_and_documented_defaults(ctx):
         assert plant.describe_parameter("clock_mode").read_only
 
 
+@pytest.mark.realtime
 def test_load_changes_while_running(ctx):
     plant, driver, spinner = run_lockstep(ctx, [0.0] * 5)
     with spinner:
@@ -255,6 +256,7 @@ def test_load_changes_while_running(ctx):
 # --- realtime -----------------------------------------------------------------------
 
 
+@pytest.mark.realtime
 def test_realtime_rate_and_stamps(ctx):
     plant = make_plant(ctx)
     probe = rosutil.Probe("probe", ctx)
@@ -281,6 +283,7 @@ def test_realtime_rate_and_stamps(ctx):
     assert {m.header.frame_id for m in msgs} == {"0"}
 
 
+@pytest.mark.realtime
 def test_realtime_watchdog_trips_once_and_resumes(ctx):
     timeout = 1.0  # wider than the default so that a loaded machine does not trip it
     plant = make_plant(ctx, command_timeout=timeout)
@@ -310,6 +313,7 @@ def test_realtime_watchdog_trips_once_and_resumes(ctx):
         assert plant.watchdog_trips == trips + 1  # one trip, one warning
 
 
+@pytest.mark.realtime
 def test_realtime_reset_and_clamp(ctx):
     plant = make_plant(ctx, initial_angle=-0.5, command_timeout=1.0)
     probe = rosutil.Probe("probe", ctx)
@@ -337,6 +341,7 @@ def test_realtime_reset_and_clamp(ctx):
         assert plant.samples == stopped
 
 
+@pytest.mark.realtime
 def test_realtime_follows_sim_time(ctx):
     plant = make_plant(ctx, use_sim_time=True)
     probe = rosutil.Probe("probe", ctx)

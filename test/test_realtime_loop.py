@@ -29,6 +29,7 @@ DURATION = 2.0
 TOLERANCE_DEG = 0.02
 
 
+@pytest.mark.realtime
 @pytest.mark.timeout(240)
 def test_realtime_trajectory_close_to_offline(processes):
     sc = scenario.load("S4")

@@ -27,6 +27,7 @@ def _soak_module():
     return module
 
 
+@pytest.mark.realtime
 @pytest.mark.timeout(300)
 def test_soak_20_s(tmp_path):
     soak = _soak_module()
