@@ -80,28 +80,6 @@ U_COL = TRUTH_FIELDS.index("u_applied")
 U0 = 9.0
 
 
-class Spinner(rosutil.Spinner):
-    """Stopped by a flag and joined before the executor shuts down (rclpy 7.1.6's
-    Executor.shutdown does not wait for the callback in progress; see
-    test_controller_node.py)."""
-
-    def __init__(self, executor):
-        super().__init__(executor)
-        self._halt = threading.Event()
-
-    def _spin(self):
-        try:
-            while not self._halt.is_set():
-                self.executor.spin_once(timeout_sec=0.02)
-        except BaseException as err:  # handed to the test thread by stop()
-            self.error = err
-
-    def stop(self, timeout: float = 10.0):
-        self._halt.set()
-        self._thread.join(timeout)
-        super().stop(timeout)
-
-
 @pytest.fixture
 def ctx():
     with rosutil.ros_context() as context:
@@ -188,7 +166,7 @@ class CommandProbe(rosutil.Probe):
 def test_realtime_plant_survives_bad_commands_and_bursts(ctx):
     plant = PlantNode(context=ctx, parameter_overrides=[Parameter("command_timeout", value=2.0)])
     probe = CommandProbe(ctx)
-    spinner = Spinner(rosutil.executor(ctx, plant, probe))
+    spinner = rosutil.Spinner(rosutil.executor(ctx, plant, probe))
     with spinner:
         assert rosutil.wait_for(lambda: probe.pub.get_subscription_count() > 0, 10.0)
         assert rosutil.wait_for(lambda: len(probe.truth) > 10, 10.0)
@@ -248,7 +226,7 @@ def test_lockstep_plant_survives_bursts(ctx):
     as it can go, with NaN/inf/huge values mixed in."""
     plant = PlantNode(context=ctx, parameter_overrides=[Parameter("clock_mode", value="lockstep")])
     probe = CommandProbe(ctx)
-    with Spinner(rosutil.executor(ctx, plant, probe)) as spinner:
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)) as spinner:
         assert rosutil.wait_for(lambda: probe.pub.get_subscription_count() > 0, 10.0)
         sent, rate = probe.blast(_burst(5000, seed=4), 2.0)
         assert rosutil.wait_for(lambda: plant.samples > 500, 10.0)
@@ -306,7 +284,7 @@ def test_watchdog_after_a_stall_does_not_apply_commands_that_waited_in_the_queue
                 if delay > 0:
                     time.sleep(delay)
 
-        with Spinner(rosutil.executor(ctx, plant, probe, staller)):
+        with rosutil.Spinner(rosutil.executor(ctx, plant, probe, staller)):
             assert rosutil.wait_for(lambda: pub.get_subscription_count() > 0, 10.0)
             thread = threading.Thread(target=command, daemon=True)
             thread.start()
@@ -525,7 +503,7 @@ def start_loop(processes, probe, feedback_timeout):
 @pytest.mark.timeout(240)
 def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx, processes):
     probe = LoopProbe(ctx)
-    with Spinner(rosutil.executor(ctx, probe)):
+    with rosutil.Spinner(rosutil.executor(ctx, probe)):
         plant, controller = start_loop(processes, probe, CALM_FEEDBACK_TIMEOUT)
         kill_ns = time.time_ns()
         os.killpg(controller.pid, signal.SIGKILL)  # its own session: only this process
@@ -596,7 +574,7 @@ def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx
 @pytest.mark.timeout(240)
 def test_plant_killed_controller_outputs_zero_then_resumes_with_a_new_plant(ctx, processes):
     probe = LoopProbe(ctx)
-    with Spinner(rosutil.executor(ctx, probe)):
+    with rosutil.Spinner(rosutil.executor(ctx, probe)):
         plant, controller = start_loop(processes, probe, FEEDBACK_TIMEOUT)
         kill_ns = time.time_ns()
         os.killpg(plant.pid, signal.SIGKILL)

@@ -36,7 +36,6 @@ tick with the set already accepted.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
 
 import pytest
@@ -210,28 +209,6 @@ def changes(target: Target, min_size: int, max_size: int):
 # --- the nodes --------------------------------------------------------------------------
 
 
-class Spinner(rosutil.Spinner):
-    """Stopped by a flag and joined before the executor shuts down (rclpy 7.1.6's
-    Executor.shutdown does not wait for the callback in progress; see
-    test_controller_node.py)."""
-
-    def __init__(self, executor):
-        super().__init__(executor)
-        self._halt = threading.Event()
-
-    def _spin(self):
-        try:
-            while not self._halt.is_set():
-                self.executor.spin_once(timeout_sec=0.02)
-        except BaseException as err:  # handed to the test thread by stop()
-            self.error = err
-
-    def stop(self, timeout: float = 10.0):
-        self._halt.set()
-        self._thread.join(timeout)
-        super().stop(timeout)
-
-
 class Counter:
     """Counts the messages of one topic (no log: 1 kHz for minutes)."""
 
@@ -253,7 +230,7 @@ class Probe(rosutil.Probe):
     """rosutil.Probe whose service calls give up at once when the executor died (a node
     callback raised), instead of waiting out their timeout."""
 
-    spinner: Spinner | None = None
+    spinner: rosutil.Spinner | None = None
 
     def call(self, srv_type, name: str, request=None, timeout: float = WAIT):
         client = self._probe_clients.get((srv_type, name))
@@ -293,7 +270,9 @@ class Rig:
         self.probe = Probe("param_probe", ctx)
         self.encoder = Counter(self.probe, JointState, "encoder")
         self.voltage = Counter(self.probe, Float64, "motor_voltage")
-        self.spinner = Spinner(rosutil.executor(ctx, self.plant, self.controller, self.probe))
+        self.spinner = rosutil.Spinner(
+            rosutil.executor(ctx, self.plant, self.controller, self.probe)
+        )
         # what the oracle says each node holds now
         self.current = {CONTROLLER: CONTROLLER.defaults(), PLANT: PLANT.defaults()}
         self.probe.spinner = self.spinner
