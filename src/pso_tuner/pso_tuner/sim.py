@@ -44,6 +44,15 @@ def _row(a, i):
 
 
 @njit(cache=True, inline="always")
+def _candidate(G, C, R, V, NOISE, X0, S0, i):
+    """Candidate ``i``'s gains, plant coefficients, encoder resolution, reference and
+    noise rows, and fresh copies of its plant and controller start states."""
+    res = R[i] if R.shape[0] > 1 else R[0]
+    return (_row(G, i), _row(C, i), res, _row(V, i), _row(NOISE, i), _row(X0, i).copy(),
+            _row(S0, i).copy())  # fmt: skip
+
+
+@njit(cache=True, inline="always")
 def _sample(x, S, g, c, res, noise, v, t):
     """Sample k of one loop in the node's order: encoder, controller, plant.
 
@@ -73,13 +82,7 @@ def _traces_kernel(
     """
     n = Y.shape[0]
     for i in prange(n):
-        g = _row(G, i)
-        c = _row(C, i)
-        res = R[i] if R.shape[0] > 1 else R[0]
-        v = _row(V, i)
-        noise = _row(NOISE, i)
-        x = _row(X0, i).copy()
-        S = _row(S0, i).copy()
+        g, c, res, v, noise, x, S = _candidate(G, C, R, V, NOISE, X0, S0, i)
         T = c[P_H]
         to_rad = c[P_RAD]
         ctrl_to_rad = 1.0 / g[G_MPR]
@@ -114,13 +117,7 @@ def _itae_kernel(G, C, R, V, NOISE, X0, S0, n_samples, active, bound, W, used):
             W[i] = math.inf
             used[i] = 0
             continue
-        g = _row(G, i)
-        c = _row(C, i)
-        res = R[i] if R.shape[0] > 1 else R[0]
-        v = _row(V, i)
-        noise = _row(NOISE, i)
-        x = _row(X0, i).copy()
-        S = _row(S0, i).copy()
+        g, c, res, v, noise, x, S = _candidate(G, C, R, V, NOISE, X0, S0, i)
         T = c[P_H]
         limit = bound[i]
         acc = 0.0
