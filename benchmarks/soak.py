@@ -304,9 +304,12 @@ def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0
         plant_log, controller_log = procs["plant"].output(), procs["controller"].output()
         result["plant_log"] = {
             "skip_warnings": plant_log.count("samples behind the clock"),
-            "watchdog_trips": plant_log.count("driver applies 0 V until the next one"),
+            "watchdog_trips": _last_count(r"watchdog trips (\d+)", plant_log),
+            "skipped_samples": _last_count(r"skipped samples (\d+)", plant_log),
         }
-        result["controller_log"] = {"outages": controller_log.count("output 0 V, controller")}
+        result["controller_log"] = {
+            "outages": _last_count(r"feedback outages (\d+)", controller_log)
+        }
         result["load_after"] = os.getloadavg()
         result["bag"] = check_bag(bag, len(FIELDS), len(TRUTH_FIELDS))
         result["bag_path"] = str(bag)
@@ -315,6 +318,12 @@ def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0
             p.stop()
     result["verdict"] = verdict(result)
     return result
+
+
+def _last_count(pattern: str, log: str) -> int | None:
+    """A counter from a node's closing log line (None: the node did not get to say it)."""
+    found = re.findall(pattern, log)
+    return int(found[-1]) if found else None
 
 
 def verdict(result: dict, max_growth_mb: float = 20.0) -> dict:
@@ -410,8 +419,8 @@ def table(result: dict) -> str:
     pl, cl = result.get("plant_log", {}), result.get("controller_log", {})
     if pl:
         lines.append(
-            f"plant: {pl['skip_warnings']} stall warnings (throttled), {pl['watchdog_trips']} "
-            f"watchdog trips; controller: {cl['outages']} feedback outages"
+            f"plant: {pl['watchdog_trips']} watchdog trips, {pl['skipped_samples']} samples "
+            f"skipped; controller: {cl['outages']} feedback outages (counted by the nodes)"
         )
     failed = result.get("verdict", {})
     lines.append("")

@@ -22,7 +22,12 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import TRUTH_FIELDS, Plant
-from theodolite_plant.plant_node import GIVE_UP_DISCARD, LOCKSTEP_EPOCH_NS, PlantNode
+from theodolite_plant.plant_node import (
+    COMMANDS_PER_TICK,
+    GIVE_UP_DISCARD,
+    LOCKSTEP_EPOCH_NS,
+    PlantNode,
+)
 
 T_NS = 1_000_000
 
@@ -311,6 +316,33 @@ def test_realtime_watchdog_trips_once_and_resumes(ctx):
         command_for(0.3, 4.0)
         assert rosutil.wait_for(lambda: applied.last.data == 4.0, 5.0)
         assert plant.watchdog_trips == trips + 1  # one trip, one warning
+
+
+def test_realtime_tick_takes_a_command_backlog_at_once(ctx):
+    """Commands that queued up while the plant did not spin (a stall) are worked off by
+    its ticks, COMMANDS_PER_TICK at a time, up to the newest; one per executor wake would
+    keep the backlog (and every command taken as old as it) while the node is busy."""
+    plant = make_plant(ctx, command_timeout=5.0)
+    probe = rosutil.Probe("probe", ctx)
+    echo = probe.log(Float64, "motor_voltage", qos.LOOP)
+    pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
+    volts = [0.01 * i for i in range(1, 301)]
+    try:
+        with rosutil.Spinner(rosutil.executor(ctx, probe)):  # the plant is not spun
+            assert rosutil.wait_for(lambda: pub.get_subscription_count() == 2, 10.0)
+            for u in volts:
+                pub.publish(Float64(data=u))
+            assert rosutil.wait_for(lambda: len(echo) == len(volts), 10.0)
+        ticks = 0
+        while plant._u_hold != volts[-1] and ticks < 100:
+            plant._on_tick()  # what the plant's timer runs
+            ticks += 1
+        assert plant._u_hold == volts[-1]
+        need = -(-len(volts) // COMMANDS_PER_TICK)
+        assert ticks <= need + 1, f"{ticks} ticks to take {len(volts)} queued commands"
+        assert plant.watchdog_trips == 0
+    finally:
+        plant.destroy_node()
 
 
 @pytest.mark.realtime

@@ -34,7 +34,9 @@ TOLERANCE_DEG = 0.02
 def test_realtime_trajectory_close_to_offline(processes):
     sc = scenario.load("S4")
     cand = sc.candidate("conventional")
-    sim = sc.simulate(duration=DURATION, candidates=[cand]).candidate(0)
+    # longer than the episode: after a skipped sample the client's n samples reach
+    # past index n (the plant skips ahead after a stall, the stamps tell by how much)
+    sim = sc.simulate(duration=DURATION + 1.0, candidates=[cand]).candidate(0)
     processes.start([str(BIN / "theodolite-plant")])
     processes.start([str(BIN / "theodolite-controller")])
     with rosutil.ros_context() as ctx:

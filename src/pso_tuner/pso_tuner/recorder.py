@@ -47,6 +47,8 @@ from rclpy.qos import (
 )
 from rclpy.serialization import serialize_message
 
+from theodolite_common.queues import take_pending
+
 from .bag.writer import BagWriter
 
 EPISODE_TOPIC = "/tuner/episode"
@@ -105,11 +107,11 @@ class _Sink:
     """The raw callback of one topic: a callable object with the (msg, info) signature.
 
     After the message it was called with, it takes whatever else is already queued on
-    its subscription (up to ``DRAIN`` more) directly from the handle, as the executor
-    itself does. One executor round trip costs tens of microseconds in Python; paying
-    it per message caps the intake near 2k msg/s on a busy 2-core machine, far below a
-    burst of several 1 kHz topics after a stall. The callback group's exclusivity,
-    held while the callback runs, keeps the extra takes safe.
+    its subscription (up to ``DRAIN`` more, ``theodolite_common.queues.take_pending``).
+    One executor round trip costs tens of microseconds in Python; paying it per message
+    caps the intake near 2k msg/s on a busy 2-core machine, far below a burst of
+    several 1 kHz topics after a stall. The callback group's exclusivity, held while
+    the callback runs, keeps the extra takes safe.
     """
 
     DRAIN = 256  # bounded, so one busy topic cannot starve the node's other callbacks
@@ -124,19 +126,9 @@ class _Sink:
 
     def __call__(self, msg, info):
         self._one(msg, info)
-        sub = self.sub
-        if sub is None:
-            return
-        try:
-            handle = sub.handle
-            with handle:
-                for _ in range(self.DRAIN):
-                    taken = handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    self._one(*taken)
-        except Exception:  # noqa: BLE001 (destroyed meanwhile: the executor's job now)
-            return
+        if self.sub is not None:
+            for taken in take_pending(self.sub, self.DRAIN):
+                self._one(*taken)
 
     def _one(self, msg, info):
         received = info["received_timestamp"] or time.time_ns()

@@ -556,12 +556,7 @@ def s4_claims(s4: dict) -> list[Claim]:
                 )
             )
             + ". ITAE is dominated by the TD-limited rise (0.32 s for 0.4° at r = 16), so "
-            "its optimum is flat"
-            + (
-                "; β3 runs into its upper bound."
-                if any(b[2] >= 0.99 * runs[f].result.settings.upper[2] for f, b in best.items())
-                else "."
-            ),
+            "its optimum is flat" + _on_upper_bound(runs, best),
         )
     )
     st = next(iter(runs.values())).stability["proposed"]
@@ -700,6 +695,14 @@ def s4_claims(s4: dict) -> list[Claim]:
     )
     out.append(load_claim(runs))
     return out
+
+
+def _on_upper_bound(runs, best) -> str:
+    """The end of the S4-2 cause: which friction runs' β3 sits on its search bound."""
+    hit = [f for f, b in best.items() if b[2] >= 0.99 * runs[f].result.settings.upper[2]]
+    if not hit:
+        return "."
+    return f"; β3 runs into its upper bound ({', '.join(hit)})."
 
 
 def _pso_episode_itae(run: S4Run, key: str) -> float:

@@ -13,6 +13,7 @@ raw subscriptions) must not use it: rclpy 7.1's EventsExecutor fails on those.
 
 from __future__ import annotations
 
+import gc
 import sys
 
 import rclpy
@@ -72,6 +73,11 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
     node = None
     try:
         node = node_factory()
+        # what start-up allocated (imports, numba, the node) lives as long as the
+        # process: kept out of the cyclic collector, a full collection costs ~2 us
+        # instead of ~20 ms, which is a 1 kHz node's whole feedback_timeout
+        gc.collect()
+        gc.freeze()
         executor = executor_factory()
         executor.add_node(node)
         executor.spin()

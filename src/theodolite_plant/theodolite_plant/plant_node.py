@@ -47,6 +47,7 @@ from std_srvs.srv import Trigger
 
 from theodolite_common import qos
 from theodolite_common.node_main import run
+from theodolite_common.queues import take_pending
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
 
@@ -102,6 +103,7 @@ JOINT = "vertical_axis"
 RESEND_PERIOD = 0.1  # s wall: a lockstep sample nobody answered goes out again
 GIVE_UP_DISCARD = 1.0  # s wall: a command discarded after a reset was the real answer
 MAX_CATCH_UP = 50  # samples one realtime tick may produce before it skips ahead
+COMMANDS_PER_TICK = 16  # queued commands a realtime tick takes: a 1 s backlog in ~70 ms
 LOCKSTEP_EPOCH_NS = 1_000_000_000  # sim time of sample 0: time 0 reads as "no clock yet"
 _I_MOTOR = TRUTH_FIELDS.index("T_motor")
 _I_U = TRUTH_FIELDS.index("u_applied")
@@ -253,7 +255,10 @@ class PlantNode(Node):
         self._last_cmd_ns = min(sent, now) if sent else now
         if self._tripped:
             self._tripped = False
-            self.get_logger().info("motor_voltage commands are back: driver on")
+            self.get_logger().info(
+                f"motor_voltage commands are back: driver on (trip {self.watchdog_trips})",
+                throttle_duration_sec=1.0,
+            )
 
     def _hold(self, u: float) -> bool:
         """Take ``u`` as the held command; False (and the old one kept) if it is not finite."""
@@ -277,8 +282,13 @@ class PlantNode(Node):
         now = self.get_clock().now().nanoseconds
         if now == 0:
             return  # use_sim_time and no /clock yet
+        # the newest command is the one to apply: take what is queued now rather than one
+        # per executor wake, so a backlog left by a stall does not outlive it; bounded,
+        # so a flood of commands cannot stop the sampling (taking all: 6 samples/s)
+        for msg, info in take_pending(self._cmd_sub, COMMANDS_PER_TICK):
+            self._on_command(msg, info)
         if self._t0 is None:
-            self._t0 = now
+            self._t0 = self._scheduled_call(now)
         elif now < self._t0 + (self._next - 1) * self._period_ns:
             self.get_logger().warning("clock went backwards: restarting the sample schedule")
             self._t0 = now - (self._next - 1) * self._period_ns
@@ -301,6 +311,17 @@ class PlantNode(Node):
             self._next += 1
             self._publish_sample(stamp)
 
+    def _scheduled_call(self, now: int) -> int:
+        """When the timer call running now was due. The sample schedule starts there,
+        not at ``now``: the first call is often late (start-up), and a schedule anchored
+        on it would put every later due time up to a period after the timer's own
+        phase, each sample then leaving almost a period old (measured: p50 0.95 ms
+        after its due time, against 0.2-0.5 ms on the timer's phase)."""
+        until = self._timer.time_until_next_call()
+        if until is None or not 0 < until <= self._period_ns:
+            return now
+        return now + until - self._period_ns
+
     def _driver_voltage(self, stamp_ns: int) -> float:
         """The held command, or 0 V once it is older than command_timeout (watchdog)."""
         last = self._last_cmd_ns
@@ -313,7 +334,11 @@ class PlantNode(Node):
                 why = "no motor_voltage command yet"
             else:
                 why = f"no motor_voltage command for {self._settings.command_timeout:g} s"
-            self.get_logger().warning(f"{why}: driver applies 0 V until the next one")
+            # throttled: a flapping watchdog must not flood the log (and /rosout) too
+            self.get_logger().warning(
+                f"{why}: driver applies 0 V until the next one (trip {self.watchdog_trips})",
+                throttle_duration_sec=1.0,
+            )
         return 0.0
 
     # --- lockstep -----------------------------------------------------------------------
@@ -387,7 +412,9 @@ class PlantNode(Node):
         self._timer.cancel()
         self._u_hold = 0.0
         self.get_logger().info(
-            f"plant stopped after sample {self.samples} of episode {self.episode}: driver at 0 V"
+            f"plant stopped after sample {self.samples} of episode {self.episode}: driver at "
+            f"0 V; watchdog trips {self.watchdog_trips}, skipped samples {self.skipped_samples}, "
+            f"dropped commands {self.dropped_commands}, clamped {self.clamped_commands}"
         )
 
 
