@@ -445,3 +445,45 @@ def test_realtime_loop_runs_on_the_wall_clock(ctx):
     assert np.all(np.abs(rows[:, COL["u"]]) <= 9.0)
     assert np.all(np.diff(rows[:, COL["stamp"]]) > 0)  # each sample answered once, in order
     assert rows[-1, COL["y"]] > 0.0  # driven towards the target
+
+
+def _sample(ns: int, y: float = 0.0) -> JointState:
+    msg = JointState(name=["vertical_axis"], position=[y], velocity=[0.0])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10**9)
+    msg.header.frame_id = "0"
+    return msg
+
+
+@pytest.mark.parametrize("sim_time", [False, True])
+def test_a_sample_far_from_the_next_tick_re_phases_the_tick_in_realtime(ctx, sim_time):
+    """The rule itself, on a real node whose callbacks the test calls (nothing spins, so
+    no tick comes by itself): a sample that arrives with the tick more than half a period
+    away is answered at once and the timer restarts there, on the wall clock; on /clock
+    (lockstep) it waits for the tick as before."""
+    overrides = [SIM] if sim_time else []
+    controller = ControllerNode(context=ctx, parameter_overrides=overrides)
+    try:
+        if sim_time:
+            clock = rosutil.Probe("clock_probe", ctx)
+            pub = clock.create_publisher(Clock, "/clock", qos.CLOCK)
+            msg = Clock()
+            msg.clock.sec = 10
+            with rosutil.Spinner(rosutil.executor(ctx, clock, controller), destroy_nodes=False):
+                assert rosutil.wait_for(
+                    lambda: (pub.publish(msg), controller.get_clock().now().nanoseconds)[1] > 0,
+                    10.0,
+                )
+            clock.destroy_node()
+        now = controller.get_clock().now().nanoseconds
+        controller._on_encoder(_sample(now))  # an episode's first sample: answered on arrival
+        assert controller._answered == (now, "0")
+        controller._timer.reset()  # the tick now a whole period away
+        controller._on_encoder(_sample(now + 10**6))
+        if sim_time:
+            assert controller._answered == (now, "0")  # waits for its tick
+        else:
+            assert controller._answered == (now + 10**6, "0")
+            until = controller._timer.time_until_next_call()
+            assert 0 < until <= 10**6  # restarted at that answer
+    finally:
+        controller.destroy_node()

@@ -35,8 +35,9 @@ swaps in with Controller.configure (state kept: bumpless), so it is never half
 applied. ``sample_time`` is read-only: the period is the plant's and is set at start.
 
 Safety. A sample older than ``feedback_timeout`` (clock now - stamp) makes the output
-0 V, with one log line, at every tick until fresh samples return. The controller is
-frozen meanwhile: the ESO does not step with stale data and the TD waits with it.
+0 V, with one log line (at most one a second, with the running count), at every tick
+until fresh samples return. The controller is frozen meanwhile: the ESO does not step
+with stale data and the TD waits with it.
 The ESO's input is set to the 0 V actually sent, and on resumption z1 and z2 are
 re-seeded from the returning sample (angle, and velocity if the encoder reports it),
 because the shaft may have coasted while nobody watched; z3 (the load estimate) is
