@@ -35,6 +35,7 @@ class Graph:
 
         self.node.destroy_node()
         rclpy.shutdown(context=self._context)
+        self._context.destroy()  # the DDS participant too (rosutil.ros_context says why)
 
 
 @pytest.fixture

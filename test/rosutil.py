@@ -48,6 +48,9 @@ def ros_context(args: list[str] | None = None) -> Iterator[Context]:
         yield context
     finally:
         context.try_shutdown()
+        # shutdown alone leaves the DDS participant alive until the Context is garbage
+        # collected; destroyed here, so that nothing of one test lingers into the next
+        context.destroy()
 
 
 def executor(context: Context, *nodes: Node, kind: type[Executor] = SingleThreadedExecutor):

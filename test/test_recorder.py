@@ -172,6 +172,7 @@ def contexts():
     yield make
     for ctx in made:
         ctx.try_shutdown()
+        ctx.destroy()  # the DDS participant too (rosutil.ros_context says why)
 
 
 # -- reading back ------------------------------------------------------------------------
