@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 import rosutil
+from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -324,15 +325,14 @@ def test_realtime_tick_takes_a_command_backlog_at_once(ctx):
     keep the backlog (and every command taken as old as it) while the node is busy."""
     plant = make_plant(ctx, command_timeout=5.0)
     probe = rosutil.Probe("probe", ctx)
-    echo = probe.log(Float64, "motor_voltage", qos.LOOP)
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
     volts = [0.01 * i for i in range(1, 301)]
     try:
-        with rosutil.Spinner(rosutil.executor(ctx, probe)):  # the plant is not spun
-            assert rosutil.wait_for(lambda: pub.get_subscription_count() == 2, 10.0)
-            for u in volts:
-                pub.publish(Float64(data=u))
-            assert rosutil.wait_for(lambda: len(echo) == len(volts), 10.0)
+        # nothing is spun: DDS matches, delivers and acknowledges on its own threads
+        assert rosutil.wait_for(lambda: plant._cmd_sub.get_publisher_count() >= 1, 10.0)
+        for u in volts:
+            pub.publish(Float64(data=u))
+        assert pub.wait_for_all_acked(Duration(seconds=10.0)), "not all in the plant's queue"
         ticks = 0
         while plant._u_hold != volts[-1] and ticks < 100:
             plant._on_tick()  # what the plant's timer runs
@@ -342,6 +342,7 @@ def test_realtime_tick_takes_a_command_backlog_at_once(ctx):
         assert ticks <= need + 1, f"{ticks} ticks to take {len(volts)} queued commands"
         assert plant.watchdog_trips == 0
     finally:
+        probe.destroy_node()
         plant.destroy_node()
 
 
