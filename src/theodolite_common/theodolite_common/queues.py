@@ -5,8 +5,9 @@ to hundreds of microseconds of Python. A 1 kHz stream whose reader fell behind o
 (a stall of the process, a burst) is then worked off at the rate of the wakes, which
 on a busy 2-core machine is barely above the rate the stream arrives at: the backlog
 stays, and every message taken is as old as the backlog (seen: plant commands 50 ms
-old for minutes of a soak, its watchdog tripping ~900 times a second). Draining the
-queue where the node needs the newest message removes the backlog at once.
+old for minutes of a soak, its watchdog tripping ~900 times a second). Taking a few
+queued messages more at each point where the node needs the newest one clears the
+backlog within a few callbacks.
 """
 
 from __future__ import annotations
