@@ -553,7 +553,8 @@ def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx
     assert after_kill <= COMMAND_TIMEOUT + SLACK, (
         f"0 V only {after_kill * 1e3:.0f} ms after the kill: the plant went on applying "
         "commands that had waited in its queue (the watchdog times the last command "
-        "from when it was taken from the queue, not from when it arrived)"
+        "from when it was taken from the queue, not from when it arrived); plant log:\n"
+        + procutil.output(plant)
     )
     # nothing but 0 V between the trip and the new controller's first command
     assert all(v == 0.0 for t, v in list(probe.applied) if zero_src <= t < t_new)
