@@ -251,8 +251,12 @@ class PlantNode(Node):
         # got round to it: after a stall of the plant itself, a command that waited in
         # the queue is as old as the dead controller that sent it
         now = self.get_clock().now().nanoseconds
-        sent = info["source_timestamp"] if not self._sim_time else now
-        self._last_cmd_ns = min(sent, now) if sent else now
+        if self._sim_time:
+            sent = now
+        else:
+            # without a send time, DDS's receive time: also from before the queue
+            sent = info["source_timestamp"] or info["received_timestamp"] or now
+        self._last_cmd_ns = min(sent, now)
         if self._tripped:
             self._tripped = False
             self.get_logger().info(
