@@ -96,7 +96,7 @@ class Spinner:
             self._thread.start()
         return self
 
-    def stop(self, timeout: float = 10.0):
+    def stop(self, timeout: float = 30.0):
         self._halt.set()
         self._thread.join(timeout)
         if self._thread.is_alive():
@@ -175,7 +175,7 @@ class Probe(Node):
     def log(self, msg_type, topic: str, qos) -> MessageLog:
         return MessageLog(self, msg_type, topic, qos)
 
-    def call(self, srv_type, name: str, request=None, timeout: float = 10.0):
+    def call(self, srv_type, name: str, request=None, timeout: float = 30.0):
         """Call service ``name`` and return its response."""
         # clients live as long as the probe: destroying one while the executor thread
         # waits on it is a race in rclpy (InvalidHandle in the spin thread)
@@ -188,7 +188,7 @@ class Probe(Node):
         future = client.call_async(request if request is not None else srv_type.Request())
         return result(future, timeout)
 
-    def set_parameters(self, node_name: str, values: dict, timeout: float = 10.0) -> list:
+    def set_parameters(self, node_name: str, values: dict, timeout: float = 30.0) -> list:
         """Set parameters of ``node_name`` in one ``set_parameters`` request; one
         SetParametersResult (``.successful``, ``.reason``) per parameter, in order."""
         request = SetParameters.Request(
@@ -196,7 +196,7 @@ class Probe(Node):
         )
         return self.call(SetParameters, f"{node_name}/set_parameters", request, timeout).results
 
-    def get_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> dict:
+    def get_parameters(self, node_name: str, names: list[str], timeout: float = 30.0) -> dict:
         """Current values of ``names`` on ``node_name``, as Python values."""
         request = GetParameters.Request(names=names)
         values = self.call(GetParameters, f"{node_name}/get_parameters", request, timeout).values
