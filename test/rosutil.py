@@ -96,7 +96,7 @@ class Spinner:
             self._thread.start()
         return self
 
-    def stop(self, timeout: float = 30.0):
+    def stop(self, timeout: float = 10.0):
         self._halt.set()
         self._thread.join(timeout)
         if self._thread.is_alive():

@@ -319,7 +319,7 @@ def test_realtime_watchdog_trips_once_and_resumes(ctx):
         assert plant.watchdog_trips == trips + 1  # one trip, one warning
 
 
-def test_realtime_tick_takes_a_command_backlog_at_once(ctx):
+def test_realtime_ticks_work_off_a_command_backlog(ctx):
     """Commands that queued up while the plant did not spin (a stall) are worked off by
     its ticks, COMMANDS_PER_TICK at a time, up to the newest; one per executor wake would
     keep the backlog (and every command taken as old as it) while the node is busy."""
