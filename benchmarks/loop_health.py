@@ -13,10 +13,12 @@ the controller restarts its TD, ESO and step profile on it), lets the loop run f
 * encoder period: differences of the encoder messages' publish (source) times, i.e.
   when the plant really sent each sample; the stamps themselves are the due times,
   exactly 1 ms apart by construction.
-* fresh ticks: a controller tick (one controller_state message) is fresh when the
-  sample it used was at most one period old when it acted: publish time of the
-  controller_state minus its ``stamp`` field <= T. Older means a newer sample was
-  already due while the controller still worked on this one.
+* fresh ticks: a controller tick (one controller_state row) is fresh when the sample
+  it used was at most one period old when it acted: publish time of its motor_voltage
+  minus the row's ``stamp`` field <= T (rows come in batches, so the command's time
+  is the tick's; each row's command is the next one in publish order with the row's
+  ``u``: the 0 V of an outage has no row). Older means a newer sample was already
+  due while the controller still worked on this one.
 * sample-to-command latency: for each motor_voltage, the stamp of the sample it
   answers (from the controller_state published right after it: same ``u``, source time
   not earlier) to its log time, the time the recorder, a third process like the
@@ -60,7 +62,7 @@ T_NS = 1_000_000  # 1 kHz
 GOAL_FRESH = 99.9  # % of ticks
 GOAL_P99_LATENCY = 1.0  # ms
 GOAL_ITAE_RATIO = 1.05
-LOOP_TOPICS = ("encoder", "motor_voltage", "controller_state", "plant_truth", "applied_voltage")
+LOOP_TOPICS = ("encoder", "motor_voltage", "controller_state", "plant_truth")
 
 
 def parse_args(argv=None):
@@ -120,7 +122,6 @@ def wait_graph_and_reset(timeout: float = 30.0) -> None:
             "motor_voltage": 2,
             "controller_state": 1,
             "plant_truth": 1,
-            "applied_voltage": 1,
         }
         deadline = time.monotonic() + timeout
         while any(node.count_subscribers(t) < n for t, n in want.items()):
@@ -208,31 +209,13 @@ def run_graph(args, bag: Path, logs: Path) -> dict:
 # --- reading the bag ------------------------------------------------------------------
 
 
-def _f64_array(data: bytes) -> np.ndarray:
-    """data[] of a CDR Float64MultiArray (layout with one dimension, as both nodes send)."""
-    o = 4  # encapsulation header; alignment counts from here
-    (ndim,) = struct.unpack_from("<I", data, o)
-    o += 4
-    for _ in range(ndim):
-        (n,) = struct.unpack_from("<I", data, o)
-        o += 4 + n
-        o = 4 + ((o - 4 + 3) & ~3)
-        o += 8  # size, stride
-    o += 4  # data_offset
-    (count,) = struct.unpack_from("<I", data, o)
-    o += 4
-    o = 4 + ((o - 4 + 7) & ~7)
-    return np.frombuffer(data, "<f8", count, o)
-
-
-def _labels(data: bytes) -> list[str]:
-    (n,) = struct.unpack_from("<I", data, 8)
-    return data[12 : 12 + n - 1].decode().split(",")
-
-
 def read_bag(bag: Path) -> dict:
     """Per topic: log times, publish times, and the decoded fields the figures need."""
     from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from theodolite_common import diagnostics
 
     out = {t: {"log": [], "pub": [], "val": []} for t in LOOP_TOPICS}
     labels = {}
@@ -245,12 +228,16 @@ def read_bag(bag: Path) -> dict:
             if topic == "encoder":
                 sec, nsec, n = struct.unpack_from("<iII", d, 4)
                 val = (sec * 1_000_000_000 + nsec, int(d[16 : 16 + n - 1] or -1))
-            elif topic in ("motor_voltage", "applied_voltage"):
+            elif topic == "motor_voltage":
                 val = struct.unpack_from("<d", d, 4)[0]
             else:
-                if topic not in labels:
-                    labels[topic] = _labels(d)
-                val = _f64_array(d).copy()
+                # batches of rows (theodolite_common.diagnostics): one entry per row
+                labels[topic], table = diagnostics.rows(deserialize_message(d, Float64MultiArray))
+                for row in table:
+                    rec["log"].append(msg.log_time)
+                    rec["pub"].append(msg.publish_time)
+                    rec["val"].append(row)
+                continue
             rec["log"].append(msg.log_time)
             rec["pub"].append(msg.publish_time)
             rec["val"].append(val)
@@ -314,10 +301,28 @@ def analyse(rec: dict, run: dict, duration: float) -> dict:
     s_key = st["val"][:, fi["stamp"]]
     in_ep = np.isin(s_key, e_key)
     s_stamp = e_stamp[np.searchsorted(e_key, s_key[in_ep])]
-    s_pub = st["pub"][in_ep]
     s_u = st["val"][in_ep, fi["u"]]
     s_t = st["val"][in_ep, fi["t"]]
-    age = (s_pub - s_stamp) / 1e6
+
+    # the command of each row: the controller publishes it just before it writes the
+    # row, rows and commands keep their order, and commands without a row are the 0 V
+    # of feedback outages; so each row's command is the next one with its u
+    mv = rec["motor_voltage"]
+    order = np.argsort(mv["pub"], kind="stable")
+    m_pub, m_log, m_u = mv["pub"][order], mv["log"][order], mv["val"][order]
+    # the answer to the episode's first sample went out after that sample did
+    j = int(np.searchsorted(m_pub, e_pub[0]))
+    match = np.full(len(s_u), -1)
+    for i, u in enumerate(s_u.tolist()):
+        while j < len(m_u) and m_u[j] != u:
+            j += 1
+        if j == len(m_u):
+            break
+        match[i] = j
+        j += 1
+    ok = match >= 0
+    j = match[ok]
+    age = (m_pub[j] - s_stamp[ok]) / 1e6  # the sample's age when its command went out
     fig["ticks"] = len(s_stamp)
     fig["fresh_pct"] = 100.0 * float(np.mean(age <= T_NS / 1e6))
     fig["sample_age_at_tick_ms"] = {"p50": pct(age, 50), "p99": pct(age, 99)}
@@ -325,13 +330,6 @@ def analyse(rec: dict, run: dict, duration: float) -> dict:
     fig["missed_ticks"] = int(len(stamp_set) - len(uniq))
     fig["doubled_ticks"] = int(np.sum(counts > 1))
 
-    # each controller_state follows the motor_voltage it describes in the same callback
-    mv = rec["motor_voltage"]
-    order = np.argsort(mv["pub"], kind="stable")
-    m_pub, m_log, m_u = mv["pub"][order], mv["log"][order], mv["val"][order]
-    j = np.searchsorted(m_pub, s_pub, side="right") - 1
-    ok = (j >= 0) & (m_u[np.maximum(j, 0)] == s_u)
-    j = j[ok]
     lat_recv = (m_log[j] - s_stamp[ok]) / 1e6
     lat_send = (m_pub[j] - s_stamp[ok]) / 1e6
     fig["matched_commands"] = int(ok.sum())

@@ -23,17 +23,15 @@ publication sequence numbers between the first and the last one recorded. So
 recorded + gaps), and bag count = recorder count. Independently of the recorder, from
 the bag's content:
 
-* ``plant_truth``: the model time index k = t/T of every message; it advances by exactly
+* ``plant_truth``: the model time index k = t/T of every row; it advances by exactly
   one per integrated sample (skipped samples do not advance it), so k must run without
   a gap or a repeat: an exact check that no message was lost.
 * ``encoder``: stamps on the 1 ms grid, strictly increasing; a step of n > 1 ms means
   n - 1 samples the plant never produced (it skips ahead after a stall of more than 50
   samples and logs it), not a lost message: the publication sequence numbers, which
   count publications, tell the two apart.
-* ``controller_state``: stamps strictly increasing and each one an encoder stamp of the
-  bag (the controller answers real samples only).
-* ``applied_voltage`` is published with each encoder sample: equal counts but for the
-  edges (topics subscribed and stopped at slightly different moments).
+* ``controller_state``: row stamps strictly increasing and each one an encoder stamp
+  of the bag (the controller answers real samples only).
 
 Also reported: plant samples skipped, watchdog trips, controller outages (from the
 nodes' logs). Exit status 0 if every process grew less than ``--max-growth`` MB and
@@ -59,7 +57,7 @@ from pathlib import Path
 
 BIN = Path(sys.executable).parent
 T_NS = 1_000_000  # the loop's 1 ms
-TOPICS = ("/encoder", "/applied_voltage", "/plant_truth", "/motor_voltage", "/controller_state")
+TOPICS = ("/encoder", "/plant_truth", "/motor_voltage", "/controller_state")
 CONTROLLER_PARAMS = {
     "reference_mode": "ramp",
     "reference_rate": 0.2,  # rad/s: 120 rad in 10 minutes
@@ -154,20 +152,23 @@ def _stamp(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def _doubles(data: bytes, n: int) -> tuple:
-    """The last ``n`` doubles of a CDR Float64MultiArray (its data sequence ends it)."""
-    return struct.unpack_from(f"<{n}d", data, len(data) - 8 * n)
-
-
-def check_bag(bag: Path, n_state_fields: int, n_truth_fields: int) -> dict:
+def check_bag(bag: Path) -> dict:
     """Counts per topic from two readers, and the content sequences described above."""
     from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
+    from std_msgs.msg import Float64MultiArray
+
+    from theodolite_common import diagnostics
+
+    def rows(data: bytes):
+        return diagnostics.rows(deserialize_message(data, Float64MultiArray))
 
     with Reader(bag) as reader:  # strict: metadata, footer, profile, type hashes
         rosbags_counts = {c.topic: c.msgcount for c in reader.connections}
     mcap_path = bag / f"{bag.name}_0.mcap"
     enc, truth_k, state_stamps = [], [], []
+    n_rows = {"/plant_truth": 0, "/controller_state": 0}
     counts: dict[str, int] = {}
     with open(mcap_path, "rb") as f:
         reader = make_reader(f)
@@ -181,11 +182,15 @@ def check_bag(bag: Path, n_state_fields: int, n_truth_fields: int) -> dict:
             if topic == "/encoder":
                 enc.append(_stamp(message.data))
             elif topic == "/plant_truth":
-                t = _doubles(message.data, n_truth_fields)[0]
-                truth_k.append(round(t / 1e-3))
+                fields, table = rows(message.data)
+                n_rows[topic] += len(table)
+                truth_k.extend(round(t / 1e-3) for t in table[:, fields.index("t")].tolist())
             elif topic == "/controller_state":
-                state_stamps.append(round(_doubles(message.data, 1)[0] * 1e9))
-    out = {"counts": counts, "rosbags_counts": rosbags_counts, "mcap_counts": mcap_counts}
+                fields, table = rows(message.data)
+                n_rows[topic] += len(table)
+                state_stamps.extend(round(s * 1e9) for s in table[:, fields.index("stamp")])
+    out = {"counts": counts, "rows": n_rows, "rosbags_counts": rosbags_counts}
+    out["mcap_counts"] = mcap_counts
 
     steps = [b - a for a, b in zip(enc, enc[1:], strict=False)]
     out["encoder"] = {
@@ -236,8 +241,6 @@ def parse_recorder_close(text: str) -> dict[str, dict]:
 
 def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0, log=print):
     """Run the soak; return the results dict (see main() for the table)."""
-    from adrc_controller.controller_node import FIELDS
-    from theodolite_plant.model import TRUTH_FIELDS
 
     out_dir.mkdir(parents=True, exist_ok=True)
     bag = out_dir / "soak"
@@ -311,7 +314,7 @@ def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0
             "outages": _last_count(r"feedback outages (\d+)", controller_log)
         }
         result["load_after"] = os.getloadavg()
-        result["bag"] = check_bag(bag, len(FIELDS), len(TRUTH_FIELDS))
+        result["bag"] = check_bag(bag)
         result["bag_path"] = str(bag)
     finally:
         for p in reversed(list(procs.values())):

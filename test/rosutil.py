@@ -36,6 +36,9 @@ from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from theodolite_common import diagnostics
 
 
 @contextmanager
@@ -161,6 +164,35 @@ class MessageLog:
         self.times.clear()
 
 
+class Row:
+    """One sample of a diagnostic topic: ``data`` is the row, ``fields`` its names."""
+
+    __slots__ = ("data", "fields")
+
+    def __init__(self, data: tuple, fields: tuple[str, ...]):
+        self.data, self.fields = data, fields
+
+
+class RowLog(MessageLog):
+    """Every row of a diagnostic topic (plant_truth, controller_state), one entry per
+    sample whichever way the node batched them (theodolite_common.diagnostics).
+
+    With ``field``, an entry's ``data`` is that field's value instead of the row, so a
+    column reads like a Float64 topic (e.g. plant_truth's ``u_applied``)."""
+
+    def __init__(self, node: Node, topic: str, qos, field: str | None = None):
+        self.field = field
+        super().__init__(node, Float64MultiArray, topic, qos)
+
+    def _on_msg(self, msg):
+        fields, table = diagnostics.rows(msg)
+        now = time.monotonic()
+        i = fields.index(self.field) if self.field is not None else None
+        for row in table.tolist():
+            self.times.append(now)
+            self.messages.append(Row(tuple(row) if i is None else row[i], fields))
+
+
 class Probe(Node):
     """A test node: records topics, calls services, gets and sets remote parameters.
 
@@ -174,6 +206,9 @@ class Probe(Node):
 
     def log(self, msg_type, topic: str, qos) -> MessageLog:
         return MessageLog(self, msg_type, topic, qos)
+
+    def rows(self, topic: str, qos, field: str | None = None) -> RowLog:
+        return RowLog(self, topic, qos, field)
 
     def call(self, srv_type, name: str, request=None, timeout: float = 30.0):
         """Call service ``name`` and return its response."""

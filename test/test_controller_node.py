@@ -20,14 +20,14 @@ from rcl_interfaces.srv import DescribeParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from adrc_controller.config import LAW_CODE, SCHEMA, ControllerConfig
 from adrc_controller.controller import N_STATE, Controller, controller_step
 from adrc_controller.controller_node import FIELDS, ControllerNode
 from adrc_controller.reference import reference_at
-from theodolite_common import qos
+from theodolite_common import diagnostics, qos
 from theodolite_common.units import DEG_PER_RAD as DEG
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import Plant
@@ -61,7 +61,7 @@ class Loop:
         )
         self.controller = ControllerNode(context=ctx, parameter_overrides=_overrides(controller))
         self.probe = rosutil.Probe("probe", ctx)
-        self.state = self.probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
+        self.state = self.probe.rows("controller_state", qos.DIAGNOSTIC)
         self.voltage = self.probe.log(Float64, "motor_voltage", qos.LOOP)
         self.encoder = self.probe.log(JointState, "encoder", qos.LOOP)
         self.spinner = rosutil.Spinner(
@@ -138,8 +138,9 @@ def _assert_each_sample_answered_once(loop: Loop, rows: np.ndarray):
     seen = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in loop.encoder.messages}
     assert set(stamps) <= seen
     # every distinct sample but the one in flight was answered, each by one command
-    assert len(seen) - len(stamps) in (0, 1)
-    assert abs(len(loop.voltage) - len(stamps)) <= 1
+    assert len(seen) - len(loop.voltage) in (0, 1)
+    # and has its row, but for those of a batch still filling when the loop stopped
+    assert 0 <= len(loop.voltage) - len(stamps) < diagnostics.BATCH
 
 
 @pytest.mark.parametrize("case", ["conventional step", "ntsm step", "ntsm ramp"])
@@ -325,11 +326,14 @@ class _FakeEncoder:
 def test_feedback_timeout_gives_zero_volts_and_control_resumes(ctx):
     controller = ControllerNode(
         context=ctx,
-        parameter_overrides=_overrides({"reference_mode": "step", "reference_target": STEP}),
+        # a message per sample: the test counts rows sample by sample
+        parameter_overrides=_overrides(
+            {"reference_mode": "step", "reference_target": STEP, "diagnostic_batch": 1}
+        ),
     )
     probe = rosutil.Probe("probe", ctx)
     voltage = probe.log(Float64, "motor_voltage", qos.LOOP)
-    state = probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
+    state = probe.rows("controller_state", qos.DIAGNOSTIC)
     fake = _FakeEncoder(probe)
     with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
         assert rosutil.wait_for(lambda: controller.count_publishers("encoder") > 0, 10)
@@ -365,10 +369,12 @@ def test_feedback_timeout_gives_zero_volts_and_control_resumes(ctx):
 
 
 def test_reference_topic_and_unusable_samples(ctx):
-    controller = ControllerNode(context=ctx, parameter_overrides=[SIM])  # reference_mode topic
+    controller = ControllerNode(  # reference_mode topic; a message per sample, as counted here
+        context=ctx, parameter_overrides=_overrides({"diagnostic_batch": 1})
+    )
     probe = rosutil.Probe("probe", ctx)
     voltage = probe.log(Float64, "motor_voltage", qos.LOOP)
-    state = probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
+    state = probe.rows("controller_state", qos.DIAGNOSTIC)
     reference = probe.create_publisher(Float64, "reference", qos.LATCHED)
     fake = _FakeEncoder(probe)
     y0, target = 1e-3, 5e-3
@@ -435,7 +441,7 @@ def test_realtime_loop_runs_on_the_wall_clock(ctx):
         ],
     )
     probe = rosutil.Probe("probe", ctx)
-    state = probe.log(Float64MultiArray, "controller_state", qos.DIAGNOSTIC)
+    state = probe.rows("controller_state", qos.DIAGNOSTIC)
     with rosutil.Spinner(rosutil.executor(ctx, plant, controller, probe)):
         # samples answered with control: the plant's stamps and the controller's clock
         # agree to within feedback_timeout (were they apart, every answer would be 0 V)

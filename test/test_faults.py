@@ -3,14 +3,14 @@
 Commands (the plant node in this process, realtime and lockstep): NaN, +-inf, +-1e308,
 -0.0, the smallest subnormal and bursts of random voltages far faster than 1 kHz. The
 plant must stay up and keep sampling, every plant_truth row must be finite, and the
-applied voltage (applied_voltage and plant_truth's u_applied) must stay within +-U0,
+applied voltage (plant_truth's u_applied) must stay within +-U0,
 also right after U0 is lowered under a held command. And a stalled plant must not
 drive the motor with commands that waited in its queue longer than command_timeout.
 
 Faults (each node a process started by its console script, realtime, on the system
 clock shared by all processes). Times are DDS source timestamps (the publishing
-process's system clock at publication) and, for the plant, sample stamps: an
-applied_voltage message belongs to the encoder sample published just before it.
+process's system clock at publication) and, for the rows of plant_truth and
+controller_state, the stamps of their samples (the same clock).
 
 * controller killed: the plant applies 0 V after command_timeout (0.05 s, the default)
   without a command. Checked: the first sample of the final run of 0 V is stamped more
@@ -63,7 +63,7 @@ from adrc_controller.config import G_H, G_MPR, SCHEMA, ControllerConfig
 from adrc_controller.controller import N_STATE, S_U, S_V1, S_Z1, S_Z2, controller_step
 from adrc_controller.controller_node import FIELDS
 from adrc_controller.reference import reference_at
-from theodolite_common import qos
+from theodolite_common import diagnostics, qos
 from theodolite_plant.model import TRUTH_FIELDS
 from theodolite_plant.plant_node import PlantNode
 
@@ -135,8 +135,8 @@ def applied_is(probe, u: float) -> bool:
 class CommandProbe(rosutil.Probe):
     def __init__(self, ctx):
         super().__init__("command_probe", ctx)
-        self.truth = self.log(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
-        self.applied = self.log(Float64, "applied_voltage", qos.LOOP)
+        self.truth = self.rows("plant_truth", qos.DIAGNOSTIC)
+        self.applied = self.rows("plant_truth", qos.DIAGNOSTIC, "u_applied")
         self.pub = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
 
     def send(self, u: float):
@@ -251,13 +251,14 @@ def test_watchdog_after_a_stall_does_not_apply_commands_that_waited_in_the_queue
     apply 0 V, not work through the queue and drive the motor with commands that old."""
     plant = PlantNode(context=ctx, parameter_overrides=[Parameter("command_timeout", value=0.05)])
     probe = rosutil.Probe("stall_probe", ctx)
-    applied: list[tuple[int, float]] = []
-    probe.create_subscription(
-        Float64,
-        "applied_voltage",
-        lambda m, info: applied.append((info["source_timestamp"], m.data)),
-        qos.LOOP,
-    )
+    applied: list[tuple[int, float]] = []  # (sample stamp, u_applied) of each sample
+
+    def on_truth(msg):
+        fields, table = diagnostics.rows(msg)
+        i_u, i_stamp = fields.index("u_applied"), fields.index("stamp")
+        applied.extend((round(r[i_stamp] * 1e9), r[i_u]) for r in table.tolist())
+
+    probe.create_subscription(Float64MultiArray, "plant_truth", on_truth, qos.DIAGNOSTIC)
     stall_now, stalled = threading.Event(), threading.Event()
 
     def maybe_stall():
@@ -342,7 +343,9 @@ GAINS = ControllerConfig.from_values(SCHEMA.merged(SCHEMA.defaults(), RAMP)).gai
 
 class LoopProbe(rosutil.Probe):
     """Watches a loop of node processes: every message with its source timestamp (the
-    publisher's system clock at publication), and for the encoder its stamp too."""
+    publisher's system clock at publication), and for the encoder its stamp too; the
+    rows of plant_truth and controller_state (batched) with their sample's stamp, on the
+    same system clock."""
 
     def __init__(self, ctx):
         super().__init__("fault_probe", ctx)
@@ -352,7 +355,7 @@ class LoopProbe(rosutil.Probe):
         self.command: list[tuple[int, float]] = []
         self.state: list[tuple[int, list]] = []
         self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
-        self.create_subscription(Float64, "applied_voltage", self._on_applied, qos.LOOP)
+        self.create_subscription(Float64MultiArray, "plant_truth", self._on_truth, qos.DIAGNOSTIC)
         self.create_subscription(Float64, "motor_voltage", self._on_command, qos.LOOP)
         self.state_sub = self.create_subscription(
             Float64MultiArray, "controller_state", self._on_state, qos.DIAGNOSTIC
@@ -369,27 +372,33 @@ class LoopProbe(rosutil.Probe):
             )
         )
 
-    def _on_applied(self, msg, info):
-        self.applied.append((info["source_timestamp"], msg.data))
+    def _on_truth(self, msg):
+        fields, table = diagnostics.rows(msg)
+        i_u, i_stamp = fields.index("u_applied"), fields.index("stamp")
+        for row in table.tolist():
+            self.applied.append((round(row[i_stamp] * 1e9), row[i_u]))
 
     def _on_command(self, msg, info):
         self.command.append((info["source_timestamp"], msg.data))
 
-    def _on_state(self, msg, info):
-        self.state.append((info["source_timestamp"], list(msg.data)))
+    def _on_state(self, msg):
+        fields, table = diagnostics.rows(msg)
+        i_stamp = fields.index("stamp")
+        for row in table.tolist():
+            self.state.append((round(row[i_stamp] * 1e9), row))
+
+    def wait_encoder_until(self, stamp_s: float, timeout: float = 10.0):
+        """Wait until this probe has the encoder sample of a row it has: rows come in
+        batches, so a probe slow on the 1 kHz encoder can hold rows of samples it has
+        not taken yet."""
+        last = round(stamp_s * 1e9)
+        assert rosutil.wait_for(
+            lambda: any(s >= last for _, s, _, _ in self.encoder[-2000:]), timeout
+        ), "the probe never got the encoder sample of its last controller_state row"
 
     @staticmethod
     def after(log, t_ns):
         return [(t, v) for t, v in list(log) if t > t_ns]
-
-    def stamp_of_applied(self, source_ns: int) -> int:
-        """The sample stamp of the applied_voltage message published at ``source_ns``:
-        the plant publishes encoder, then applied_voltage, of each sample, so it is the
-        stamp of the last encoder message published before it."""
-        encoder = sorted(self.encoder)
-        i = bisect.bisect_left(encoder, (source_ns, -1, 0.0, 0.0)) - 1
-        assert i >= 0
-        return encoder[i][1]
 
     def running(self, since_ns: int, n: int = 200) -> bool:
         """The loop runs: ``n`` controller samples and applied voltages since ``since_ns``,
@@ -514,8 +523,7 @@ def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx
             lambda: sum(1 for _, v in probe.after(probe.applied, kill_ns) if v == 0.0) >= 500,
             15.0,
         ), "the plant did not go to 0 V"
-        zero_src, run, (_, last_u) = final_zero_run(probe.applied)
-        zero_stamp = probe.stamp_of_applied(zero_src)
+        zero_stamp, run, (_, last_u) = final_zero_run(probe.applied)
         last_cmd_ns = max(t for t, _ in list(probe.command))
         check_alive(plant)
 
@@ -540,14 +548,14 @@ def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx
         y0 = probe.after(probe.state, t_new)[0][1][COL["y"]]
         assert rosutil.wait_for(lambda: probe.state[-1][1][COL["y"]] > y0 + 0.01, 30.0)
         rows = [r for t, r in probe.after(probe.state, t_new)]
+        probe.wait_encoder_until(rows[-1][COL["stamp"]])
         check_alive(plant, new_controller)
 
     after_kill = (zero_stamp - kill_ns) * 1e-9
-    published = (zero_src - kill_ns) * 1e-9
     held = (zero_stamp - last_cmd_ns) * 1e-9
     print(
         f"controller SIGKILL: the plant's first 0 V sample is stamped {after_kill * 1e3:.1f} ms "
-        f"after the kill (published {published * 1e3:.1f} ms after it), "
+        "after the kill, "
         f"{held * 1e3:.1f} ms after the controller's last command (command_timeout "
         f"{COMMAND_TIMEOUT * 1e3:g} ms); {last_u:.3f} V held until then; 0 V for {run} samples"
     )
@@ -559,7 +567,7 @@ def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx
         + procutil.output(plant)
     )
     # nothing but 0 V between the trip and the new controller's first command
-    assert all(v == 0.0 for t, v in list(probe.applied) if zero_src <= t < t_new)
+    assert all(v == 0.0 for t, v in list(probe.applied) if zero_stamp <= t < t_new)
 
     # the new controller: its first sample was an episode start with everything reset
     # (the probe may miss its first controller_state messages while discovery matches
@@ -598,6 +606,7 @@ def test_plant_killed_controller_outputs_zero_then_resumes_with_a_new_plant(ctx,
         # the new plant is driven: it turns towards the (moved on) reference
         assert rosutil.wait_for(lambda: probe.state[-1][1][COL["y"]] > 0.01, 30.0)
         rows = [r for t, r in probe.after(probe.state, t_new)]
+        probe.wait_encoder_until(rows[-1][COL["stamp"]])
         check_alive(new_plant, controller)
 
     stamp_ns = round(last_state[COL["stamp"]] * 1e9)

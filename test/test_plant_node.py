@@ -17,7 +17,7 @@ from rclpy.duration import Duration
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
@@ -58,8 +58,8 @@ class Driver(rosutil.Probe):
         self.hook = hook  # called with the sample index before answering it
         self.samples: list[JointState] = []  # one per distinct stamp
         self.duplicates = 0
-        self.applied = self.log(Float64, "applied_voltage", qos.LOOP)
-        self.truth = self.log(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
+        self.applied = self.rows("plant_truth", qos.DIAGNOSTIC, "u_applied")
+        self.truth = self.rows("plant_truth", qos.DIAGNOSTIC)
         self.clock = self.log(ClockMsg, "/clock", qos.CLOCK)
         self.command = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
         self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
@@ -80,7 +80,8 @@ class Driver(rosutil.Probe):
 
     def truth_rows(self) -> dict[int, np.ndarray]:
         """Truth by sample index of the episode (t / T); the first may predate the match."""
-        return {round(m.data[0] / 1e-3): np.array(m.data) for m in list(self.truth.messages)}
+        n = len(TRUTH_FIELDS)  # the model's fields; the row's stamp follows them
+        return {round(m.data[0] / 1e-3): np.array(m.data[:n]) for m in list(self.truth.messages)}
 
 
 def run_lockstep(ctx, volts, hook=None, timeout=30.0, **params):
@@ -120,7 +121,7 @@ def test_lockstep_steps_sample_by_sample_like_the_model(ctx):
     cfg = PlantConfig(**{k: v for k, v in params.items() if k != "initial_angle"})
     model = Plant(cfg, angle=params["initial_angle"])
     truth = driver.truth_rows()
-    applied = [0.0]  # applied_voltage of sample k: what was integrated into it
+    applied = [0.0]  # u_applied of sample k: what was integrated into it
     for k, msg in enumerate(driver.samples[: len(volts) + 1]):
         assert ns(msg.header.stamp) == LOCKSTEP_EPOCH_NS + k * T_NS
         assert ns(msg.header.stamp) in clock_stamps
@@ -294,7 +295,7 @@ def test_realtime_watchdog_trips_once_and_resumes(ctx):
     timeout = 1.0  # wider than the default so that a loaded machine does not trip it
     plant = make_plant(ctx, command_timeout=timeout)
     probe = rosutil.Probe("probe", ctx)
-    applied = probe.log(Float64, "applied_voltage", qos.LOOP)
+    applied = probe.rows("plant_truth", qos.DIAGNOSTIC, "u_applied")
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
 
     def command_for(seconds, u):
@@ -351,8 +352,8 @@ def test_realtime_reset_and_clamp(ctx):
     plant = make_plant(ctx, initial_angle=-0.5, command_timeout=1.0)
     probe = rosutil.Probe("probe", ctx)
     enc = probe.log(JointState, "encoder", qos.LOOP)
-    truth = probe.log(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
-    applied = probe.log(Float64, "applied_voltage", qos.LOOP)
+    truth = probe.rows("plant_truth", qos.DIAGNOSTIC)
+    applied = probe.rows("plant_truth", qos.DIAGNOSTIC, "u_applied")
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
     with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
         assert rosutil.wait_for(lambda: len(enc) > 0, 10.0)
@@ -367,7 +368,7 @@ def test_realtime_reset_and_clamp(ctx):
         assert first.position[0] == pytest.approx(-0.5, abs=1e-6) and first.velocity[0] == 0.0
         assert rosutil.wait_for(lambda: truth.last.data[0] > 0.0, 5.0)
         assert truth.last.data[0] < 1.0  # episode time restarted
-        assert truth.last.layout.dim[0].label == ",".join(TRUTH_FIELDS)
+        assert truth.last.fields == (*TRUTH_FIELDS, "stamp")
         plant.shutdown()  # what node_main.run calls on Ctrl-C/SIGTERM: sampling stops
         stopped = plant.samples
         time.sleep(0.05)

@@ -37,4 +37,4 @@ def test_soak_20_s(tmp_path):
         assert m["growth"] < 20 * 1024, f"{name} grew {m['growth'] / 1024:.1f} MB"
     assert result["verdict"] == {}, result["verdict"]
     # the loop really ran at 1 kHz: the bag spans the measured window and more
-    assert result["bag"]["counts"]["/plant_truth"] > 0.3 * 1000 * 25
+    assert result["bag"]["rows"]["/plant_truth"] > 0.3 * 1000 * 25

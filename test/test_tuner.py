@@ -21,6 +21,7 @@ from rclpy.parameter import Parameter
 from adrc_controller.controller_node import ControllerNode
 from pso_tuner import metrics
 from pso_tuner.tuner_node import Tuner
+from theodolite_common import diagnostics
 from theodolite_plant.plant_node import PlantNode
 
 SIM_TIME = Parameter("use_sim_time", value=True)
@@ -120,9 +121,10 @@ def test_bag_values_match_the_episode(tuned):
                 # a republished sample counts once
                 encoder.setdefault(int(msg.header.frame_id), {})[stamp * 1e-9] = msg.position[0]
             elif channel.topic == "/controller_state":
-                fields = msg.layout.dim[0].label.split(",")
-                row = dict(zip(fields, msg.data, strict=True))
-                state[row["stamp"]] = row
+                fields, table = diagnostics.rows(msg)
+                for values in table.tolist():
+                    row = dict(zip(fields, values, strict=True))
+                    state[row["stamp"]] = row
             elif json.loads(msg.data)["label"] == "episode_end":
                 ends.append(json.loads(msg.data))
     assert len(ends) == 8

@@ -15,10 +15,11 @@ OUT = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
 def _schemas():
     from adrc_controller.config import SCHEMA as CONTROLLER
+    from adrc_controller.controller_node import NODE_SCHEMA as CONTROLLER_NODE
     from pso_tuner.tuner_node import SCHEMA as TUNER
     from theodolite_plant.plant_node import FULL_SCHEMA as PLANT
 
-    return (("plant", PLANT), ("controller", CONTROLLER), ("tuner", TUNER))
+    return (("plant", PLANT), ("controller", [*CONTROLLER, *CONTROLLER_NODE]), ("tuner", TUNER))
 
 
 def render() -> str:

@@ -13,10 +13,11 @@ run produces therefore do not depend on callback order, which is what makes lock
 answer a sample on arrival: the first sample of an episode (the timer's phase need
 not match the new episode's stamps), and a republished sample that is still
 unanswered (the lockstep plant waiting for us: liveness if a /clock update was lost).
-In realtime a sample that arrives more than half a period before the next tick is
-answered at once and the timer is reset there, so the ticks move onto the samples'
-phase (the plant's timer keeps its own; without this a sample could wait up to a
-period for our tick, for the whole run).
+In realtime every sample is answered as it arrives: the plant's timer and ours keep
+their own phases on the wall clock, so a sample that waited for our tick would wait up
+to a period (measured: commands applied in time 78 % when samples that came early
+waited for a tick, BENCHMARKS.md); the tick then is the feedback watchdog, and answers
+a sample only if one is still unanswered.
 
 Episodes. An episode starts at ``~/reset`` (at the next sample) or when the encoder's
 episode number (header.frame_id) changes. At its first sample the TD and ESO restart
@@ -46,28 +47,34 @@ kept, being the best guess of a disturbance that outlasts a dropout.
 
 from __future__ import annotations
 
-import array
 import math
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
+from theodolite_common.diagnostics import RowBatcher, batch_spec
+from theodolite_common.intake import take_pending
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
+from theodolite_common.schema import Schema
 
 from .config import G_MPR, LAW_CODE, SCHEMA, ControllerConfig
 from .controller import N_STATE, S_U, S_Z1, S_Z2, STATE_FIELDS, Controller, controller_step
 from .reference import reference_at
 
 JOINT = "vertical_axis"
-#: controller_state layout (docs/graph.md): data[i] is FIELDS[i]
+#: controller_state row layout (docs/graph.md, theodolite_common.diagnostics): row[i] is FIELDS[i]
 FIELDS = ("t", "y", "ref") + STATE_FIELDS + ("law", "stamp")
 _F_T, _F_Y, _F_REF = 0, 1, 2
 _F_S0 = 3  # the controller state vector, in STATE_FIELDS order
 _F_LAW, _F_STAMP = _F_S0 + N_STATE, _F_S0 + N_STATE + 1
+NODE_SCHEMA = Schema([batch_spec("controller_state")])
+BACKLOG_LIMIT = 64  # queued samples one encoder callback answers at most: bounded work per wake
+FLUSH_PERIOD = 0.02  # s wall: a batch of controller_state rows left unfilled this long goes out
 
 
 def _stamp_ns(stamp) -> int:
@@ -78,6 +85,8 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
         self._guard = ParameterGuard(self, SCHEMA, ControllerConfig.from_values, self._accepted)
+        # the node's own settings, read-only: beside the control schema, not in it
+        batch = ParameterGuard(self, NODE_SCHEMA, dict, lambda *_: None).built["diagnostic_batch"]
         self._config: ControllerConfig = self._guard.built
         self._ctl = Controller(self._config)
         self._S = self._ctl.S[0]  # a view: the state controller_step updates in place
@@ -106,21 +115,23 @@ class ControllerNode(Node):
         self.outages = 0  # how many times the feedback timed out (for tests and status)
 
         self._u_msg = Float64()
-        self._state_msg = Float64MultiArray()
-        self._state_msg.layout.dim = [
-            MultiArrayDimension(label=",".join(FIELDS), size=len(FIELDS), stride=len(FIELDS))
-        ]
-        self._state_msg.data = array.array("d", bytes(8 * len(FIELDS)))
-
         self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
         self._pub_state = self.create_publisher(
             Float64MultiArray, "controller_state", qos.DIAGNOSTIC
         )
-        self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+        self._state_rows = RowBatcher(FIELDS, self._pub_state.publish, batch)
+        self._rows_seen = self._last_rows_seen = (
+            0  # rows committed, now and at the last flush check
+        )
+        self._enc_sub = self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
         self.create_subscription(Float64, "reference", self._on_reference, qos.LATCHED)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._period_ns = round(self._config.sample_time * 1e9)
         self._timer = self.create_timer(self._config.sample_time, self._on_tick)
+        # wall time: in lockstep the node clock stops with the plant
+        self._flush_timer = self.create_timer(
+            FLUSH_PERIOD, self._flush_idle, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     # ---------------------------------------------------------------- parameters
 
@@ -148,6 +159,16 @@ class ControllerNode(Node):
         return response
 
     def _on_encoder(self, msg: JointState):
+        self._on_sample(msg)
+        if not self.get_clock().ros_time_is_active:
+            # realtime: samples queued behind this one (a stall, a burst) are answered
+            # in this wake, in order, so that the newest is answered now; one per wake
+            # would keep the loop behind for as long as the backlog lasts. Each still
+            # gets its command: the ESO and TD step once per sample period.
+            for newer, _info in take_pending(self._enc_sub, BACKLOG_LIMIT):
+                self._on_sample(newer)
+
+    def _on_sample(self, msg: JointState):
         stamp = _stamp_ns(msg.header.stamp)
         episode = msg.header.frame_id
         if stamp == self._stamp and episode == self._episode:
@@ -171,10 +192,7 @@ class ControllerNode(Node):
             self._y = math.nan
         first = episode != self._episode
         self._stamp, self._episode = stamp, episode
-        if self._tick_open or first:
-            self._answer()
-        elif self._rephase_due():
-            self._timer.reset()  # the next tick one period from now, on the samples' phase
+        if self._tick_open or first or not self.get_clock().ros_time_is_active:
             self._answer()
 
     # ---------------------------------------------------------------- the loop
@@ -188,18 +206,6 @@ class ControllerNode(Node):
         self._tick_open = True  # completed when the sample arrives
         if self._stale():
             self._enter_outage()  # and 0 V at every tick while the encoder is silent
-
-    def _rephase_due(self) -> bool:
-        """Realtime only: the tick is more than half a period away from a sample that
-        is here. The plant's timer and ours both keep their phase on the wall clock,
-        so without this a start-up phase just after the samples' would hold every
-        answer back by up to a period, for good (measured: encoder received -> command
-        sent p50 0.42 ms). Re-phased, the tick falls on the arrivals and each sample is
-        answered as it comes. Lockstep's ticks follow /clock and are left alone."""
-        if self.get_clock().ros_time_is_active:
-            return False
-        until = self._timer.time_until_next_call()
-        return until is not None and until > self._period_ns // 2
 
     def _stale(self) -> bool:
         age = self.get_clock().now().nanoseconds - self._stamp
@@ -242,15 +248,22 @@ class ControllerNode(Node):
         u = controller_step(self._S, self._gains, y, ref)
         self._u_msg.data = u
         self._pub_u.publish(self._u_msg)
-        d = self._state_msg.data
+        d = self._state_rows.next_row()
         d[_F_T], d[_F_Y], d[_F_REF] = t, y, ref
-        for j, value in enumerate(self._S.tolist()):
-            d[_F_S0 + j] = value
+        d[_F_S0:_F_LAW] = self._S
         d[_F_LAW] = LAW_CODE[cfg.law]
         d[_F_STAMP] = self._stamp * 1e-9
-        self._pub_state.publish(self._state_msg)
+        self._state_rows.commit()
+        self._rows_seen += 1
+
+    def _flush_idle(self):
+        """Send the rows of a batch that is not filling: an episode or the feedback ended."""
+        if self._rows_seen == self._last_rows_seen:
+            self._state_rows.flush()
+        self._last_rows_seen = self._rows_seen
 
     def _begin_episode(self):
+        self._state_rows.flush()  # the old episode's last rows
         self._restart = False
         self._run_episode = self._episode
         self._t0 = self._stamp
@@ -295,6 +308,7 @@ class ControllerNode(Node):
         if self.context.ok():
             self._u_msg.data = 0.0
             self._pub_u.publish(self._u_msg)
+            self._state_rows.flush()
 
 
 def main(args=None) -> int:

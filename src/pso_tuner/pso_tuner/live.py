@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from theodolite_common import qos
+from theodolite_common import diagnostics, qos
 
 
 def _deep(profile: QoSProfile, depth: int = 20_000) -> QoSProfile:
@@ -54,11 +54,6 @@ class EpisodeError(RuntimeError):
 def parameter(name: str, value) -> ParameterMsg:
     """An rcl_interfaces Parameter message for a Python value."""
     return Parameter(name, value=value).to_parameter_msg()
-
-
-def labelled(msg: Float64MultiArray) -> tuple[str, ...]:
-    """Field names of a Float64MultiArray laid out as docs/graph.md describes."""
-    return tuple(msg.layout.dim[0].label.split(","))
 
 
 @dataclass
@@ -130,17 +125,20 @@ class EpisodeClient:
                 self._matched(key in c.state)
 
     def _on_state(self, msg: Float64MultiArray):
+        fields, table = diagnostics.rows(msg)
         if not self.state_fields:
-            self.state_fields = labelled(msg)
+            self.state_fields = fields
         c = self._c
-        if c.episode < 0:
+        if c.episode < 0 or fields != self.state_fields:
             return
-        key = msg.data[self.state_fields.index("stamp")]
+        i_stamp = fields.index("stamp")
         with c.lock:
             # the two topics arrive in either order: keep states until their sample shows
-            if key not in c.state:
-                c.state[key] = tuple(msg.data)
-                self._matched(key in c.encoder)
+            for row in table.tolist():
+                key = row[i_stamp]
+                if key not in c.state:
+                    c.state[key] = tuple(row)
+                    self._matched(key in c.encoder)
 
     def _matched(self, pair: bool):
         c = self._c

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from theodolite_common.node_main import run
+from theodolite_common.node_main import EventsLoop, run
 
 DEFAULT_DIR = Path("bags")
 
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
-    return run(lambda: make_node(args), args=argv)
+    return run(lambda: make_node(args), args=argv, executor_factory=EventsLoop)
 
 
 if __name__ == "__main__":

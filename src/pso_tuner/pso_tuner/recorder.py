@@ -47,7 +47,7 @@ from rclpy.qos import (
 )
 from rclpy.serialization import serialize_message
 
-from theodolite_common.queues import take_pending
+from theodolite_common.intake import Intake
 
 from .bag.writer import BagWriter
 
@@ -104,42 +104,41 @@ class TopicStats:
 
 
 class _Sink:
-    """The raw callback of one topic: a callable object with the (msg, info) signature.
+    """One recorded topic: its :class:`~theodolite_common.intake.Intake` and what
+    :meth:`drain` writes from it.
 
-    After the message it was called with, it takes whatever else is already queued on
-    its subscription (up to ``DRAIN`` more, ``theodolite_common.queues.take_pending``).
-    One executor round trip costs tens of microseconds in Python; paying it per message
-    caps the intake near 2k msg/s on a busy 2-core machine, far below a burst of
-    several 1 kHz topics after a stall. The callback group's exclusivity, held while
-    the callback runs, keeps the extra takes safe.
+    The recorder takes from every topic on a timer (``Recorder.DRAIN_PERIOD``) rather
+    than in a callback per message: one executor wake costs tens of microseconds of
+    Python, and several 1 kHz topics made the wakes most of the recorder's CPU (and
+    capped its intake near 2k msg/s on a busy 2-core machine). Messages wait in the
+    DDS reader meanwhile (depth ``Recorder.depth``), and keep their receive and send
+    times from DDS, so the bag's log times are when they arrived, not when they were
+    taken.
     """
 
-    DRAIN = 256  # bounded, so one busy topic cannot starve the node's other callbacks
+    __slots__ = ("write", "channel", "stats", "intake")
 
-    __slots__ = ("write", "channel", "stats", "sub")
-
-    def __init__(self, writer: BagWriter, channel: int, stats: TopicStats):
+    def __init__(self, writer: BagWriter, channel: int, stats: TopicStats, intake: Intake):
         self.write = writer.write
         self.channel = channel
         self.stats = stats
-        self.sub = None  # set once the subscription exists
+        self.intake = intake
 
-    def __call__(self, msg, info):
-        self._one(msg, info)
-        if self.sub is not None:
-            for taken in take_pending(self.sub, self.DRAIN):
-                self._one(*taken)
-
-    def _one(self, msg, info):
-        received = info["received_timestamp"] or time.time_ns()
-        self.write(self.channel, msg, received, info["source_timestamp"] or received)
+    def drain(self, limit: int) -> int:
+        """Write what is queued, at most ``limit`` messages; return how many."""
+        n = 0
         st = self.stats
-        st.count += 1
-        seq = info["publication_sequence_number"]
-        if seq is not None:
-            if st.last_seq >= 0 and seq > st.last_seq + 1:
-                st.gaps += seq - st.last_seq - 1
-            st.last_seq = seq
+        for msg, info in self.intake.take(limit):
+            received = info["received_timestamp"] or time.time_ns()
+            self.write(self.channel, msg, received, info["source_timestamp"] or received)
+            n += 1
+            seq = info["publication_sequence_number"]
+            if seq is not None:
+                if st.last_seq >= 0 and seq > st.last_seq + 1:
+                    st.gaps += seq - st.last_seq - 1
+                st.last_seq = seq
+        st.count += n
+        return n
 
 
 class Recorder:
@@ -150,12 +149,14 @@ class Recorder:
     ``exclude`` is a regular expression of absolute topic names never recorded.
     Call :meth:`close` (or use as a context manager) to finish the bag.
 
-    The recorder's callbacks run in a callback group of their own (unless one is
-    given), so in a MultiThreadedExecutor they do not wait for the node's other
-    callbacks. Do not spin it with rclpy's EventsExecutor: in rclpy 7.1 that executor
-    fails (SystemError) on any callback that takes message info, which raw recording
-    needs.
+    The recorder's timers run in a callback group of their own (unless one is given),
+    so in a MultiThreadedExecutor they do not wait for the node's other callbacks. Its
+    topics are read by timer (see ``_Sink``), so any executor spins it, rclpy's
+    EventsExecutor included.
     """
+
+    DRAIN_PERIOD = 0.02  # s: 20 messages per 1 kHz topic per drain
+    DRAIN_LIMIT = 2000  # per topic and drain: a full backlog clears in a few drains
 
     def __init__(
         self,
@@ -199,6 +200,9 @@ class Recorder:
         self._snapshot_timer = None
         self.discover()
         self._timer = node.create_timer(discovery_period, self.discover, callback_group=self._cbg)
+        self._drain_timer = node.create_timer(
+            self.DRAIN_PERIOD, self.drain, callback_group=self._cbg
+        )
 
     # -- subscriptions -------------------------------------------------------------
 
@@ -240,15 +244,14 @@ class Recorder:
         type_hash = next((h for h in hashes if h.startswith("RIHS")), None)
         channel = self.writer.add_topic(topic, type_name, offered, type_hash)
         stats = self.stats.setdefault(topic, TopicStats())
-        sink = _Sink(self.writer, channel, stats)
-        self._subs[topic] = sink.sub = self.node.create_subscription(
-            cls,
-            topic,
-            sink,
-            subscription_qos(offered, self.depth),
-            raw=True,
-            callback_group=self._cbg,
-        )
+        intake = Intake(self.node, cls, topic, subscription_qos(offered, self.depth), raw=True)
+        self._subs[topic] = _Sink(self.writer, channel, stats, intake)
+
+    def drain(self) -> int:
+        """Write what every topic has queued now; return how many messages."""
+        if self._closed:
+            return 0
+        return sum(sink.drain(self.DRAIN_LIMIT) for sink in self._subs.values() if sink is not None)
 
     # -- markers -------------------------------------------------------------------
 
@@ -376,16 +379,22 @@ class Recorder:
         """Finish the bag first (the part that matters), then drop the ROS entities."""
         if self._closed:
             return
+        # everything DDS delivered until now goes into the bag (bounded: a publisher
+        # still at 1 kHz keeps adding while the backlog is written)
+        for sink in self._subs.values():
+            if sink is not None:
+                for _ in range(10):
+                    if not sink.drain(self.DRAIN_LIMIT):
+                        break
         self._closed = True
         self.writer.close()
-        for timer in (self._timer, self._snapshot_timer):
+        for timer in (self._timer, self._drain_timer, self._snapshot_timer):
             if timer is not None:
                 with suppress(Exception):
                     self.node.destroy_timer(timer)
-        for sub in self._subs.values():
-            if sub is not None:
-                with suppress(Exception):
-                    self.node.destroy_subscription(sub)
+        for sink in self._subs.values():
+            if sink is not None:
+                sink.intake.destroy()
         for clients in self._pending_snapshots:
             for client in clients:
                 with suppress(Exception):

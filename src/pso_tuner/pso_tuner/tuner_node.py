@@ -85,7 +85,6 @@ SCHEMA = Schema(
 RECORDED = (
     "encoder",
     "motor_voltage",
-    "applied_voltage",
     "reference",
     "controller_state",
     "plant_truth",

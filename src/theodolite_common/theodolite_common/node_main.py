@@ -14,6 +14,7 @@ raw subscriptions) must not use it: rclpy 7.1's EventsExecutor fails on those.
 from __future__ import annotations
 
 import gc
+import inspect
 import sys
 
 import rclpy
@@ -63,6 +64,15 @@ class EventsLoop:
         return self._executor.shutdown(timeout_sec)
 
 
+def _warm_logging():
+    """rclpy's logger finds each call's source line with ``inspect``, whose first look-up
+    maps every loaded module to its file (hundreds of ``realpath`` calls): measured
+    160 ms for a node's first log line, a stall in the middle of the 1 kHz loop (the
+    controller's first "accepted" line after a parameter change). Done once here, at
+    start-up, the later look-ups hit inspect's cache."""
+    inspect.getframeinfo(sys._getframe())
+
+
 def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int:
     # rclpy's own handlers (SIGINT and SIGTERM) shut the context down and wake a
     # blocked wait; a Python-level handler would only run once the wait returns, which
@@ -73,6 +83,7 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
     node = None
     try:
         node = node_factory()
+        _warm_logging()
         # what start-up allocated (imports, numba, the node) lives as long as the
         # process: kept out of the cyclic collector, a full collection costs ~2 us
         # instead of ~20 ms, which is a 1 kHz node's whole feedback_timeout

@@ -11,7 +11,7 @@ from the time it was sent.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: encoder, motor_voltage, applied_voltage: the 1 kHz loop itself
+#: encoder, motor_voltage: the 1 kHz loop itself
 LOOP = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1000,

@@ -2,10 +2,12 @@
 
 Publishes ``encoder`` (JointState, joint ``vertical_axis``: position rad, velocity
 rad/s, effort = motor torque kT*i in N*m; ``frame_id`` = episode number),
-``applied_voltage`` (Float64, V, what the driver applied during the sample just
-integrated), ``plant_truth`` (Float64MultiArray, fields ``TRUTH_FIELDS``) and, in
-lockstep, ``/clock``. Subscribes ``motor_voltage`` (Float64, V), held until the next
-one. Service ``~/reset``. QoS per topic from :mod:`theodolite_common.qos`.
+``plant_truth`` (Float64MultiArray, a row of ``ROW_FIELDS`` per sample, among them
+``u_applied``, what the driver applied during the sample just integrated; several
+rows a message, :mod:`theodolite_common.diagnostics`) and, in lockstep, ``/clock``.
+Subscribes ``motor_voltage`` (Float64, V), held until the next one; in realtime it is
+read at each tick (an :class:`~theodolite_common.intake.Intake`). Service ``~/reset``.
+QoS per topic from :mod:`theodolite_common.qos`.
 
 Clock modes (parameter ``clock_mode``, fixed at start):
 
@@ -17,7 +19,7 @@ Clock modes (parameter ``clock_mode``, fixed at start):
 * ``lockstep``: the plant is the time source. It publishes /clock and sample g (sim
   time ``LOCKSTEP_EPOCH_NS`` + g*T, monotonic across resets), then integrates sample
   g+1 only when the next command arrives; while it waits it publishes /clock and the
-  encoder sample again (same stamp; applied_voltage and plant_truth are not repeated)
+  encoder sample again (same stamp; its plant_truth row is not repeated)
   every ``RESEND_PERIOD`` of wall time. A reset publishes the new episode's first
   sample at once, with a new stamp, and discards the next command: the answer to the
   sample before the reset (not when nothing publishes motor_voltage). Should nothing
@@ -32,7 +34,6 @@ stays (in lockstep the dropped command still answers its sample); values beyond
 
 from __future__ import annotations
 
-import array
 import math
 import time
 from dataclasses import dataclass
@@ -42,12 +43,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
-from theodolite_common.node_main import run
-from theodolite_common.queues import take_pending
+from theodolite_common.diagnostics import RowBatcher, batch_spec
+from theodolite_common.intake import Intake
+from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
 
@@ -85,6 +87,7 @@ NODE_SCHEMA = Schema(
             hi=1e6,
         ),
         ParamSpec("publish_truth", True, "publish plant_truth every sample", ""),
+        batch_spec("plant_truth"),
         ParamSpec(
             "episode_samples",
             0,
@@ -106,7 +109,10 @@ MAX_CATCH_UP = 50  # samples one realtime tick may produce before it skips ahead
 COMMANDS_PER_TICK = 16  # queued commands a realtime tick takes: a full queue (1000) in 63 ticks
 LOCKSTEP_EPOCH_NS = 1_000_000_000  # sim time of sample 0: time 0 reads as "no clock yet"
 _I_MOTOR = TRUTH_FIELDS.index("T_motor")
-_I_U = TRUTH_FIELDS.index("u_applied")
+#: a plant_truth row: the model's truth, then the sample's stamp (s, as controller_state
+#: carries it), by which a reader matches rows to encoder samples exactly
+ROW_FIELDS = (*TRUTH_FIELDS, "stamp")
+_I_STAMP = len(TRUTH_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -116,6 +122,7 @@ class NodeSettings:
     initial_angle: float
     publish_truth: bool
     episode_samples: int
+    diagnostic_batch: int
 
 
 def build(values: dict) -> tuple[PlantConfig, NodeSettings]:
@@ -155,16 +162,25 @@ class PlantNode(Node):
         self.watchdog_trips = 0
         self.skipped_samples = 0  # realtime samples never produced: the node fell behind
         self.discarded_commands = 0
+        self._next_drop_log = 0.0  # monotonic time the next dropped-command line may be logged
         self._u_hold = 0.0
         self._published_wall = time.monotonic()
         self._build_messages()
 
         self._enc_pub = self.create_publisher(JointState, "encoder", qos.LOOP)
-        self._u_pub = self.create_publisher(Float64, "applied_voltage", qos.LOOP)
         self._truth_pub = self.create_publisher(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
-        self._cmd_sub = self.create_subscription(
-            Float64, "motor_voltage", self._on_command, qos.LOOP
+        self._truth_rows = RowBatcher(
+            ROW_FIELDS, self._truth_pub.publish, self._settings.diagnostic_batch
         )
+        if self.lockstep:
+            # lockstep answers each command as it arrives
+            self._cmd_sub = self.create_subscription(
+                Float64, "motor_voltage", self._on_lockstep_command, qos.LOOP
+            )
+        else:
+            # realtime reads the commands once per sample, at its tick: an Intake costs
+            # no executor wake per command (half the wakes of the node)
+            self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.LOOP)
         self.create_service(Trigger, "~/reset", self._on_reset)
 
         if self.lockstep:
@@ -197,34 +213,28 @@ class PlantNode(Node):
         self._enc = JointState(name=[JOINT], position=[0.0], velocity=[0.0], effort=[0.0])
         self._enc.header.frame_id = str(self.episode)
         self._pos, self._vel, self._eff = self._enc.position, self._enc.velocity, self._enc.effort
-        self._u_msg = Float64()
-        self._truth_msg = Float64MultiArray()
-        n = len(TRUTH_FIELDS)
-        self._truth_msg.layout.dim = [
-            MultiArrayDimension(label=",".join(TRUTH_FIELDS), size=n, stride=n)
-        ]
-        self._truth_msg.data = array.array("d", bytes(8 * n))
-        # the model writes the truth straight into the message's buffer
-        self._truth = np.frombuffer(self._truth_msg.data, dtype=np.float64)
+        self._scratch_truth = np.empty(len(ROW_FIELDS))  # publish_truth off
         self._clock_msg = ClockMsg()
 
     def _publish_sample(self, stamp_ns: int | None = None):
-        """Publish the plant's current sample (encoder, applied voltage, truth)."""
+        """Publish the plant's current sample: encoder now, its truth row in the next batch."""
         if stamp_ns is None:
             stamp_ns = LOCKSTEP_EPOCH_NS + self.samples * self._period_ns
         theta, omega = self.plant.measure_one()
-        self.plant.truth_into(self._truth)
+        publish_truth = self._settings.publish_truth
+        # the model writes the truth straight into the batch's message buffer
+        truth = self._truth_rows.next_row() if publish_truth else self._scratch_truth
+        self.plant.truth_into(truth[:_I_STAMP])
+        truth[_I_STAMP] = stamp_ns * 1e-9
         stamp = self._enc.header.stamp
         stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        self._pos[0], self._vel[0], self._eff[0] = theta, omega, self._truth[_I_MOTOR]
-        self._u_msg.data = float(self._truth[_I_U])
+        self._pos[0], self._vel[0], self._eff[0] = theta, omega, truth[_I_MOTOR]
         if self.lockstep:
             self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = stamp.sec, stamp.nanosec
             self._clock_pub.publish(self._clock_msg)
         self._enc_pub.publish(self._enc)
-        self._u_pub.publish(self._u_msg)
-        if self._settings.publish_truth:
-            self._truth_pub.publish(self._truth_msg)
+        if publish_truth:
+            self._truth_rows.commit()
         self._published_wall = time.monotonic()
 
     def _integrate(self, u: float):
@@ -240,12 +250,11 @@ class PlantNode(Node):
 
     # --- commands ---------------------------------------------------------------------
 
+    def _on_lockstep_command(self, msg: Float64):
+        self._lockstep_command(msg.data)
+
     def _on_command(self, msg: Float64, info):
-        u = msg.data
-        if self.lockstep:
-            self._lockstep_command(u)
-            return
-        if not self._hold(u):
+        if not self._hold(msg.data):
             return
         # the watchdog ages a command from when it was sent, not from when this node
         # got round to it: after a stall of the plant itself, a command that waited in
@@ -268,10 +277,15 @@ class PlantNode(Node):
         """Take ``u`` as the held command; False (and the old one kept) if it is not finite."""
         if not math.isfinite(u):
             self.dropped_commands += 1
-            self.get_logger().warning(
-                f"dropped motor_voltage {u}: holding {self._u_hold:g} V",
-                throttle_duration_sec=1.0,
-            )
+            now = time.monotonic()
+            # throttled here: rclpy's own throttle inspects the call stack first, ~0.1 ms
+            # a call, which a flood of bad commands turns into a stalled plant
+            if now >= self._next_drop_log:
+                self._next_drop_log = now + 1.0
+                self.get_logger().warning(
+                    f"dropped motor_voltage {u}: holding {self._u_hold:g} V "
+                    f"({self.dropped_commands} dropped so far)"
+                )
             return False
         limit = self._config.U0
         if abs(u) > limit:
@@ -289,7 +303,7 @@ class PlantNode(Node):
         # the newest command is the one to apply: take what is queued now rather than one
         # per executor wake, so a backlog left by a stall does not outlive it; bounded,
         # so a flood of commands cannot stop the sampling (taking all: 6 samples/s)
-        for msg, info in take_pending(self._cmd_sub, COMMANDS_PER_TICK):
+        for msg, info in self._cmd_sub.take(COMMANDS_PER_TICK):
             self._on_command(msg, info)
         if self._t0 is None:
             self._t0 = self._scheduled_call(now)
@@ -365,6 +379,7 @@ class PlantNode(Node):
             # an episode of exactly `limit` samples: no more load on the machine or
             # the recorder between episodes, and a bag that ends where the episode does
             self._held = True
+            self._truth_rows.flush()
             return
         self._publish_sample()
 
@@ -377,6 +392,8 @@ class PlantNode(Node):
             u, self._discarded = self._discarded, None
             self._lockstep_command(u)
             return
+        if now - self._published_wall >= RESEND_PERIOD / 5:
+            self._truth_rows.flush()  # nobody answers: the rows so far need not wait
         if not self._held and now - self._published_wall >= RESEND_PERIOD:
             self._clock_pub.publish(self._clock_msg)
             self._enc_pub.publish(self._enc)
@@ -388,6 +405,7 @@ class PlantNode(Node):
         self._wanted = built  # swapped in by the loop before the next sample
 
     def _on_reset(self, _request, response):
+        self._truth_rows.flush()  # the old episode's last rows
         self._take_parameters()
         self.plant.reset(self._settings.initial_angle)
         self.episode += 1
@@ -411,10 +429,17 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    def destroy_node(self):
+        if not self.lockstep:
+            self._cmd_sub.destroy()
+        super().destroy_node()
+
     def shutdown(self):
         """Stop sampling; the driver is left at 0 V (there is no motor to stop)."""
         self._timer.cancel()
         self._u_hold = 0.0
+        if self.context.ok():
+            self._truth_rows.flush()
         self.get_logger().info(
             f"plant stopped after sample {self.samples} of episode {self.episode}: driver at "
             f"0 V; watchdog trips {self.watchdog_trips}, skipped samples {self.skipped_samples}, "
@@ -423,9 +448,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    # SingleThreadedExecutor, not EventsLoop: the command callback takes message info
-    # (send time, for the watchdog), which rclpy 7.1's EventsExecutor cannot deliver
-    return run(PlantNode, args=args)
+    return run(PlantNode, args=args, executor_factory=EventsLoop)
 
 
 if __name__ == "__main__":

@@ -146,7 +146,17 @@ def _join_truth(truth: Stream, enc_log: np.ndarray, stamp_ns: np.ndarray, h: flo
     """Rows of plant_truth for each encoder sample (-1 where none)."""
     t = truth.cols.get("t")
     out = np.full(len(stamp_ns), -1)
-    if t is None or not len(stamp_ns):
+    if not len(stamp_ns):
+        return out
+    if "stamp" in truth.cols:
+        # rows carry their sample's stamp (formed as int ns * 1e-9, like the key here)
+        uniq, rows = _first_unique(truth.cols["stamp"], np.arange(len(truth)))
+        key = stamp_ns * 1e-9
+        pos = np.clip(np.searchsorted(uniq, key), 0, max(len(uniq) - 1, 0))
+        hit = (uniq[pos] == key) if len(uniq) else np.zeros(len(key), bool)
+        out[hit] = rows[pos[hit]]
+        return out
+    if t is None:
         return out
     lo, hi = enc_log[0], enc_log[-1]
     best, overlap = None, -1

@@ -6,9 +6,11 @@ encoder if it is the only one (``prefix`` picks one rig out of several).
 
 - encoder (JointState): ``stamp_ns``, plant ``episode`` (frame_id), ``position``,
   ``velocity``, ``effort`` of the first joint
-- controller_state, plant_truth (Float64MultiArray): one column per field named in
-  ``layout.dim[0].label``
-- reference, motor_voltage, applied_voltage (Float64): ``value``
+- controller_state, plant_truth (Float64MultiArray): one column per field, rows as
+  :func:`theodolite_common.diagnostics.rows` reads them (batched, or one a message in
+  older bags)
+- reference, motor_voltage, applied_voltage (Float64; applied_voltage only in bags
+  recorded before plant_truth carried it alone): ``value``
 - episode markers (String with a JSON object, on ``.../episode``): dicts
 - parameter events and snapshots (rcl_interfaces/ParameterEvent): per node, in time order
 """
@@ -19,6 +21,8 @@ import json
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from theodolite_common import diagnostics
 
 from .reader import Bag
 
@@ -130,14 +134,12 @@ class _ArrayRows:
         self.rows, self.labels, self.log = [], [], []
 
     def add(self, msg, log):
-        dims = msg.layout.dim
-        labels = tuple(dims[0].label.split(",")) if dims and dims[0].label else None
-        data = np.asarray(msg.data, dtype=float)
-        if labels is None or len(labels) != len(data):
-            labels = tuple(f"f{i}" for i in range(len(data)))
-        self.rows.append(data)
-        self.labels.append(labels)
-        self.log.append(log)
+        # a message holds one row or a batch of them; each row gets the message's time
+        labels, table = diagnostics.rows(msg)
+        for data in table:
+            self.rows.append(data)
+            self.labels.append(labels)
+            self.log.append(log)
 
     def stream(self, topic) -> Stream:
         log = np.asarray(self.log, dtype=np.int64)
