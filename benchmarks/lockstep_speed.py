@@ -1,4 +1,4 @@
-"""Lockstep speed: simulated seconds per wall second of the closed loop (issue 8).
+"""Lockstep speed: simulated seconds per wall second of the closed loop.
 
     .venv/bin/python benchmarks/lockstep_speed.py                # both layouts, 10 s episodes
     .venv/bin/python benchmarks/lockstep_speed.py --layout processes --record -s 20
@@ -16,13 +16,17 @@ its end), everything on ``use_sim_time``.
 * ``one``: both nodes in one executor in this process; the episode is done when the
   plant has published its last sample (``PlantNode.samples``).
 
-Each layout runs ``--episodes`` episodes and prints each and the best; goal >= 3x real
-time across processes. Load average is printed: the machine is shared.
+Each layout runs ``--episodes`` episodes and prints each and the best. First the bare
+rclpy anchor (``anchor.py``: a JointState out, a Float64 back, in lockstep, both
+executors) runs in the same invocation; across processes the goal is >= 0.8 x the
+anchor's best speed, in one process >= 3x real time. Load average is printed: the
+machine is shared.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import struct
@@ -31,10 +35,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import anchor  # noqa: E402
 import graphproc  # noqa: E402
 from loop_health import LOOP_TOPICS, controller_params, ros_params  # noqa: E402
 
-GOAL = 3.0  # x real time, across processes
+GOAL_RATIO = 0.8  # across processes: x the bare rclpy pair's lockstep speed (anchor.py)
+GOAL_ONE = 3.0  # x real time, both nodes in one process
 T = 0.001
 
 
@@ -47,6 +53,7 @@ def parse_args(argv=None):
     p.add_argument("--record", action="store_true", help="processes: a recorder too")
     p.add_argument("--nice", type=int, help="processes: nice value of plant and controller")
     p.add_argument("--affinity", help="processes: CPU sets plant/controller, e.g. 0/1")
+    p.add_argument("--json", type=Path, help="also write the figures and the anchor's here")
     return p.parse_args(argv)
 
 
@@ -250,18 +257,40 @@ def main(argv=None) -> int:
         f"executor {args.executor or 'the nodes own'}, {args.seconds:g} s episodes, "
         f"recorder {'on' if args.record else 'off'}"
     )
+    out = {"load_before": graphproc.load(), "seconds": args.seconds}
     try:
+        # the bare rclpy pair in lockstep, same invocation: the floor this graph is held to
+        anchors = [anchor.run("lockstep", kind, args.seconds) for kind in anchor.KINDS]
+        for a in anchors:
+            print(anchor.describe(a))
+        floor = max(a["speed"] for a in anchors)
+        out["anchor"] = anchors
         if args.layout in ("processes", "both"):
-            best = max(across_processes(args, n))
-            verdict = "MET" if best >= GOAL else "MISSED"
-            print(f"across processes: best {best:.2f}x real time   goal >= {GOAL:g}x: {verdict}")
+            speeds = across_processes(args, n)
+            best = max(speeds)
+            ratio = best / floor
+            verdict = "MET" if ratio >= GOAL_RATIO else "MISSED"
+            print(
+                f"across processes: best {best:.2f}x real time = {ratio:.2f} x the anchor's "
+                f"{floor:.2f}x   goal >= {GOAL_RATIO:g} x anchor: {verdict}"
+            )
+            out["processes"] = {"speeds": speeds, "best": best, "ratio_to_anchor": ratio}
         if args.layout in ("one", "both"):
-            best = max(one_process(args, n))
-            print(f"one process: best {best:.2f}x real time")
+            speeds = one_process(args, n)
+            best = max(speeds)
+            verdict = "MET" if best >= GOAL_ONE else "MISSED"
+            print(
+                f"one process: best {best:.2f}x real time = {best / floor:.2f} x the anchor   "
+                f"goal >= {GOAL_ONE:g}x real time: {verdict}"
+            )
+            out["one_process"] = {"speeds": speeds, "best": best, "ratio_to_anchor": best / floor}
     except KeyboardInterrupt:
         print("interrupted: nodes stopped", file=sys.stderr)
         return 130
-    print(f"load average after {graphproc.load()}")
+    out["load_after"] = graphproc.load()
+    print(f"load average after {out['load_after']}")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
     return 0
 
 

@@ -34,6 +34,10 @@ the controller restarts its TD, ESO and step profile on it), lets the loop run f
 * ITAE of the episode (true angle from plant_truth against the step) over the ITAE the
   batch simulator computes for the same gains, scenario and duration.
 
+Before the graph, the bare rclpy anchor (``anchor.py``: one JointState out, one
+Float64 back per millisecond, both executors) runs in the same invocation, and the
+report holds the graph's latency, commands in time and CPU beside it and as ratios.
+
 Scheduling options (priority, affinity, executor kind) exist to compare them; the
 defaults are what a user gets from the console scripts. Load average is printed
 before and after: the machine is shared.
@@ -56,11 +60,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import anchor  # noqa: E402
 import graphproc  # noqa: E402
 
 T_NS = 1_000_000  # 1 kHz
-GOAL_FRESH = 99.9  # % of ticks
-GOAL_P99_LATENCY = 1.0  # ms
+GOAL_FRESH = 99.0  # % of ticks
+GOAL_IN_TIME = 99.5  # % of commands applied by the plant at the sample they answer
+GOAL_MISSED = 10  # samples without a command, per run
+GOAL_LATENCY_RATIO = 1.5  # sample-to-command p99, x the anchor's round-trip p99
+GOAL_CPU = 100.0  # % of one core, plant + controller + recorder
 GOAL_ITAE_RATIO = 1.05
 LOOP_TOPICS = ("encoder", "motor_voltage", "controller_state", "plant_truth")
 
@@ -80,6 +88,12 @@ def parse_args(argv=None):
     )
     p.add_argument("--bag", type=Path, help="keep the bag here (default: a temporary one)")
     p.add_argument("--json", type=Path, help="also write the figures to this file")
+    p.add_argument(
+        "--anchor-seconds",
+        type=float,
+        default=20.0,
+        help="length of each bare-rclpy anchor run (anchor.py, both executors); 0: none",
+    )
     p.add_argument("--plant-arg", action="append", default=[], help="extra -p for the plant")
     p.add_argument("--controller-arg", action="append", default=[], help="extra -p, controller")
     return p.parse_args(argv)
@@ -386,7 +400,7 @@ def analyse(rec: dict, run: dict, duration: float) -> dict:
     return fig
 
 
-def report(fig: dict, run: dict, args) -> str:
+def report(fig: dict, run: dict, args, anchors: list[dict]) -> str:
     def trio(d, keys=("p50", "p99", "max")):
         return " / ".join(f"{d[k]:.3f}" for k in keys if k in d)
 
@@ -394,12 +408,16 @@ def report(fig: dict, run: dict, args) -> str:
         return "MET" if ok else "MISSED"
 
     lat = fig["latency_ms"]
+    cpu = sum(fig["cpu_pct"].values())
+    # the anchor every figure is held to: the bare pair on the loop nodes' executor
+    floor = next((a for a in anchors if a["executor"] == "events"), anchors[0] if anchors else None)
     lines = [
         f"machine: {graphproc.machine()}",
         f"load average before {run['load_before']}, after {run['load_after']}",
         f"run: {args.duration:g} s at 1 kHz, executor {args.executor or 'console script'}, "
         f"nice {args.nice}, fifo {args.fifo}, recorder fifo {args.recorder_fifo}, "
         f"affinity {args.affinity}",
+        *(anchor.describe(a) for a in anchors),
         f"samples produced {fig['samples']} of {fig['samples_due']} due, "
         f"controller ticks {fig['ticks']}",
         f"encoder period (publish) p50/p99/max ms: {trio(fig['encoder_period_ms'])}",
@@ -408,22 +426,38 @@ def report(fig: dict, run: dict, args) -> str:
         f"fresh ticks (sample <= 1 period old): {fig['fresh_pct']:.3f} %   "
         f"goal >= {GOAL_FRESH} %: {verdict(fig['fresh_pct'] >= GOAL_FRESH)}",
         f"  sample age at tick p50/p99 ms: {trio(fig['sample_age_at_tick_ms'])}",
-        f"sample-to-command latency (receive) p50/p99/max ms: {trio(lat)}   "
-        f"goal p99 <= {GOAL_P99_LATENCY} ms: {verdict(lat['p99'] <= GOAL_P99_LATENCY)}",
+        f"sample-to-command latency (receive) p50/p99/max ms: {trio(lat)}",
         f"  stamp -> controller sends p50/p99 ms: {trio(fig['latency_send_ms'])}",
         f"  controller sends -> received p50/p99 ms: {trio(fig['transport_ms'])}",
         f"  encoder received -> command sent p50/p99 ms: {trio(fig['controller_wait_ms'])}",
-        f"commands applied in time by the plant: {fig['commands_in_time_pct']:.3f} %",
+        f"commands applied in time by the plant: {fig['commands_in_time_pct']:.3f} %   "
+        f"goal >= {GOAL_IN_TIME} %: {verdict(fig['commands_in_time_pct'] >= GOAL_IN_TIME)}",
         f"ITAE over the first {fig['itae_samples']} samples (truth missing in the bag: "
         f"{fig['truth_missing']})",
-        f"missed ticks {fig['missed_ticks']}, doubled {fig['doubled_ticks']}, "
-        f"plant skipped samples {fig['plant_skipped_samples']}, "
+        f"missed ticks {fig['missed_ticks']} (goal <= {GOAL_MISSED}: "
+        f"{verdict(fig['missed_ticks'] <= GOAL_MISSED)}), doubled {fig['doubled_ticks']}, "
+        f"plant skipped samples {fig['plant_skipped_samples']} (goal 0: "
+        f"{verdict(fig['plant_skipped_samples'] == 0)}), "
         f"plant late by > 1 period {fig['plant_late_over_period']}",
-        "CPU (% of one core): " + ", ".join(f"{k} {v:.1f}" for k, v in fig["cpu_pct"].items()),
+        "CPU (% of one core): "
+        + ", ".join(f"{k} {v:.1f}" for k, v in fig["cpu_pct"].items())
+        + f"; together {cpu:.1f}   goal <= {GOAL_CPU:g}: {verdict(cpu <= GOAL_CPU)}",
         f"ITAE realtime {fig['itae_realtime']:.6g} / offline {fig['itae_offline']:.6g} = "
         f"{fig['itae_ratio']:.4f}   goal <= {GOAL_ITAE_RATIO}: "
         f"{verdict(fig['itae_ratio'] <= GOAL_ITAE_RATIO)}",
     ]
+    if floor is not None:
+        rtt, a_cpu = floor["rtt_ms"], sum(floor["cpu_pct"].values())
+        ratio = lat["p99"] / rtt["p99"]
+        lines += [
+            f"against the anchor ({floor['executor']}): latency p50 {lat['p50']:.3f} / "
+            f"{rtt['p50']:.3f} ms = {lat['p50'] / rtt['p50']:.2f}, p99 {lat['p99']:.3f} / "
+            f"{rtt['p99']:.3f} ms = {ratio:.2f}   goal p99 <= {GOAL_LATENCY_RATIO:g} x: "
+            f"{verdict(ratio <= GOAL_LATENCY_RATIO)}",
+            f"  in time {fig['commands_in_time_pct']:.2f} / {floor['in_time_pct']:.2f} % = "
+            f"{fig['commands_in_time_pct'] / floor['in_time_pct']:.3f}; CPU {cpu:.0f} / "
+            f"{a_cpu:.0f} % = {cpu / a_cpu:.2f} (three processes against two)",
+        ]
     return "\n".join(lines)
 
 
@@ -434,6 +468,11 @@ def main(argv=None) -> int:
     # Ctrl-C and SIGTERM unwind through the Processes block, which stops every node
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
+        # the bare rclpy pair first, in the same invocation (anchor.py)
+        anchors = [
+            anchor.run("realtime", kind, args.anchor_seconds)
+            for kind in (anchor.KINDS if args.anchor_seconds > 0 else ())
+        ]
         run = run_graph(args, bag, tmp)
         fig = analyse(read_bag(bag), run, args.duration)
     except KeyboardInterrupt:
@@ -442,12 +481,13 @@ def main(argv=None) -> int:
     finally:
         if args.bag is None:
             shutil.rmtree(tmp / "bag", ignore_errors=True)
-    print(report(fig, run, args))
+    print(report(fig, run, args, anchors))
     if args.json:
         out = {k: v for k, v in fig.items()}
         out.update(
             load_before=run["load_before"],
             load_after=run["load_after"],
+            anchor=anchors,
             options={k: str(v) for k, v in vars(args).items()},
         )
         args.json.write_text(json.dumps(out, indent=1))

@@ -461,11 +461,10 @@ def _sample(ns: int, y: float = 0.0) -> JointState:
 
 
 @pytest.mark.parametrize("sim_time", [False, True])
-def test_a_sample_far_from_the_next_tick_re_phases_the_tick_in_realtime(ctx, sim_time):
+def test_a_realtime_sample_is_answered_on_arrival_a_lockstep_one_at_its_tick(ctx, sim_time):
     """The rule itself, on a real node whose callbacks the test calls (nothing spins, so
-    no tick comes by itself): a sample that arrives with the tick more than half a period
-    away is answered at once and the timer restarts there, on the wall clock; on /clock
-    (lockstep) it waits for the tick as before."""
+    no tick comes by itself): on the wall clock a sample is answered as it arrives,
+    with the tick a whole period away; on /clock (lockstep) it waits for the tick."""
     overrides = [SIM] if sim_time else []
     controller = ControllerNode(context=ctx, parameter_overrides=overrides)
     try:
@@ -489,7 +488,5 @@ def test_a_sample_far_from_the_next_tick_re_phases_the_tick_in_realtime(ctx, sim
             assert controller._answered == (now, "0")  # waits for its tick
         else:
             assert controller._answered == (now + 10**6, "0")
-            until = controller._timer.time_until_next_call()
-            assert 0 < until <= 10**6  # restarted at that answer
     finally:
         controller.destroy_node()

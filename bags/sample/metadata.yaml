@@ -2,33 +2,11 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 23461726911
+    nanoseconds: 8562536874
   starting_time:
-    nanoseconds_since_epoch: 1797163543016982949
-  message_count: 18049
+    nanoseconds_since_epoch: 1797320726008136206
+  message_count: 9820
   topics_with_message_count:
-  - topic_metadata:
-      name: /applied_voltage
-      type: std_msgs/msg/Float64
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-    message_count: 3004
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -50,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 3006
+    message_count: 3062
   - topic_metadata:
       name: /controller_state
       type: std_msgs/msg/Float64MultiArray
@@ -72,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 3005
+    message_count: 307
   - topic_metadata:
       name: /encoder
       type: sensor_msgs/msg/JointState
@@ -94,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 3006
+    message_count: 3062
   - topic_metadata:
       name: /motor_voltage
       type: std_msgs/msg/Float64
@@ -116,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-    message_count: 3005
+    message_count: 3062
   - topic_metadata:
       name: /parameter_events
       type: rcl_interfaces/msg/ParameterEvent
@@ -190,7 +168,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 3004
+    message_count: 308
   - topic_metadata:
       name: /tuner/episode
       type: std_msgs/msg/String
@@ -220,9 +198,9 @@ rosbag2_bagfile_information:
   files:
   - path: sample_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797163543016982949
+      nanoseconds_since_epoch: 1797320726008136206
     duration:
-      nanoseconds: 23461726911
-    message_count: 18049
+      nanoseconds: 8562536874
+    message_count: 9820
   custom_data: {}
   ros_distro: jazzy

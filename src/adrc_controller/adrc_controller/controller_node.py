@@ -48,6 +48,7 @@ kept, being the best guess of a disturbance that outlasts a dropout.
 from __future__ import annotations
 
 import math
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -159,16 +160,18 @@ class ControllerNode(Node):
         return response
 
     def _on_encoder(self, msg: JointState):
-        self._on_sample(msg)
-        if not self.get_clock().ros_time_is_active:
-            # realtime: samples queued behind this one (a stall, a burst) are answered
-            # in this wake, in order, so that the newest is answered now; one per wake
+        realtime = not self.get_clock().ros_time_is_active
+        self._on_sample(msg, realtime)
+        if realtime and time.time_ns() - self._stamp > self._period_ns:
+            # behind (a stall, a burst): samples queued after this one are answered in
+            # this wake, in order, so that the newest is answered now; one per wake
             # would keep the loop behind for as long as the backlog lasts. Each still
-            # gets its command: the ESO and TD step once per sample period.
+            # gets its command: the ESO and TD step once per sample period. (Only when
+            # behind: an empty take costs a sixth of the callback.)
             for newer, _info in take_pending(self._enc_sub, BACKLOG_LIMIT):
-                self._on_sample(newer)
+                self._on_sample(newer, realtime)
 
-    def _on_sample(self, msg: JointState):
+    def _on_sample(self, msg: JointState, realtime: bool):
         stamp = _stamp_ns(msg.header.stamp)
         episode = msg.header.frame_id
         if stamp == self._stamp and episode == self._episode:
@@ -192,7 +195,7 @@ class ControllerNode(Node):
             self._y = math.nan
         first = episode != self._episode
         self._stamp, self._episode = stamp, episode
-        if self._tick_open or first or not self.get_clock().ros_time_is_active:
+        if self._tick_open or first or realtime:
             self._answer()
 
     # ---------------------------------------------------------------- the loop
