@@ -85,11 +85,13 @@ def _site_packages(prefix: Path) -> str:
 
 
 @pytest.mark.parametrize("pkg,exe", [(p, e) for p, es in PACKAGES.items() for e in es])
-def test_executable_starts_node(prefix, pkg, exe, ros_graph):
+def test_executable_starts_node(prefix, pkg, exe, ros_graph, tmp_path):
     name = f"layout_probe_{exe}_{os.getpid()}"
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=_site_packages(prefix))
     proc = procutil.start(
-        [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"], env=env
+        [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"],
+        env=env,
+        cwd=tmp_path,  # the tuner starts its default bag (bags/tune-DATE) where it runs
     )
     try:
         up = procutil.wait_until(

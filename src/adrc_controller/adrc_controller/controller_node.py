@@ -121,9 +121,8 @@ class ControllerNode(Node):
             Float64MultiArray, "controller_state", qos.DIAGNOSTIC
         )
         self._state_rows = RowBatcher(FIELDS, self._pub_state.publish, batch)
-        self._rows_seen = self._last_rows_seen = (
-            0  # rows committed, now and at the last flush check
-        )
+        # rows committed, now and when the idle flush last looked
+        self._rows_seen = self._last_rows_seen = 0
         self._enc_sub = self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
         self.create_subscription(Float64, "reference", self._on_reference, qos.LATCHED)
         self.create_service(Trigger, "~/reset", self._on_reset)
