@@ -191,10 +191,10 @@ def test_realtime_plant_survives_bad_commands_and_bursts(ctx):
         sent, rate = probe.blast(_burst(5000, seed=9), 3.0)
         produced = (plant.samples - n0) / (time.monotonic() - t0)
         assert spinner.error is None
-        # the generator shares this process's GIL with the plant, whose ticks take the
-        # queue: 3.4-3.6k/s were seen on a busy run, 5k+ on a quiet one
-        assert rate > 2500.0, f"only {rate:.0f} commands/s"
         assert produced > 100.0, f"the plant nearly stopped sampling: {produced:.0f}/s"
+        # the burst was one: the generator shares this process's GIL with the plant,
+        # whose ticks take the queue (25-27k/s alone, 1.8k/s once in a loaded suite run)
+        assert rate > 1500.0, f"only {rate:.0f} commands/s: not a burst ({produced:.0f} samples/s)"
         # it is not stuck on anything the burst left behind: a plain command works
         probe.send(4.5)
         assert rosutil.wait_for(lambda: applied_is(probe, 4.5), 5.0)

@@ -253,13 +253,13 @@ class PlantNode(Node):
     def _on_lockstep_command(self, msg: Float64):
         self._lockstep_command(msg.data)
 
-    def _on_command(self, msg: Float64, info):
+    def _on_command(self, msg: Float64, info, now: int):
         if not self._hold(msg.data):
             return
         # the watchdog ages a command from when it was sent, not from when this node
         # got round to it: after a stall of the plant itself, a command that waited in
-        # the queue is as old as the dead controller that sent it
-        now = self.get_clock().now().nanoseconds
+        # the queue is as old as the dead controller that sent it (``now``: the tick's
+        # clock reading, taken once for all the commands it takes)
         if self._sim_time:
             sent = now
         else:
@@ -304,7 +304,7 @@ class PlantNode(Node):
         # per executor wake, so a backlog left by a stall does not outlive it; bounded,
         # so a flood of commands cannot stop the sampling (taking all: 6 samples/s)
         for msg, info in self._cmd_sub.take(COMMANDS_PER_TICK):
-            self._on_command(msg, info)
+            self._on_command(msg, info, now)
         if self._t0 is None:
             self._t0 = self._scheduled_call(now)
         elif now < self._t0 + (self._next - 1) * self._period_ns:
