@@ -126,6 +126,8 @@ class EpisodeClient:
 
     def _on_state(self, msg: Float64MultiArray):
         fields, table = diagnostics.rows(msg)
+        if "stamp" not in fields:
+            return  # not a controller_state this client can match to samples
         if not self.state_fields:
             self.state_fields = fields
         c = self._c
