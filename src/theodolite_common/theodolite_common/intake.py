@@ -31,11 +31,9 @@ class Intake:
         check_is_valid_msg_type(msg_type)  # also loads the type support
         self.msg_type = msg_type
         self.raw = raw
-        self.qos = qos
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
         self.topic = self.handle.get_topic_name()
-        self._node = node
 
     def take(self, limit: int) -> Iterator[tuple[object, dict]]:
         """Yield ``(message, info)`` for what is queued, oldest first, at most ``limit``;
