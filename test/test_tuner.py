@@ -19,7 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.parameter import Parameter
 
 from adrc_controller.controller_node import ControllerNode
-from pso_tuner import metrics
+from pso_tuner import metrics, scenario
 from pso_tuner.tuner_node import Tuner
 from theodolite_common import diagnostics
 from theodolite_plant.plant_node import PlantNode
@@ -63,17 +63,23 @@ def test_summary_and_params_file(tuned):
     assert len(summary["pso_history"]) == 2
     assert np.all(np.diff(summary["pso_history"]) <= 0)  # the best only improves
     params = yaml.safe_load((bag / "tuned.yaml").read_text())
-    gains = params["controller"]["ros__parameters"]
-    assert set(gains) == {"beta1", "beta2", "beta3"}
+    settings = params["controller"]["ros__parameters"]
+    # the whole "after" controller, not only the tuned gains: S4 tunes the NTSM law,
+    # which a file of beta1..3 alone would start as the default NLSEF law
+    candidate = scenario.load(summary["scenario"]).candidate(summary["candidate"]).controller
+    after = candidate.replace(**summary["tuned"])
+    assert settings["law"] == candidate.law == "ntsm"
+    assert {k: settings[k] for k in summary["tuned"]} == summary["tuned"]
+    assert not {"reference_mode", "reference_target", "reference_rate"} & set(settings)
     assert (bag / "before_after.png").stat().st_size > 10_000
-    # and it is a real parameter file: a controller started with it runs those gains
+    # and it is a real parameter file: a controller started with it is that controller
     with rosutil.ros_context() as ctx:
         node = ControllerNode(
             context=ctx, cli_args=["--ros-args", "--params-file", str(bag / "tuned.yaml")]
         )
         try:
-            assert {k: node.get_parameter(k).value for k in gains} == gains
-            assert node.config.beta == tuple(gains[k] for k in ("beta1", "beta2", "beta3"))
+            assert {k: node.get_parameter(k).value for k in settings} == settings
+            assert node.config == after.replace(reference_mode="topic")
         finally:
             node.destroy_node()
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
-from theodolite_common.units import MODEL_UNITS, model_per_rad
+from theodolite_common.units import ANGLE_LIMIT, MODEL_UNITS, model_per_rad
 
 from . import eso, nlsef, ntsm
 
@@ -103,10 +103,12 @@ SCHEMA = Schema(
         ParamSpec(
             "feedback_timeout",
             0.02,
-            "encoder age beyond which the output is 0 V",
+            "encoder age beyond which the output is 0 V (and at least two sample_time)",
             "s",
-            lo=0.0,
-            lo_open=True,
+            # from two periods (one late sample is no outage) to what a servo may run
+            # blind at full voltage; a bigger value would switch the watchdog off
+            lo=0.002,
+            hi=2.0,
         ),
         ParamSpec(
             "reference_mode",
@@ -116,7 +118,14 @@ SCHEMA = Schema(
             "",
             choices=REFERENCE_MODES,
         ),
-        ParamSpec("reference_target", 0.0, "profile target angle", "rad"),
+        ParamSpec(
+            "reference_target",
+            0.0,
+            "profile target angle",
+            "rad",
+            lo=-ANGLE_LIMIT,
+            hi=ANGLE_LIMIT,
+        ),
         ParamSpec(
             "reference_rate", 0.0, "ramp rate towards the target (ramp mode)", "rad/s", lo=0.0
         ),
@@ -175,6 +184,11 @@ class ControllerConfig:
             ntsm.check_exponents(self.ntsm_p, self.ntsm_q)
         except ValueError as err:
             raise ParameterError(str(err)) from None
+        if self.feedback_timeout < 2 * self.sample_time:
+            raise ParameterError(
+                f"feedback_timeout ({self.feedback_timeout:g} s) must be at least two "
+                f"sample_time ({2 * self.sample_time:g} s)"
+            )
         if self.reference_mode == "ramp" and self.reference_rate <= 0:
             raise ParameterError("reference_rate must be > 0 in ramp mode")
         # each value may be finite and in range and the gains they make still not:

@@ -43,6 +43,14 @@ The ESO's input is set to the 0 V actually sent, and on resumption z1 and z2 are
 re-seeded from the returning sample (angle, and velocity if the encoder reports it),
 because the shaft may have coasted while nobody watched; z3 (the load estimate) is
 kept, being the best guess of a disturbance that outlasts a dropout.
+
+Hostile input. An angle beyond ``ANGLE_LIMIT`` (1e6 rad), from the encoder or the
+reference topic, is not taken: such a sample is answered with 0 V like one without a
+finite position, such a reference is ignored and the previous one kept, each with a
+throttled warning. Should the state still become non-finite (gains whose products
+overflow on a large error), that is logged as an error and the TD and ESO are
+re-seeded at rest at the sample's angle, so the loop revives by itself; the sample
+that showed it gets 0 V.
 """
 
 from __future__ import annotations
@@ -62,9 +70,22 @@ from theodolite_common.intake import take_pending
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import Schema
+from theodolite_common.units import ANGLE_LIMIT
 
 from .config import G_MPR, LAW_CODE, SCHEMA, ControllerConfig
-from .controller import N_STATE, S_U, S_Z1, S_Z2, STATE_FIELDS, Controller, controller_step
+from .controller import (
+    N_STATE,
+    S_U,
+    S_UCMD,
+    S_V1,
+    S_V2,
+    S_Z1,
+    S_Z2,
+    S_Z3,
+    STATE_FIELDS,
+    Controller,
+    controller_step,
+)
 from .reference import reference_at
 
 JOINT = "vertical_axis"
@@ -76,6 +97,27 @@ _F_LAW, _F_STAMP = _F_S0 + N_STATE, _F_S0 + N_STATE + 1
 NODE_SCHEMA = Schema([batch_spec("controller_state")])
 BACKLOG_LIMIT = 64  # queued samples one encoder callback answers at most: bounded work per wake
 FLUSH_PERIOD = 0.02  # s wall: a batch of controller_state rows left unfilled this long goes out
+LOG_PERIOD = 1.0  # s wall: at most one line this often per kind of bad input
+
+
+class _Throttle:
+    """Counts events and lets a log line through at most once a LOG_PERIOD. rclpy's
+    own throttle inspects the call stack first (~0.1 ms a call), which a flood of bad
+    messages would turn into a stalled loop."""
+
+    __slots__ = ("count", "_next")
+
+    def __init__(self):
+        self.count = 0
+        self._next = 0.0
+
+    def __call__(self) -> bool:
+        self.count += 1
+        now = time.monotonic()
+        if now < self._next:
+            return False
+        self._next = now + LOG_PERIOD
+        return True
 
 
 def _stamp_ns(stamp) -> int:
@@ -114,6 +156,9 @@ class ControllerNode(Node):
         self._outage = False
         self._outage_since = 0
         self.outages = 0  # how many times the feedback timed out (for tests and status)
+        self.bad_samples = _Throttle()  # encoder samples without a usable angle
+        self.bad_references = _Throttle()  # reference messages ignored
+        self.reseeds = _Throttle()  # times the state went non-finite and was re-seeded
 
         self._u_msg = Float64()
         self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
@@ -147,10 +192,14 @@ class ControllerNode(Node):
     # ---------------------------------------------------------------- inputs
 
     def _on_reference(self, msg: Float64):
-        if math.isfinite(msg.data):
-            self._ref_topic = msg.data
-        else:
-            self.get_logger().warning(f"ignored a non-finite reference ({msg.data})")
+        ref = msg.data
+        if -ANGLE_LIMIT <= ref <= ANGLE_LIMIT:  # (NaN compares false)
+            self._ref_topic = ref
+        elif self.bad_references():
+            self.get_logger().warning(
+                f"ignored reference {ref} rad (usable: finite, |ref| <= {ANGLE_LIMIT:g} rad); "
+                f"{self.bad_references.count} ignored so far"
+            )
 
     def _on_reset(self, request, response):
         self._restart = True
@@ -185,7 +234,7 @@ class ControllerNode(Node):
             self._answer()
         names = msg.name
         i = 0 if not names or names[0] == JOINT else (names.index(JOINT) if JOINT in names else -1)
-        if 0 <= i < len(msg.position) and math.isfinite(msg.position[i]):
+        if 0 <= i < len(msg.position) and -ANGLE_LIMIT <= msg.position[i] <= ANGLE_LIMIT:
             self._y = msg.position[i]
             self._w = msg.velocity[i] if len(msg.velocity) > i else math.nan
         else:
@@ -227,10 +276,11 @@ class ControllerNode(Node):
             return
         if self._y != self._y:  # NaN: an unusable sample
             self._send_zero()
-            self.get_logger().warning(
-                f"encoder sample without a finite {JOINT} position: 0 V",
-                throttle_duration_sec=1.0,
-            )
+            if self.bad_samples():
+                self.get_logger().warning(
+                    f"encoder sample without a usable {JOINT} position (finite, "
+                    f"|y| <= {ANGLE_LIMIT:g} rad): 0 V; {self.bad_samples.count} so far"
+                )
             return
         if self._outage:
             self._leave_outage()
@@ -247,7 +297,12 @@ class ControllerNode(Node):
             ref = reference_at(
                 cfg.reference_mode, t, cfg.reference_target, cfg.reference_rate, self._y0
             )
-        u = controller_step(self._S, self._gains, y, ref)
+        S = self._S
+        u = controller_step(S, self._gains, y, ref)
+        if not math.isfinite(S[S_V1] + S[S_V2] + S[S_Z1] + S[S_Z2] + S[S_Z3] + S[S_UCMD]):
+            # the limiter made it 0 V, and a NaN state stays NaN: start again from here
+            self._reseed(y)
+            u = 0.0
         self._u_msg.data = u
         self._pub_u.publish(self._u_msg)
         d = self._state_rows.next_row()
@@ -271,6 +326,15 @@ class ControllerNode(Node):
         self._t0 = self._stamp
         self._y0 = self._y
         self._ctl.reset(self._y)
+
+    def _reseed(self, y: float):
+        if self.reseeds():
+            state = ", ".join(f"{k} {v:g}" for k, v in zip(STATE_FIELDS, self._S, strict=True))
+            self.get_logger().error(
+                f"controller state became non-finite ({state}): TD and ESO re-seeded at "
+                f"rest at y = {y:g} rad, 0 V for this sample; {self.reseeds.count} so far"
+            )
+        self._ctl.reset(y)
 
     def _send_zero(self):
         self._S[S_U] = 0.0  # what the ESO will see as applied when control resumes

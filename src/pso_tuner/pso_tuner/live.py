@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.srv import SetParametersAtomically
+from rcl_interfaces.msg import ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -54,6 +55,11 @@ class EpisodeError(RuntimeError):
 def parameter(name: str, value) -> ParameterMsg:
     """An rcl_interfaces Parameter message for a Python value."""
     return Parameter(name, value=value).to_parameter_msg()
+
+
+def value_of(value: ParameterValue):
+    """The Python value of an rcl_interfaces ParameterValue (None if not set)."""
+    return Parameter.from_parameter_msg(ParameterMsg(name="_", value=value)).value
 
 
 @dataclass
@@ -101,9 +107,15 @@ class EpisodeClient:
             SetParametersAtomically, f"{controller}/set_parameters_atomically"
         )
         self._reset = node.create_client(Trigger, f"{plant}/reset")
+        self._get = {
+            "controller": node.create_client(GetParameters, f"{controller}/get_parameters"),
+            "plant": node.create_client(GetParameters, f"{plant}/get_parameters"),
+        }
         self._c = _Collector()
         self.state_fields: tuple[str, ...] = ()
         self.last_episode = -1
+        self.bad_frame_ids = 0  # encoder messages whose episode number was no number
+        self._aborted = threading.Event()
         # A Python client can fall seconds behind two 1 kHz streams on a busy machine; a
         # deep reader history lets it catch up instead of losing the episode's start.
         node.create_subscription(JointState, "encoder", self._on_encoder, _deep(qos.LOOP))
@@ -113,7 +125,18 @@ class EpisodeClient:
 
     # --- callbacks (executor thread) ---------------------------------------------
     def _on_encoder(self, msg: JointState):
-        ep = int(msg.header.frame_id or -1)
+        try:
+            ep = int(msg.header.frame_id or -1)
+        except ValueError:
+            # not the plant's episode number (another publisher on the topic): not a
+            # sample of any episode; an exception here would end the node's spin
+            self.bad_frame_ids += 1
+            if self.bad_frame_ids == 1 or self.bad_frame_ids % 1000 == 0:
+                self.node.get_logger().warning(
+                    f"ignored an encoder message with frame_id {msg.header.frame_id!r}, "
+                    f"not an episode number ({self.bad_frame_ids} so far)"
+                )
+            return
         self.last_episode = ep
         c = self._c
         if ep != c.episode:
@@ -150,17 +173,35 @@ class EpisodeClient:
                 c.done.set()
 
     # --- blocking calls (worker thread) ------------------------------------------
+    def abort(self):
+        """Make the blocking calls in progress, and every later one, raise EpisodeError
+        at once (the node is stopping)."""
+        self._aborted.set()
+        self._c.done.set()
+
+    def _check_aborted(self):
+        if self._aborted.is_set():
+            raise EpisodeError("stopped")
+
     def wait_ready(self, timeout: float | None = None):
         """Block until plant and controller are both spinning (their topics flow)."""
         timeout = self.timeout if timeout is None else timeout
-        if not _wait(lambda: self.last_episode >= 0 and self.state_fields, timeout):
+        ready = _wait(
+            lambda: self._aborted.is_set() or (self.last_episode >= 0 and self.state_fields),
+            timeout,
+        )
+        self._check_aborted()
+        if not ready:
             raise EpisodeError(
                 "no encoder sample from the plant or no controller_state "
                 f"from the controller within {timeout:g} s"
             )
 
-    def _call(self, client, request, attempts: int = 3):
-        if not client.wait_for_service(timeout_sec=self.timeout):
+    def _call(self, client, request, attempts: int = 3, timeout: float | None = None):
+        """The response of one service call; EpisodeError if there is none in time.
+        ``timeout`` (default: the client's) bounds the whole call, also after abort()."""
+        timeout = self.timeout if timeout is None else timeout
+        if not client.wait_for_service(timeout_sec=timeout):
             raise EpisodeError(f"service {client.srv_name} not available")
         for _ in range(attempts):
             future = client.call_async(request)
@@ -168,13 +209,20 @@ class EpisodeClient:
             future.add_done_callback(lambda _, done=done: done.set())
             # a request sent just after discovery can be lost in DDS before the
             # server's reader has matched; asking again is the known remedy
-            if done.wait(self.timeout / attempts):
+            if done.wait(timeout / attempts):
                 return future.result()
             client.remove_pending_request(future)
-        raise EpisodeError(f"service {client.srv_name} did not answer in {self.timeout:g} s")
+        raise EpisodeError(f"service {client.srv_name} did not answer in {timeout:g} s")
+
+    def get_values(self, which: str, names, timeout: float | None = None) -> dict:
+        """Current values of parameters ``names`` of the ``controller`` or ``plant``."""
+        names = list(names)
+        res = self._call(self._get[which], GetParameters.Request(names=names), timeout=timeout)
+        return {n: value_of(v) for n, v in zip(names, res.values, strict=True)}
 
     def set_gains(self, values: dict) -> tuple[bool, str]:
         """Set ``values`` on the controller as one atomic set; (accepted, reason)."""
+        self._check_aborted()
         self.wait_ready()
         req = SetParametersAtomically.Request(
             parameters=[parameter(k, v) for k, v in values.items()]
@@ -197,10 +245,13 @@ class EpisodeClient:
         with c.lock:
             # the plant numbers its episodes; a reset starts number last + 1
             c.reset(self.last_episode + 1, n_samples)
+            if self._aborted.is_set():
+                c.done.set()
         res = self._call(self._reset, Trigger.Request())
         if not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
         done = c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01)
+        self._check_aborted()
         if not done and c.pairs < min_fraction * n_samples:
             episode, c.episode = c.episode, -1
             raise EpisodeError(

@@ -10,6 +10,14 @@ record it, score it with the simulator's metric code. At the end: the before/aft
 summary (``summary.json``), a plot (``before_after.png``) and the tuned gains as a
 ROS parameter file (``tuned.yaml``, for ``--ros-args --params-file``), all in the bag
 folder.
+
+What it changes it puts back: before the first change it reads the controller's
+settings and the plant's episode settings, and it restores them all if the run
+fails or the node is stopped (Ctrl-C, SIGTERM) mid-run; after a run that completes
+the controller keeps the tuned ("after") settings and the plant runs on again
+(``episode_samples`` back). A scenario that does not load stops the node before it
+has created anything (one line, exit status 2); a run that fails ends with exit
+status 1 when ``exit_when_done`` is set.
 """
 
 from __future__ import annotations
@@ -23,7 +31,6 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-import rclpy
 import yaml
 from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.executors import MultiThreadedExecutor
@@ -32,7 +39,7 @@ from rclpy.node import Node
 from adrc_controller.config import SCHEMA as CONTROLLER_SCHEMA
 from theodolite_common import node_main
 from theodolite_common.ros_params import ParameterGuard
-from theodolite_common.schema import ParamSpec, Schema
+from theodolite_common.schema import ParameterError, ParamSpec, Schema
 from theodolite_common.units import DEG_PER_RAD
 
 from . import metrics, pso, scenario
@@ -105,8 +112,38 @@ def controller_values(cfg, reference: scenario.Reference) -> dict:
     return values
 
 
-def tuned_yaml(node_name: str, values: dict) -> str:
-    return yaml.safe_dump({node_name: {"ros__parameters": values}}, sort_keys=False)
+REFERENCE = ("reference_mode", "reference_target", "reference_rate")
+
+
+def tuned_settings(cfg) -> dict:
+    """Every setting of a controller config but its reference profile: what a params
+    file must hold to run that controller (law, units, ESO kind, gains, limits), not
+    only what was tuned, so that it does not depend on the defaults of the day."""
+    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in REFERENCE}
+
+
+def tuned_yaml(node_name: str, values: dict, comment: str = "") -> str:
+    head = "".join(f"# {line}\n" for line in comment.splitlines())
+    return head + yaml.safe_dump({node_name: {"ros__parameters": values}}, sort_keys=False)
+
+
+#: the plant settings a run changes (tune() sets them from the scenario)
+PLANT_SETTINGS = ("model_units", "friction", "U0", "initial_angle", "episode_samples")
+RESTORE_TIMEOUT = 5.0  # s: each restoring service call, on the way out
+
+
+def load_scenario(name: str, candidate: str):
+    """The scenario and the key of the candidate to tune; ParameterError (one line)
+    for whatever makes them unusable: no such file or name, malformed TOML, no such
+    candidate."""
+    try:
+        sc = scenario.load(name)
+        key = candidate or sc.pso_tune or sc.candidates[0].key
+        sc.candidate(key)
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as err:
+        why = err.args[0] if isinstance(err, KeyError) and err.args else err
+        raise ParameterError(f"scenario {name!r}: {why}") from None
+    return sc, key
 
 
 class Tuner(Node):
@@ -114,6 +151,7 @@ class Tuner(Node):
         super().__init__("tuner", **kwargs)
         self.guard = ParameterGuard(self, SCHEMA, dict, lambda *_: None)
         p = self.guard.values
+        load_scenario(p["scenario"], p["candidate"])  # before a bag folder exists
         self.client = EpisodeClient(self, p["controller"], p["plant"])
         self._plant_params = self.create_client(
             SetParametersAtomically, f"{p['plant']}/set_parameters_atomically"
@@ -122,13 +160,24 @@ class Tuner(Node):
         self.bag = Path(p["bag"] or f"bags/tune-{stamp}")
         self.recorder = Recorder(self, self.bag, RECORDED) if p["record"] else None
         self.result: dict | None = None
+        self.exit_status = 0  # of the process, when node_main.run ends it
+        self.restored: dict | None = None  # what the last restore put back (tests, logs)
+        self._saved: dict[str, dict] = {}  # node -> its values before this run changed them
+        # held by whoever changes the controller or the plant: the worker's changes and
+        # the restore on the way out never interleave
+        self._changes = threading.Lock()
+        self._stopping = threading.Event()
         self._worker = threading.Thread(target=self._run, daemon=True)
         if p["autostart"]:
             self._worker.start()
 
     # --- one live episode ------------------------------------------------------------
     def episode(self, label: str, values: dict, n: int) -> tuple[Episode | None, dict]:
-        ok, reason = self.client.set_gains(values)
+        with self._changes:
+            if self._stopping.is_set():
+                raise EpisodeError("stopped")
+            self._save("controller", values)
+            ok, reason = self.client.set_gains(values)
         if not ok:
             self.get_logger().warning(f"{label}: controller refused the gains: {reason}")
             return None, {"itae": math.inf, "refused": reason}
@@ -142,44 +191,99 @@ class Tuner(Node):
             )
         return ep, m
 
-    def _set_plant(self, values: dict):
+    def _set_plant(self, values: dict, timeout: float | None = None):
         req = SetParametersAtomically.Request(
             parameters=[parameter(k, v) for k, v in values.items()]
         )
-        res = self.client._call(self._plant_params, req).result  # noqa: SLF001
+        res = self.client._call(self._plant_params, req, timeout=timeout).result  # noqa: SLF001
         if not res.successful:
             raise EpisodeError(f"plant refused {values}: {res.reason}")
+
+    def _save(self, which: str, values: dict):
+        """Remember the current values of what is about to change (once a run)."""
+        saved = self._saved.setdefault(which, {})
+        missing = [k for k in values if k not in saved]
+        if missing:
+            saved.update(self.client.get_values(which, missing))
+
+    def restore(self, which=("controller", "plant")) -> dict:
+        """Put back what this run changed on the controller and the plant; what was
+        restored, per node. Failures are logged: the node is on its way out."""
+        done = {}
+        with self._changes:
+            for name in which:
+                values = self._saved.pop(name, None)
+                if not values:
+                    continue
+                try:
+                    if name == "plant":
+                        self._set_plant(values, timeout=RESTORE_TIMEOUT)
+                    else:
+                        req = SetParametersAtomically.Request(
+                            parameters=[parameter(k, v) for k, v in values.items()]
+                        )
+                        res = self.client._call(  # noqa: SLF001
+                            self.client._params,
+                            req,
+                            timeout=RESTORE_TIMEOUT,  # noqa: SLF001
+                        ).result
+                        if not res.successful:
+                            raise EpisodeError(res.reason)
+                except EpisodeError as err:
+                    self.get_logger().error(f"could not restore the {name}'s settings: {err}")
+                    continue
+                done[name] = values
+                self.get_logger().info(f"restored the {name}'s settings from before the run")
+        self.restored = done
+        return done
 
     # --- the tuning run (worker thread) -----------------------------------------------
     def _run(self):
         try:
-            self.result = self.tune()
+            result = self.tune()
+            # the plant runs on again; the controller keeps the tuned settings
+            saved = self._saved.get("plant", {})
+            if "episode_samples" in saved:
+                self._saved["plant"] = {"episode_samples": saved["episode_samples"]}
+                self.restore(("plant",))
+            self._saved.clear()
+            self.result = result
         except Exception as err:  # noqa: BLE001 (reported, then the node ends)
-            self.get_logger().error(f"tuning failed: {err}\n{traceback.format_exc()}")
+            if self._stopping.is_set():
+                self.result = {"error": "stopped"}
+                return  # shutdown() restores
+            if isinstance(err, EpisodeError):
+                self.get_logger().error(f"tuning failed: {err}")
+            else:
+                self.get_logger().error(f"tuning failed: {err}\n{traceback.format_exc()}")
             self.result = {"error": str(err)}
+            self.exit_status = 1
+            self.restore()
         finally:
-            if self.guard.values["exit_when_done"]:
-                rclpy.try_shutdown(context=self.context)
+            if self.guard.values["exit_when_done"] and not self._stopping.is_set():
+                node_main.STOP.set()
 
     def tune(self) -> dict:
         p = self.guard.values
         log = self.get_logger()
-        sc = scenario.load(p["scenario"])
-        key = p["candidate"] or sc.pso_tune or sc.candidates[0].key
+        sc, key = load_scenario(p["scenario"], p["candidate"])
         base = sc.candidate(key).controller
         T = sc.sample_time
         n = int(round(p["episode_duration"] / T))
         # episode_samples: in lockstep the plant holds after each episode, so nothing
         # runs (or is recorded) between episodes
-        self._set_plant(
-            {
-                "model_units": sc.plant.model_units,
-                "friction": sc.plant.friction,
-                "U0": sc.plant.U0,
-                "initial_angle": sc.reference.initial,
-                "episode_samples": n,
-            }
-        )
+        plant = {
+            "model_units": sc.plant.model_units,
+            "friction": sc.plant.friction,
+            "U0": sc.plant.U0,
+            "initial_angle": sc.reference.initial,
+            "episode_samples": n,
+        }
+        with self._changes:
+            if self._stopping.is_set():
+                raise EpisodeError("stopped")
+            self._save("plant", plant)
+            self._set_plant(plant)
         settings = (sc.pso or pso.PSOSettings()).replace(
             iterations=p["iterations"], particles=p["particles"], seed=p["seed"]
         )
@@ -189,9 +293,11 @@ class Tuner(Node):
             f"{p['episode_duration']:g} s episodes ({p['mode']})"
         )
 
+        def config_of(position):
+            return base.replace(**dict(zip(names, map(float, position), strict=True)))
+
         def values_of(position) -> dict:
-            cfg = base.replace(**dict(zip(names, map(float, position), strict=True)))
-            return controller_values(cfg, sc.reference)
+            return controller_values(config_of(position), sc.reference)
 
         before_values = controller_values(base, sc.reference)
         before_ep, before = self.episode("before", before_values, n)
@@ -245,9 +351,14 @@ class Tuner(Node):
         after_ep, after = self.episode("after", after_values, n)
         tuned = {k: after_values[k] for k in names}
         log.info(f"after: ITAE {after['itae']:.6g} rad*s^2 with {tuned}")
-        return self._write(sc, key, before_ep, before, after_ep, after, tuned, history)
+        settings_after = tuned_settings(config_of(best_x))
+        return self._write(
+            sc, key, before_ep, before, after_ep, after, tuned, history, settings_after
+        )
 
-    def _write(self, sc, key, before_ep, before, after_ep, after, tuned, history) -> dict:
+    def _write(
+        self, sc, key, before_ep, before, after_ep, after, tuned, history, settings_after
+    ) -> dict:
         self.bag.mkdir(parents=True, exist_ok=True)
         summary = {
             "scenario": sc.id,
@@ -258,13 +369,29 @@ class Tuner(Node):
             "after": {"metrics": metrics.in_degrees(after)},
         }
         (self.bag / "summary.json").write_text(json.dumps(summary, indent=2))
-        (self.bag / "tuned.yaml").write_text(tuned_yaml(self.guard.values["controller"], tuned))
+        r = sc.reference
+        comment = (
+            f"scenario {sc.id}, candidate {key}: tuned {', '.join(tuned)}\n"
+            f"its episodes ran reference_mode {r.mode}, reference_target {r.target!r} rad, "
+            f"reference_rate {r.rate!r} rad/s (not set here: the default takes `reference`)"
+        )
+        (self.bag / "tuned.yaml").write_text(
+            tuned_yaml(self.guard.values["controller"], settings_after, comment)
+        )
         if before_ep is not None and after_ep is not None:
             plot_before_after(before_ep, after_ep, self.bag / "before_after.png", sc.id)
         self.get_logger().info(f"wrote {self.bag}/summary.json, tuned.yaml, before_after.png")
         return summary
 
+    #: node_main.run spins the node while shutdown() runs: restoring takes service calls
+    SHUTDOWN_SPINS = True
+
     def shutdown(self):
+        self._stopping.set()
+        self.client.abort()
+        if self._worker.is_alive():
+            self.get_logger().info("stopped mid-run: restoring the controller and the plant")
+        self.restore()
         if self.recorder:
             self.recorder.close()
 
@@ -292,5 +419,5 @@ def plot_before_after(before: Episode, after: Episode, path: Path, title: str):
     plt.close(fig)
 
 
-def main(args=None):
+def main(args=None) -> int:
     return node_main.run(Tuner, args, executor_factory=lambda: MultiThreadedExecutor(2))

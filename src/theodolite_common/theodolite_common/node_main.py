@@ -1,8 +1,17 @@
 """The few lines every node's ``main()`` shares: init, spin, clean shutdown.
 
-Ctrl-C (SIGINT) and SIGTERM both end the spin; the node's ``shutdown()`` hook (if
-any) runs before the node is destroyed, so a plant can apply 0 V and a recorder can
-close its bag.
+Ctrl-C (SIGINT) and SIGTERM both end the spin, and the process exits 0; the node's
+``shutdown()`` hook (if any) runs before the node is destroyed, with the context still
+valid, so a controller can still send its 0 V, a recorder can close its bag, and their
+log lines reach /rosout. A signal only sets a flag that the spin loop looks at every
+``STOP_POLL`` seconds: rclpy's own handlers would shut the context down under the
+running callbacks (a 1 kHz timer then fails inside the executor, and every later log
+line cannot be published).
+
+Start-up refuses what rclpy would ignore or raise as a traceback, with one line on
+stderr and exit status 2: a parameter value the node's schema refuses, a parameter
+given for the node that it does not declare (a typo in a params file or ``-p``). A
+params file with no entry for the node's name at all gets a warning.
 
 :class:`EventsLoop` is what the 1 kHz loop nodes (plant, controller) spin with:
 in realtime rclpy's C++ EventsExecutor takes about half the CPU per sample that
@@ -15,11 +24,23 @@ from __future__ import annotations
 
 import gc
 import inspect
+import os
+import signal
 import sys
+import threading
+import time
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+
+from .ros_params import params_file_warnings, unknown_overrides
+from .schema import ParameterError
+
+STOP_POLL = 0.1  # s: the longest a spin waits before it looks at the stop flag
+#: set by SIGINT/SIGTERM, or by a node that is done (the tuner's exit_when_done)
+STOP = threading.Event()
 
 
 class EventsLoop:
@@ -50,17 +71,14 @@ class EventsLoop:
         self._executor.add_node(node)
 
     def spin(self):
-        if not self._events:
-            self._executor.spin()
-            return
-        while self._context.ok():
-            # the timeout bounds how long a shutdown takes to be seen
-            self._executor.spin_once(timeout_sec=0.1)
+        spin_until_stopped(self._executor, self._context)
 
     def spin_once(self, timeout_sec=None):
         self._executor.spin_once(timeout_sec=timeout_sec)
 
     def shutdown(self, timeout_sec=None):
+        if self._executor is None:
+            return True
         return self._executor.shutdown(timeout_sec)
 
 
@@ -73,16 +91,62 @@ def _warm_logging():
     inspect.getframeinfo(sys._getframe())
 
 
+def spin_until_stopped(executor, context):
+    """Spin until :data:`STOP` is set or the context is shut down."""
+    while not STOP.is_set() and context.ok():
+        executor.spin_once(timeout_sec=STOP_POLL)
+
+
+class _Spin:
+    """Adapts any rclpy executor to the stop flag (its own ``spin()`` ignores it)."""
+
+    def __init__(self, executor):
+        self._executor = executor
+
+    def add_node(self, node):
+        self._executor.add_node(node)
+
+    def spin(self):
+        spin_until_stopped(self._executor, self._executor.context)
+
+    def spin_once(self, timeout_sec=None):
+        self._executor.spin_once(timeout_sec=timeout_sec)
+
+    def shutdown(self, timeout_sec=None):
+        return self._executor.shutdown(timeout_sec)
+
+
+def _on_signal(_signum, _frame):
+    STOP.set()
+
+
+def _startup_error(args, err) -> int:
+    prog = os.path.basename(args[0]) if args else "node"
+    print(f"{prog}: cannot start: {err}", file=sys.stderr)
+    return 2
+
+
 def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int:
-    # rclpy's own handlers (SIGINT and SIGTERM) shut the context down and wake a
-    # blocked wait; a Python-level handler would only run once the wait returns, which
-    # on use_sim_time without /clock is never
-    rclpy.init(
-        args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.ALL
-    )
-    node = None
+    args = list(args if args is not None else sys.argv)
+    STOP.clear()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = executor = None
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+        except (ParameterError, ParameterException) as err:
+            return _startup_error(args, err)
+        unknown = unknown_overrides(node)
+        if unknown:
+            name = node.get_fully_qualified_name()
+            node.destroy_node()
+            node = None  # it never ran: nothing for its shutdown hook to do
+            return _startup_error(
+                args, f"{name} has no parameter {', '.join(map(repr, unknown))} (misspelt?)"
+            )
+        for line in params_file_warnings(node, args):
+            node.get_logger().warning(line)
         _warm_logging()
         # what start-up allocated (imports, numba, the node) lives as long as the
         # process: kept out of the cyclic collector, a full collection costs ~2 us
@@ -90,20 +154,54 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
         gc.collect()
         gc.freeze()
         executor = executor_factory()
+        if not isinstance(executor, EventsLoop):
+            executor = _Spin(executor)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # a signal can shut the context down between two waits; rclpy then raises
-        # an RCLError from the next one: that is a normal stop, anything else is not
+        # the context shut down by someone else between two waits makes rclpy raise an
+        # RCLError from the next one: that is a normal stop, anything else is not
         if rclpy.ok():
             raise
     finally:
         if node is not None:
             hook = getattr(node, "shutdown", None)
             if hook is not None:
-                hook()
+                _run_hook(hook, executor if getattr(node, "SHUTDOWN_SPINS", False) else None)
+        if executor is not None:
+            executor.shutdown(timeout_sec=5.0)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return getattr(node, "exit_status", 0)
+
+
+def _run_hook(hook, executor, timeout: float = 30.0):
+    """Run a node's shutdown hook; with ``executor``, spun meanwhile (a hook that calls
+    services, such as the tuner's restore, needs its responses to be taken). Not for
+    the loop nodes: their callbacks would send commands after the hook's 0 V."""
+    if executor is None:
+        hook()
+        return
+    done = threading.Event()
+    failure = []
+
+    def call():
+        try:
+            hook()
+        except BaseException as err:  # raised again in this thread
+            failure.append(err)
+        finally:
+            done.set()
+
+    threading.Thread(target=call, name="shutdown-hook", daemon=True).start()
+    deadline = time.monotonic() + timeout
+    while not done.is_set() and time.monotonic() < deadline and rclpy.ok():
+        executor.spin_once(timeout_sec=STOP_POLL)
+    done.wait(max(0.0, deadline - time.monotonic()))
+    if failure:
+        raise failure[0]

@@ -52,6 +52,7 @@ from theodolite_common.intake import Intake
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
+from theodolite_common.units import ANGLE_LIMIT
 
 from .config import SCHEMA, PlantConfig
 from .model import TRUTH_FIELDS, Plant
@@ -75,16 +76,18 @@ NODE_SCHEMA = Schema(
             "realtime: with no valid motor_voltage command for this long the driver "
             "applies 0 V until the next one",
             "s",
-            lo=0.0,
-            lo_open=True,
+            # from two periods (one late command is no outage) to what a servo may run
+            # unwatched at full voltage; a bigger value would switch the watchdog off
+            lo=0.002,
+            hi=2.0,
         ),
         ParamSpec(
             "initial_angle",
             0.0,
             "angle the plant starts at, and returns to at rest on ~/reset",
             "rad",
-            lo=-1e6,
-            hi=1e6,
+            lo=-ANGLE_LIMIT,
+            hi=ANGLE_LIMIT,
         ),
         ParamSpec("publish_truth", True, "publish plant_truth every sample", ""),
         batch_spec("plant_truth"),
