@@ -16,22 +16,39 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
 
-def _episodes(args):
+def _episodes(args, require_samples: bool = True):
+    """The selected episodes; with ``require_samples``, a bag without the servo
+    topics, or an episode without samples, is an error that names what is missing."""
     from .bag.episodes import episodes
-    from .bag.streams import load
+    from .bag.reader import BagError
+    from .bag.streams import ROLES, load
 
     rec = load(args.bag, args.prefix)
+    if require_samples and not {"encoder", "controller_state"} & rec.streams.keys():
+        under = f" under {args.prefix}" if args.prefix else ""
+        raise BagError(
+            f"{args.bag}: no servo samples: no topic */encoder ({ROLES['encoder']}) or "
+            f"*/controller_state ({ROLES['controller_state']}){under} with messages"
+        )
     eps = episodes(rec, args.prefix)
     if getattr(args, "episode", None):
         wanted = set(args.episode)
         eps = [ep for ep in eps if ep.index in wanted or ep.name in wanted]
         if not eps:
-            raise SystemExit(f"theodolite-bag: no episode {sorted(wanted)} in {args.bag}")
+            raise BagError(f"{args.bag}: no episode {sorted(wanted, key=str)}")
+    for ep in eps:
+        for note in ep.notes:
+            warn(f"episode {ep.index} ({ep.name}): {note}")
     return rec, eps
+
+
+def warn(text: str) -> None:
+    print(f"theodolite-bag: warning: {text}", file=sys.stderr)
 
 
 # -- info ----------------------------------------------------------------------------
@@ -62,7 +79,7 @@ def info(args) -> dict:
         ]
         start, end = bag.start_ns, bag.end_ns
         count = sum(t["count"] for t in topics)
-    _, eps = _episodes(args)
+    _, eps = _episodes(args, require_samples=False)
     out = {
         "bag": str(args.bag),
         "messages": count,
@@ -120,7 +137,7 @@ def _dur(ep) -> float:
 # -- metrics -------------------------------------------------------------------------
 
 
-def metrics_cmd(args) -> list[dict]:
+def metrics_cmd(args) -> int:
     from . import metrics as m
     from .bag.episodes import episode_metrics
 
@@ -143,11 +160,19 @@ def metrics_cmd(args) -> list[dict]:
         if isinstance(reported, int | float):  # the tuner's own figure, to compare
             row["marker_itae"] = math.degrees(reported) if args.deg else reported
         rows.append(row)
+    failed = [row for row in rows if "error" in row]
     if args.json:
         print(json.dumps(rows, indent=2, default=float))
-        return rows
-    units = dict(m.UNITS)
-    if args.deg:
+    else:
+        _print_metrics(rows, m.UNITS, args.deg)
+    for row in failed:
+        print(f"theodolite-bag: {args.bag}: {row['error']}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _print_metrics(rows, units, deg: bool) -> None:
+    units = dict(units)
+    if deg:
         units = {k: v.replace("rad", "deg") for k, v in units.items()}
     for row in rows:
         print(
@@ -160,46 +185,54 @@ def metrics_cmd(args) -> list[dict]:
             if key in units or key == "marker_itae":
                 unit = units.get(key, units["itae"])
                 print(f"    {key:<20} {value:12.6g} {unit}")
-    return rows
 
 
 # -- plot, export, recover -----------------------------------------------------------
 
 
-def plot_cmd(args) -> list[Path]:
+def plot_cmd(args) -> int:
     from .bag.plot import plot_episodes
+    from .outputs import check_file
 
+    out = check_file(args.output or Path(Path(args.bag).name + ".png"))
     _, eps = _episodes(args)
-    out = args.output or Path(Path(args.bag).name + ".png")
     files = plot_episodes(
         eps, out, overlay=args.overlay, deg=not args.rad, title=Path(args.bag).name
     )
     for f in files:
         print(f)
-    return files
+    return 0
 
 
 def export_cmd(args) -> int:
     from .bag.export import episodes_csv, topic_csv
-    from .bag.reader import Bag
+    from .bag.reader import Bag, BagError
+    from .outputs import check_file
 
-    out = args.output or Path(Path(args.bag).name + ".csv")
+    out = check_file(args.output or Path(Path(args.bag).name + ".csv"))
     if args.topic:
         with Bag(args.bag) as bag:
+            counts = {t.name: t.count for t in bag.topics}
+            if not counts.get(args.topic):
+                known = ", ".join(sorted(counts)) or "none"
+                why = "has no messages" if args.topic in counts else "is not in the bag"
+                raise BagError(f"{args.bag}: topic {args.topic} {why} (topics: {known})")
             n = topic_csv(bag, args.topic, out)
     else:
         _, eps = _episodes(args)
+        if not any(ep.n for ep in eps):
+            raise BagError(f"{args.bag}: the selected episodes have no samples")
         n = episodes_csv(eps, out)
     print(f"{out}: {n} rows")
-    return n
+    return 0
 
 
-def recover_cmd(args):
+def recover_cmd(args) -> int:
     from .bag.recover import is_complete, recover
 
     if args.output is None and is_complete(args.bag) and not args.force:
         print(f"{args.bag} is complete; nothing to recover (--force rebuilds it anyway)")
-        return None
+        return 0
     rep = recover(args.bag, args.output, keep=not args.delete_damaged)
     counts = ", ".join(f"{k} {v}" for k, v in sorted(rep.counts.items()))
     print(f"recovered {rep.messages} messages into {rep.bag}: {counts}")
@@ -207,7 +240,7 @@ def recover_cmd(args):
         print(f"last message received at {rep.last_log_ns} ns")
     if rep.damaged_copy is not None:
         print(f"the damaged file is kept as {rep.damaged_copy}")
-    return rep
+    return 0
 
 
 # -- command line --------------------------------------------------------------------
@@ -271,14 +304,21 @@ def _episode_key(text: str):
 
 def main(argv=None) -> int:
     from .bag.reader import BagError
+    from .outputs import OutputError
 
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:
-        args.func(args)
-    except (BagError, FileNotFoundError, ValueError) as err:
+        rc = args.func(args)
+    except (BagError, OutputError, ValueError) as err:
         print(f"theodolite-bag: {err}", file=sys.stderr)
         return 1
-    return 0
+    except OSError as err:
+        if isinstance(err, BrokenPipeError):  # `theodolite-bag info B | head`: not an error
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
+        print(f"theodolite-bag: {err.filename or args.bag}: {err.strerror or err}", file=sys.stderr)
+        return 1
+    return rc if isinstance(rc, int) else 0
 
 
 if __name__ == "__main__":

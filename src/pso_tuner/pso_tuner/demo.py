@@ -19,6 +19,8 @@ from pathlib import Path
 
 from theodolite_common.isolation import claim_domain
 
+from .outputs import OutputError, check_new_dir
+
 
 def _start(cmd: list[str], log: Path) -> subprocess.Popen:
     out = open(log, "w")  # noqa: SIM115 (closed with the process)
@@ -61,8 +63,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
     args = ap.parse_args(argv)
+    if args.iterations < 1 or args.particles < 1:
+        ap.error("--iterations and --particles must be at least 1")
 
     out = args.out or Path("bags") / f"demo-{datetime.now():%Y%m%d-%H%M%S}"
+    try:
+        check_new_dir(out)
+    except OutputError as err:
+        print(f"theodolite-demo: {err}", file=sys.stderr)
+        return 2
     out.parent.mkdir(parents=True, exist_ok=True)
     logs = out.parent / f"{out.name}-logs"
     logs.mkdir(parents=True, exist_ok=True)

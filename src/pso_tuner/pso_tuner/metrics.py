@@ -145,7 +145,7 @@ def max_velocity(omega) -> float:
 CHATTER_WINDOW = 0.02  # s: 21 samples at 1 kHz, so the fast part is above about 50 Hz
 
 
-def voltage_chatter(t, u, window: float = CHATTER_WINDOW) -> float:
+def voltage_chatter(t, u, window: float = CHATTER_WINDOW, h: float | None = None) -> float:
     """Total variation rate of the voltage's fast part (V/s).
 
     The fast part is ``u`` minus its centred moving average over ``window`` (s); the
@@ -157,7 +157,7 @@ def voltage_chatter(t, u, window: float = CHATTER_WINDOW) -> float:
     out (the average is not centred there).
     """
     t, u = _arrays(t, u)
-    half = max(1, int(round(window / sample_time(t) / 2)))
+    half = max(1, int(round(window / (sample_time(t) if h is None else h) / 2)))
     n = 2 * half + 1
     if u.size < n + 1:
         raise ValueError(f"need more than {n} samples for a {window} s chatter window")
@@ -177,8 +177,12 @@ def velocity_undulation(omega) -> float:
     return max(0.0, tv - 2.0 * float(np.max(np.abs(omega))))
 
 
-def episode_metrics(t, yr, y, u_cmd, omega, u=None, profile=None) -> dict[str, float]:
+def episode_metrics(
+    t, yr, y, u_cmd, omega, u=None, profile=None, h: float | None = None
+) -> dict[str, float]:
     """Every metric of one episode (SI, units in :data:`UNITS`).
+
+    ``h`` is the sample time (default: that of ``t``); give it when ``t`` has gaps.
 
     ``u`` is the voltage applied (default ``u_cmd``), used for the chatter figure, which
     is about what the motor sees. ``profile`` (the TD's v1 in rad), if given, adds
@@ -186,7 +190,7 @@ def episode_metrics(t, yr, y, u_cmd, omega, u=None, profile=None) -> dict[str, f
     """
     u = u_cmd if u is None else u
     out = {
-        "itae": itae(t, yr, y),
+        "itae": itae(t, yr, y, h),
         "convergence_time": convergence_time(t, yr, y),
         "overshoot": overshoot(yr, y),
         "peak_time": peak_time(t, y, reference_change(yr, y)),
@@ -194,7 +198,7 @@ def episode_metrics(t, yr, y, u_cmd, omega, u=None, profile=None) -> dict[str, f
         "max_tracking_error": max_tracking_error(yr, y),
         "max_control": max_control(u_cmd),
         "max_velocity": max_velocity(omega),
-        "voltage_chatter": voltage_chatter(t, u),
+        "voltage_chatter": voltage_chatter(t, u, h=h),
         "velocity_undulation": velocity_undulation(omega),
     }
     if profile is not None:

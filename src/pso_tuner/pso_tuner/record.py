@@ -18,6 +18,8 @@ from pathlib import Path
 
 from theodolite_common.node_main import EventsLoop, run
 
+from .outputs import OutputError, check_new_dir
+
 DEFAULT_DIR = Path("bags")
 
 
@@ -43,7 +45,8 @@ def parse_args(argv):
         "--compression",
         default="zstd",
         choices=("zstd", "lz4", "none"),
-        help="MCAP chunk compression (default zstd, like rosbag2)",
+        help="MCAP chunk compression (default zstd; rosbag2 Jazzy's MCAP default is none, "
+        "its zstd_fast preset compresses like this)",
     )
     p.add_argument(
         "--flush-interval",
@@ -117,6 +120,12 @@ def main(argv=None) -> int:
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
+    if args.output is not None:
+        try:
+            check_new_dir(args.output)
+        except OutputError as err:
+            print(f"theodolite-record: {err}", file=sys.stderr)
+            return 2
     return run(lambda: make_node(args), args=argv, executor_factory=EventsLoop)
 
 

@@ -17,6 +17,7 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +27,12 @@ from theodolite_plant.config import PlantConfig
 
 from . import plots, pso, scenario, sim
 from .metrics import in_degrees
+from .outputs import OutputError, check_dir
 from .scenario import Candidate, Scenario
 
 DEG = 180.0 / math.pi
 SWEEPS = ("S1", "S2", "S3")
+ALL_SCENARIOS = (*SWEEPS, "S4")
 FRICTIONS = ("stick", "slide")
 PAPER_GAINS = (31.2358, 141.5187, 6579.2368)
 #: Paper Table 2 (S3): r -> (max velocity deg/s, convergence s, max error deg, max V).
@@ -857,8 +860,9 @@ def write_s4_section(md: list[str], out: Path, sc: Scenario, s4: dict, mode: Mod
         f"PSO: G = {s.iterations} iterations, m = {s.particles} particles, D = "
         f"{s.dimensions} ({', '.join(s.parameters)}), ω = {s.inertia}, c1 = {s.c1}, "
         f"c2 = {s.c2}, bounds {list(zip(s.lower, s.upper, strict=True))}, velocity clamp "
-        f"{s.velocity_fraction:.0%} of the range, seed {s.seed}; fitness ITAE of the true "
-        f"angle over a {mode.pso_duration or sc.pso_duration:g} s episode of the 0.4° "
+        f"{s.velocity_fraction:.0%} of the range, seed {s.seed}; fitness ITAE of the encoder "
+        "angle y (what the controller reads; e = yr − y as in model.md) over a "
+        f"{mode.pso_duration or sc.pso_duration:g} s episode of the 0.4° "
         "step (nonlinear ESO: the stability test only warns).",
         "",
     ]
@@ -1101,19 +1105,27 @@ def write_report(
     for c in claims:
         cause = "" if c.verdict == "reproduced" else c.cause
         md.append(f"| {c.id} | {c.text} | {c.paper} | {c.ours} | **{c.verdict}** | {cause} |")
-    md += [
-        "",
-        "In short: the directions of the sweeps largely reproduce (a larger ω0 chatters "
-        "more with noise; a larger ωc settles faster with less overshoot; a larger r moves "
-        "faster and commands more voltage), and so do the voltages (S2-4, S3-4) and, with "
-        "ESO gains PSO-tuned on this model, the proposed law's steady error (S4-8). The "
-        "paper's time scales do not: our loops converge several times sooner, and the "
-        "paper's Table 2 velocities sit below its own TD profile, so its plant lagged its "
-        "reference far more than Table 1 read as model.md says gives. The paper's PSO "
-        "gains fail the observer stability test and leave a limit cycle that a 5 s tuning "
-        "episode cannot see (S4-3). How the simulator is made fast: [SPEED.md](SPEED.md).",
-        "",
-    ]
+    full = set(sweeps) == set(SWEEPS) and bool(s4) and not mode.quick
+    if not full:
+        ran = ", ".join([*sweeps, *(["S4"] if s4 else [])])
+        md += ["", f"A partial run ({ran}{', quick' if mode.quick else ''}): no summary."]
+    md += (
+        [
+            "",
+            "In short: the directions of the sweeps largely reproduce (a larger ω0 chatters "
+            "more with noise; a larger ωc settles faster with less overshoot; a larger r moves "
+            "faster and commands more voltage), and so do the voltages (S2-4, S3-4) and, with "
+            "ESO gains PSO-tuned on this model, the proposed law's steady error (S4-8). The "
+            "paper's time scales do not: our loops converge several times sooner, and the "
+            "paper's Table 2 velocities sit below its own TD profile, so its plant lagged its "
+            "reference far more than Table 1 read as model.md says gives. The paper's PSO "
+            "gains fail the observer stability test and leave a limit cycle that a 5 s tuning "
+            "episode cannot see (S4-3). How the simulator is made fast: [SPEED.md](SPEED.md).",
+            "",
+        ]
+        if full
+        else [""]
+    )
     for name in SWEEPS:
         if name in sweeps:
             write_sweep_section(md, out, name, sweeps[name])
@@ -1175,8 +1187,9 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--out",
         type=Path,
-        default=Path("docs/report"),
-        help="folder for README.md, results.json and the figures",
+        default=None,
+        help="folder for README.md, results.json and the figures (default: a new "
+        "report-DATE folder here; the committed report is docs/report)",
     )
     ap.add_argument(
         "--quick",
@@ -1186,11 +1199,20 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--scenarios",
         nargs="+",
-        default=["S1", "S2", "S3", "S4"],
-        help="which of S1..S4 to run (default all)",
+        default=list(ALL_SCENARIOS),
+        type=str.upper,
+        choices=ALL_SCENARIOS,
+        help="which of the paper's scenarios to run (default all)",
     )
     ap.add_argument("--no-progress", action="store_true", help="no PSO progress bar")
     args = ap.parse_args(argv)
+    try:
+        args.out = check_dir(args.out or Path(f"report-{datetime.now():%Y%m%d-%H%M%S}"))
+        for name in args.scenarios:
+            scenario.load(name)  # a broken packaged file fails here, before any work
+    except (OutputError, scenario.ScenarioError) as err:
+        print(f"theodolite-reproduce: {err}", file=sys.stderr)
+        return 2
     mode = QUICK if args.quick else FULL
     plots.draft(mode.quick)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -249,7 +249,7 @@ def _true_disturbance(ep: Episode, truth_cols: dict, ctrl: dict) -> np.ndarray |
 # -- one episode's data ------------------------------------------------------------
 
 
-def _sample_time(ep: Episode) -> float:
+def sample_time(ep: Episode) -> float:
     try:
         return float(plant_config(ep.plant_params).sample_time)
     except Exception:  # noqa: BLE001
@@ -262,7 +262,7 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
     ep.controller_params = node_parameters(rec, CONTROLLER_KEYS, ep.start_ns, prefix)
     ctrl = {**_controller_defaults(), **ep.controller_params}
     mpr = _model_per_rad(ctrl["model_units"])
-    h = _sample_time(ep)
+    h = sample_time(ep)
     enc = rec.streams.get("encoder")
     cs = rec.streams.get("controller_state")
     limit = None
@@ -326,14 +326,11 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
             if name in _ANGLE_FIELDS:
                 value = value / mpr
             d[name if name not in ("y", "t", "stamp") else f"controller_{name}"] = value
-    if "ref" not in d:
-        ref = _by_log(rec.streams.get("reference"), log, "last")
-        d["ref"] = ref if ref is not None else np.full(len(log), np.nan)
-    if "u_cmd" not in d or "u" not in d:
-        mv = _by_log(rec.streams.get("motor_voltage"), log, "next")
-        if mv is not None:
-            d.setdefault("u_cmd", mv)
-            d.setdefault("u", mv)
+    # where controller_state is missing, the streams that carry the same values fill in
+    _fill_gaps(d, "ref", _by_log(rec.streams.get("reference"), log, "last"))
+    mv = _by_log(rec.streams.get("motor_voltage"), log, "next")
+    _fill_gaps(d, "u_cmd", mv)
+    _fill_gaps(d, "u", mv)
     applied = _by_log(rec.streams.get("applied_voltage"), log, "nearest")
     if applied is not None:
         d["applied_voltage"] = applied
@@ -351,7 +348,41 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
                 if f is not None:
                     d["f_true"] = f
     ep.data = d
+    ep.notes.extend(_missing(d, h, cs is not None, truth is not None))
     return ep
+
+
+def _fill_gaps(d: dict, key: str, values: np.ndarray | None) -> None:
+    if values is None:
+        d.setdefault(key, np.full(len(d["t"]), np.nan))
+        return
+    if key not in d:
+        d[key] = values
+        return
+    gap = np.isnan(d[key])
+    d[key][gap] = values[gap]
+
+
+def _missing(d: dict, h: float, has_cs: bool, has_truth: bool) -> list[str]:
+    """What an episode lacks, with counts: samples the plant skipped (a gap in the
+    stamps) and samples without a controller_state or plant_truth row."""
+    n = len(d["t"])
+    out = []
+    if n > 1:
+        expected = int(round(float(d["t"][-1]) / h)) + 1
+        if expected > n:
+            out.append(f"{expected - n} of {expected} samples missing (gaps in the stamps)")
+    for name, present, key in (
+        ("controller_state", has_cs, "z3"),
+        ("plant_truth", has_truth, "true_omega"),
+    ):
+        if not present:
+            continue
+        if key not in d:
+            out.append(f"no {name} row for any of the {n} samples")
+        elif (lost := int(np.isnan(d[key]).sum())) > 0:
+            out.append(f"no {name} row for {lost} of {n} samples")
+    return out
 
 
 def episodes(rec: Recording, prefix: str = "") -> list[Episode]:
@@ -363,7 +394,18 @@ def episode_metrics(ep: Episode) -> dict:
     from .. import metrics
 
     d = ep.data
-    for key in ("t", "ref", "y", "u_cmd", "omega"):
+    keys = ("t", "ref", "y", "u_cmd", "omega")
+    for key in keys:
         if key not in d:
             raise ValueError(f"episode {ep.index}: no {key} samples")
-    return metrics.episode_metrics(d["t"], d["ref"], d["y"], d["u_cmd"], d["omega"])
+    # score the samples that have every signal; the sum of ITAE runs over those at the
+    # nominal sample time, so a gap costs its samples and nothing else
+    ok = np.logical_and.reduce([np.isfinite(d[k]) for k in keys])
+    if ok.sum() < 2:
+        missing = [k for k in keys if not np.isfinite(d[k]).any()]
+        raise ValueError(
+            f"episode {ep.index}: fewer than two samples with every signal"
+            + (f" (no {', '.join(missing)})" if missing else "")
+        )
+    t, ref, y, u_cmd, omega = (d[k][ok] for k in keys)
+    return metrics.episode_metrics(t, ref, y, u_cmd, omega, h=sample_time(ep))

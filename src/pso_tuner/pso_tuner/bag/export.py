@@ -11,9 +11,10 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import fields, is_dataclass
-from pathlib import Path
 
 import numpy as np
+
+from ..outputs import replacing
 
 FIRST = ("t", "stamp", "y", "ref", "u_cmd", "u", "omega")
 
@@ -33,7 +34,7 @@ def episodes_csv(episodes, path) -> int:
                 names.append(key)
     names = [k for k in FIRST if k in names] + [k for k in names if k not in FIRST]
     rows = 0
-    with open(Path(path), "w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["episode", "name", "plant_episode", *names])
         for ep in episodes:
@@ -79,7 +80,7 @@ def topic_csv(bag, topic: str, path) -> int:
             if k not in seen:
                 seen.add(k)
                 names.append(k)
-    with open(Path(path), "w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["log_time_ns", *names])
         for log, flat in rows:

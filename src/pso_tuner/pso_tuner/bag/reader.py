@@ -29,26 +29,72 @@ class TopicInfo:
     count: int
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def check_mcap_file(path: Path) -> None:
+    """Raise :class:`BagError` unless ``path`` is a file that starts as MCAP does."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as err:
+        raise BagError(f"{path}: {err.strerror}") from None
+    if head != MCAP_MAGIC:
+        raise BagError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
+
+
+def _has_footer(path: Path) -> bool:
+    size = path.stat().st_size
+    if size < 2 * len(MCAP_MAGIC):
+        return False
+    with open(path, "rb") as f:
+        f.seek(size - len(MCAP_MAGIC))
+        return f.read() == MCAP_MAGIC
+
+
+def _recover_hint(path: Path) -> str:
+    return f"the recording was not closed; run `theodolite-bag recover {path}` first"
+
+
 def open_reader(path) -> AnyReader:
-    """An opened AnyReader for a bag directory or a bare .mcap file."""
+    """An opened AnyReader for a bag directory or a bare .mcap file.
+
+    Every failure is a :class:`BagError` naming the problem; recovery is suggested
+    only for what it can repair, an MCAP file whose writer never closed it.
+    """
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such bag")
-    if path.is_dir() and not (path / "metadata.yaml").exists():
-        raise BagError(
-            f"{path}: no metadata.yaml, the recording was not closed; "
-            f"run `theodolite-bag recover {path}` first"
-        )
+    files = [path]
+    if path.is_dir():
+        files = sorted(path.glob("*.mcap"))
+        if not (path / "metadata.yaml").exists():
+            if files:
+                raise BagError(f"{path}: no metadata.yaml, {_recover_hint(path)}")
+            raise BagError(f"{path}: not a bag (no metadata.yaml and no .mcap file)")
+    elif path.suffix != ".mcap":
+        if _is_mcap(path):
+            raise BagError(f"{path}: an MCAP file must be named NAME.mcap to be read as a bag")
+        raise BagError(f"{path}: not a bag (neither a bag folder nor an .mcap file)")
+    for f in files:
+        check_mcap_file(f)
+        if not _has_footer(f):
+            raise BagError(f"{f}: the file ends before its MCAP footer; {_recover_hint(path)}")
     # the default typestore serves bags that carry no message definitions
     reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
     try:
         reader.open()
-    except Exception as err:
-        raise BagError(
-            f"{path}: cannot read the bag ({err}); if its recording was "
-            f"killed, run `theodolite-bag recover {path}`"
-        ) from err
+    except Exception as err:  # noqa: BLE001 (rosbags raises several kinds; one line each)
+        raise BagError(f"{path}: cannot read the bag: {err}") from None
     return reader
+
+
+def _is_mcap(path: Path) -> bool:
+    try:
+        check_mcap_file(path)
+    except BagError:
+        return False
+    return True
 
 
 class Bag:

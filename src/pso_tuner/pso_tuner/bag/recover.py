@@ -26,6 +26,7 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from .qos import parse_qos_yaml
+from .reader import BagError, check_mcap_file
 from .schemas import MessageSchema
 from .writer import BagWriter
 
@@ -44,11 +45,13 @@ class RecoverReport:
 def find_mcap(path: Path) -> tuple[Path, Path]:
     """(bag directory, its .mcap) for a bag directory or an .mcap inside one."""
     path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
     if path.is_file():
         return path.parent, path
     candidates = sorted(path.glob("*.mcap"))
     if not candidates:
-        raise FileNotFoundError(f"{path}: no .mcap file to recover")
+        raise BagError(f"{path}: no .mcap file to recover")
     preferred = path / f"{path.name}_0.mcap"
     return path, preferred if preferred in candidates else candidates[0]
 
@@ -126,20 +129,53 @@ def rewrite(src: Path, out_dir: Path, mcap_file: str | None = None) -> RecoverRe
     return report
 
 
+def _check_recoverable(bag_dir: Path, src: Path) -> None:
+    """Refuse what recovery would make worse: a file that is not MCAP, or a
+    metadata.yaml beside it that belongs to another bag's files."""
+    check_mcap_file(src)
+    meta = bag_dir / "metadata.yaml"
+    if meta.exists():
+        try:
+            info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
+            files = info["rosbag2_bagfile_information"]["relative_file_paths"]
+        except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
+            files = None
+        if files is not None and src.name not in files:
+            raise BagError(
+                f"{meta} describes {', '.join(files) or 'no file'}, not {src.name}; "
+                f"recover into a new bag with -o"
+            )
+
+
 def recover(path, output=None, keep: bool = True) -> RecoverReport:
     """Recover the bag at ``path`` (directory or its .mcap) in place, or into ``output``.
 
     In place: the rebuilt file takes the damaged file's name, the damaged file is kept
     as ``.mcap.damaged`` (``keep=False`` deletes it), and metadata.yaml is (re)written.
+    Nothing is replaced, and :class:`BagError` is raised, when the input is not an MCAP
+    file or when not one message could be recovered from it.
     """
     bag_dir, src = find_mcap(Path(path))
+    _check_recoverable(bag_dir, src)
     if output is not None:
-        return rewrite(src, Path(output))
+        output = Path(output)
+        if output.exists():
+            raise BagError(f"{output}: already exists; recover into a new folder")
+        scratch = Path(tempfile.mkdtemp(prefix=".recover-", dir=output.parent))
+        try:
+            report = _rewrite_or_refuse(src, scratch / output.name)
+            os.replace(scratch / output.name, output)
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
+        report.bag = output
+        return report
     # build in a scratch directory on the same file system, then move into place
     scratch = Path(tempfile.mkdtemp(prefix=".recover-", dir=bag_dir))
     try:
-        report = rewrite(src, scratch / bag_dir.name, mcap_file=src.name)
+        report = _rewrite_or_refuse(src, scratch / bag_dir.name, mcap_file=src.name)
         damaged = src.with_name(src.name + ".damaged")
+        if damaged.exists():
+            raise BagError(f"{damaged} exists from an earlier recovery; move it away first")
         os.replace(src, damaged)
         os.replace(scratch / bag_dir.name / src.name, src)
         os.replace(scratch / bag_dir.name / "metadata.yaml", bag_dir / "metadata.yaml")
@@ -150,6 +186,14 @@ def recover(path, output=None, keep: bool = True) -> RecoverReport:
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     report.bag = bag_dir
+    return report
+
+
+def _rewrite_or_refuse(src: Path, out_dir: Path, mcap_file: str | None = None):
+    report = rewrite(src, out_dir, mcap_file)
+    if report.messages == 0:
+        why = f" ({report.stopped_by})" if report.stopped_by else ""
+        raise BagError(f"{src}: no complete message to recover{why}; the file is left as it was")
     return report
 
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from .qos import qos_list, qos_yaml
 from .schemas import MessageSchema, schema_for
@@ -101,13 +101,44 @@ def bag_metadata(
                 "message_count": total,
             }
         ],
-        "custom_data": dict(custom_data or {}),
+        # empty is null, as rosbag2 writes it (``~``)
+        "custom_data": dict(custom_data) if custom_data else None,
         "ros_distro": ros_distro or os.environ.get("ROS_DISTRO", "jazzy"),
     }
 
 
+def _no_empty_groups(mcap: Writer, has_topics: bool) -> None:
+    """Keep ``mcap.finish`` from writing records that validators reject.
+
+    mcap's writer drops an open chunk that holds schemas and channels but no message,
+    so a topic that never got a message would be in the summary only; and it writes a
+    summary offset for every index group, even an empty one. Both are legal for
+    readers but flagged by ``pymcap-cli doctor``. This reaches into the writer's
+    private state (mcap is pinned; test_bag_tool runs the validator on the result).
+    """
+    chunk = getattr(mcap, "_Writer__chunk_builder", None)
+    if chunk is None:
+        return
+    if chunk.num_messages == 0 and chunk.count:
+        chunk.num_messages = 1  # finalised at finish: a chunk of schemas and channels
+    elif chunk.num_messages == 0 and not mcap._Writer__chunk_indices:
+        mcap._Writer__index_types &= ~IndexType.CHUNK  # no chunk was ever written
+    if not has_topics:
+        mcap._Writer__repeat_schemas = False
+        mcap._Writer__repeat_channels = False
+
+
+class _Dumper(yaml.SafeDumper):
+    """Writes null as ``~``, like the yaml-cpp emitter rosbag2 uses."""
+
+
+_Dumper.add_representer(
+    type(None), lambda dumper, _: dumper.represent_scalar("tag:yaml.org,2002:null", "~")
+)
+
+
 def dump_yaml(data) -> str:
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=False, width=1 << 16)
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False, width=1 << 16)
 
 
 def write_metadata_yaml(bag_dir: Path, info: dict) -> None:
@@ -124,9 +155,11 @@ class BagWriter:
     """Write one rosbag2 MCAP bag directory. Thread-safe; use as a context manager.
 
     ``path`` must not exist or be an empty directory. ``compression`` applies to MCAP
-    chunks ("zstd" like rosbag2's default, "lz4" or "none"). ``flush_interval`` bounds
-    what a SIGKILL loses (seconds); ``background_flush`` keeps that bound when no
-    message arrives (off for batch writers such as recovery).
+    chunks ("zstd", "lz4" or "none"). rosbag2 Jazzy writes uncompressed chunks unless
+    a preset such as ``zstd_fast`` asks for zstd; zstd is the default here because
+    servo streams compress well (bags/sample: to 37 %). ``flush_interval`` bounds what
+    a SIGKILL loses (seconds); ``background_flush`` keeps that bound when no message
+    arrives (off for batch writers such as recovery).
     """
 
     def __init__(
@@ -157,7 +190,12 @@ class BagWriter:
         self._lock = threading.Lock()
         self._file = open(self.mcap_path, "wb")
         self._mcap = Writer(
-            self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression.lower()]
+            self._file,
+            chunk_size=chunk_size,
+            compression=_COMPRESSION[compression.lower()],
+            # no attachments are ever written: an empty attachment-index group would
+            # leave a summary offset that points at nothing (validators flag it)
+            index_types=IndexType.ALL & ~IndexType.ATTACHMENT,
         )
         self._mcap.start(profile="ros2", library=LIBRARY)
         self._mcap.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(self.metadata())})
@@ -273,6 +311,7 @@ class BagWriter:
             self._stop.set()
             info = self.metadata()
             self._mcap.add_metadata("rosbag2", {"serialized_metadata": dump_yaml(info)})
+            _no_empty_groups(self._mcap, has_topics=bool(self.topics))
             self._mcap.finish()
             self._file.flush()
             os.fsync(self._file.fileno())
