@@ -39,6 +39,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from validators import converted_counts, doctor_errors
 
 from pso_tuner.bag.schemas import msg_definition, type_hash
 from pso_tuner.recorder import EPISODE_TOPIC, SNAPSHOT_TOPIC, Recorder
@@ -309,6 +310,9 @@ def test_recorder_records_a_real_graph_exactly(tmp_path, contexts):
     assert closing["message_count"] == sum(
         t["message_count"] for t in closing["topics_with_message_count"]
     )
+    assert doctor_errors(bag / "graph_0.mcap") == []
+    converted = converted_counts(bag, tmp_path)
+    assert all(converted[t] == N_MSGS for t in TOPICS), converted
 
     with Reader(bag) as reader:
         by_topic = {}

@@ -149,13 +149,7 @@ def _join_truth(truth: Stream, enc_log: np.ndarray, stamp_ns: np.ndarray, h: flo
     if not len(stamp_ns):
         return out
     if "stamp" in truth.cols:
-        # rows carry their sample's stamp (formed as int ns * 1e-9, like the key here)
-        uniq, rows = _first_unique(truth.cols["stamp"], np.arange(len(truth)))
-        key = stamp_ns * 1e-9
-        pos = np.clip(np.searchsorted(uniq, key), 0, max(len(uniq) - 1, 0))
-        hit = (uniq[pos] == key) if len(uniq) else np.zeros(len(key), bool)
-        out[hit] = rows[pos[hit]]
-        return out
+        return _join_by_stamp(truth.cols["stamp"], np.arange(len(truth)), stamp_ns)
     if t is None:
         return out
     lo, hi = enc_log[0], enc_log[-1]
@@ -177,6 +171,22 @@ def _join_truth(truth: Stream, enc_log: np.ndarray, stamp_ns: np.ndarray, h: flo
     pos = np.clip(np.searchsorted(uniq, k_enc), 0, len(uniq) - 1)
     hit = uniq[pos] == k_enc
     out[hit] = rows[pos[hit]]
+    return out
+
+
+def _join_by_stamp(stamp_s: np.ndarray, candidates: np.ndarray, stamp_ns: np.ndarray):
+    """Row (among ``candidates``, the first of equal stamps) whose ``stamp_s`` (float64
+    seconds) is the sample stamp ``stamp_ns``, or -1. Float64 seconds of a wall-clock
+    stamp are a few hundred ns off its integer, so the match allows
+    ``STAMP_TOLERANCE_NS``, far below a sample period."""
+    out = np.full(len(stamp_ns), -1)
+    if not len(candidates) or not len(stamp_ns):
+        return out
+    keys = np.rint(stamp_s[candidates] * 1e9).astype(np.int64)
+    uniq, first = np.unique(keys, return_index=True)
+    near = _nearest(uniq, stamp_ns)
+    ok = np.abs(uniq[near] - stamp_ns) <= STAMP_TOLERANCE_NS
+    out[ok] = candidates[first[near[ok]]]
     return out
 
 
@@ -269,6 +279,7 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
     if ep.end_marker:
         limit = ep.end_marker.get("samples", ep.end_marker.get("n_samples"))
     d: dict[str, np.ndarray] = {}
+    stamp_ns = None  # the samples' integer stamps, when the encoder gives them
 
     if enc is not None and len(enc):
         mask = (enc.log >= ep.start_ns) & (enc.log <= ep.end_ns)
@@ -280,6 +291,7 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
         if not len(rows):
             return ep
         log = enc.log[rows]
+        stamp_ns = stamps
         d["stamp"] = stamps * 1e-9
         d["t"] = (stamps - stamps[0]) * 1e-9
         d["y"] = enc.cols["position"][rows]
@@ -292,13 +304,7 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
                 (cs.log >= log[0] - 50_000_000) & (cs.log <= log[-1] + 500_000_000)
             )
             if in_window.size:
-                # float64 seconds: wall-clock stamps come back a few hundred ns off
-                cs_ns = np.rint(cs.cols["stamp"][in_window] * 1e9).astype(np.int64)
-                uniq, first = np.unique(cs_ns, return_index=True)
-                first = in_window[first]
-                near = _nearest(uniq, stamps)
-                ok = np.abs(uniq[near] - stamps) <= STAMP_TOLERANCE_NS
-                cs_rows[ok] = first[near[ok]]
+                cs_rows = _join_by_stamp(cs.cols["stamp"], in_window, stamps)
     elif cs is not None and len(cs):
         in_window = np.flatnonzero((cs.log >= ep.start_ns) & (cs.log <= ep.end_ns))
         key = cs.cols.get("stamp", cs.cols.get("t"))
@@ -337,7 +343,9 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
 
     truth = rec.streams.get("plant_truth")
     if truth is not None and "stamp" in d:
-        t_rows = _join_truth(truth, log, np.rint(d["stamp"] * 1e9).astype(np.int64), h)
+        if stamp_ns is None:
+            stamp_ns = np.rint(d["stamp"] * 1e9).astype(np.int64)
+        t_rows = _join_truth(truth, log, stamp_ns, h)
         if (t_rows >= 0).any():
             tc = {name: _take(col, t_rows) for name, col in truth.cols.items()}
             for name, value in tc.items():

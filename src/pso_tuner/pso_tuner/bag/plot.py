@@ -192,7 +192,10 @@ def plot_episodes(
             head += f": {len(group)} episodes (dashed: reference)"
         else:
             ep = group[0]
-            head += f": {ep.name} (plant episode {ep.plant_episode}, {ep.n} samples)"
+            where = (
+                "" if ep.name.startswith("plant episode") else f"plant episode {ep.plant_episode}, "
+            )
+            head += f": {ep.name} ({where}{ep.n} samples)"
         axes[0].set_title(head, fontsize=10)
         fig.tight_layout(rect=(0, 0, 1, 0.94))  # the top strip holds the box
         with replacing(out) as tmp:
