@@ -13,7 +13,9 @@
    over an hour to run); the script says so.
 
 The machine is shared: the load average is printed before and after, and the best of
-``--repeat`` PSO runs is the one compared.
+``--repeat`` PSO runs is the one compared. ``--markdown FILE`` puts this run's output
+into FILE between the ``pso_speed.py`` markers (docs/report/SPEED.md), so the figures
+there are always those of a run, never typed in.
 """
 
 from __future__ import annotations
@@ -36,6 +38,36 @@ from theodolite_plant.model import Plant, encoder_reading, plant_sample
 
 GOAL_SECONDS = 10.0
 GOAL_RATIO = 30.0
+BEGIN = "<!-- pso_speed.py --markdown: begin -->"
+END = "<!-- pso_speed.py --markdown: end -->"
+
+
+class Tee:
+    """stdout that also keeps what was printed, for ``--markdown``."""
+
+    def __init__(self, out):
+        self.out, self.parts = out, []
+
+    def write(self, text):
+        self.parts.append(text)
+        return self.out.write(text)
+
+    def flush(self):
+        self.out.flush()
+
+
+def write_markdown(path: str, text: str, argv: list[str]) -> None:
+    """Replace the block between the markers in ``path`` by this run's output."""
+    with open(path, encoding="utf-8") as f:
+        doc = f.read()
+    if BEGIN not in doc or END not in doc:
+        raise SystemExit(f"pso_speed.py: {path} has no {BEGIN} ... {END} block")
+    head, rest = doc.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    cmd = " ".join(["benchmarks/pso_speed.py", *argv])
+    block = f"{BEGIN}\n`{cmd}`, {time.strftime('%Y-%m-%d')}:\n\n```text\n{text.strip()}\n```\n{END}"
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(head + block + tail)
 
 
 def machine() -> str:
@@ -220,7 +252,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="PSO runs; the best is compared")
     ap.add_argument("--no-prune", action="store_true", help="PSO without the early exit")
     ap.add_argument("--compare", action="store_true", help="also time the other loop shapes")
+    ap.add_argument("--markdown", help="put this run's output into FILE's pso_speed.py block")
     args = ap.parse_args(argv)
+    if args.markdown:
+        tee = sys.stdout = Tee(sys.stdout)
 
     sc, settings, base, ref = setup(args)
     if args.no_prune:
@@ -276,6 +311,13 @@ def main(argv=None) -> int:
     if args.compare:
         compare(sc, settings, base, ref)
     print(f"load average after: {load()}")
+    if args.markdown:
+        sys.stdout = tee.out
+        argv = list(sys.argv[1:] if argv is None else argv)
+        i = argv.index("--markdown") if "--markdown" in argv else None
+        shown = argv[:i] + argv[i + 2 :] if i is not None else argv
+        write_markdown(args.markdown, "".join(tee.parts), shown)
+        print(f"wrote the figures into {args.markdown}")
     return 0
 
 

@@ -25,6 +25,7 @@ from std_msgs.msg import Float64
 from adrc_controller.controller_node import FIELDS as CS_FIELDS
 from pso_tuner import metrics
 from pso_tuner.bag.episodes import episodes, sample_time
+from pso_tuner.bag.plot import summary_text
 from pso_tuner.bag.streams import load
 from pso_tuner.bag.writer import BagWriter
 from theodolite_common import qos
@@ -159,3 +160,12 @@ def test_a_degraded_bag_plots_with_a_warning(bags, tmp_path):
     assert "warning" in res.stderr and "samples missing" in res.stderr
     assert (tmp_path / "d.png").stat().st_size > 20_000
     assert [p.name for p in tmp_path.iterdir()] == ["d.png"]  # no scratch file left
+
+
+def test_the_figure_box_names_the_metrics_and_what_is_missing(bags):
+    (degraded,) = episodes(load(bags[1]))
+    text = summary_text(degraded)
+    assert "ITAE" in text and "steady error" in text and "convergence" in text
+    assert "warning: 30 of 600 samples missing" in text
+    (intact,) = episodes(load(bags[0]))
+    assert "warning" not in summary_text(intact)

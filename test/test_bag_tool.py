@@ -457,6 +457,11 @@ def test_sample_bag(tmp_path):
     rc, out = run_tool("metrics", SAMPLE, "--json")
     assert rc == 0
     assert all(math.isfinite(row["itae"]) for row in json.loads(out))
+    # the box of a tuning episode's figure: its law and tuned gains, its metrics
+    from pso_tuner.bag.plot import summary_text
+
+    box = summary_text(episodes(load(SAMPLE))[-1])
+    assert box.startswith("law ") and "beta1" in box and "ITAE" in box
     rc, out = run_tool("plot", SAMPLE, "-o", tmp_path / "s.png", "--overlay")
     assert rc == 0 and (tmp_path / "s.png").stat().st_size > 20_000
     rc, _ = run_tool("export", SAMPLE, "-o", tmp_path / "s.csv")

@@ -98,7 +98,7 @@ def _fmt(v) -> str:
     return f"{v:.5g}" if isinstance(v, float) else str(v)
 
 
-def _summary(ep, deg: bool) -> str:
+def summary_text(ep, deg: bool = True) -> str:
     """The box on a single-episode figure: law and gains, key metrics, what is missing."""
     from .episodes import episode_metrics
 
@@ -185,7 +185,7 @@ def plot_episodes(
                 _box(fig, f"warning: {warnings} notes on missing data (see the log)", "r")
         else:
             ep = group[0]
-            _box(fig, _summary(ep, deg), "r" if ep.notes else "k")
+            _box(fig, summary_text(ep, deg), "r" if ep.notes else "k")
         axes[-1].set_xlabel("episode time (s)")
         head = title or path.stem
         if overlay:
