@@ -197,6 +197,18 @@ def test_recovery_is_suggested_only_for_an_unclosed_recording(tmp_path):
         ch = w.register_channel("/j", "json", w.register_schema("J", "jsonschema", b"{}"))
         w.add_message(ch, 1, b'{"a": 1}', 1)
         w.finish()
+    with open(tmp_path / "custom.mcap", "wb") as f:  # a ROS 2 bag, one definition missing
+        from mcap.writer import Writer
+
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        schema = w.register_schema("my_pkg/msg/Thing", "ros2msg", b"my_pkg/Other b\n")
+        ch = w.register_channel("/thing", "cdr", schema)
+        w.add_message(ch, 1, b"\x00\x01\x00\x00" + bytes(8), 1)
+        w.finish()
+    res = run("theodolite-bag", "export", "custom.mcap", "--topic", "/thing", cwd=tmp_path)
+    line = one_line_error(res, "no definition of my_pkg/msg/Other")
+    assert "recover" not in line and not (tmp_path / "custom.mcap.csv").exists()
     line = one_line_error(run("theodolite-bag", "info", "open", cwd=tmp_path), "not closed")
     assert "theodolite-bag recover open" in line
     line = one_line_error(run("theodolite-bag", "info", "open/open_0.mcap", cwd=tmp_path))

@@ -42,7 +42,7 @@ def _episodes(args, require_samples: bool = True):
         if not eps:
             raise BagError(f"{args.bag}: no episode {sorted(wanted, key=str)}")
     for ep in eps:
-        for note in ep.notes:
+        for note in ep.notes if ep.n or require_samples else ():
             warn(f"episode {ep.index} ({ep.name}): {note}")
     return rec, eps
 

@@ -152,4 +152,15 @@ class Bag:
             return
         decode = self.reader.deserialize
         for conn, log_ns, data in self.reader.messages(connections=conns):
-            yield conn.topic, conn.msgtype, log_ns, decode(data, conn.msgtype)
+            try:
+                msg = decode(data, conn.msgtype)
+            except KeyError as err:  # a nested type with no definition in the bag
+                raise BagError(
+                    f"{self.path}: cannot decode {conn.topic} ({conn.msgtype}): the bag has "
+                    f"no definition of {err.args[0]} and it is not a standard Jazzy type"
+                ) from None
+            except Exception as err:  # noqa: BLE001 (rosbags raises several kinds)
+                raise BagError(
+                    f"{self.path}: cannot decode a message on {conn.topic} ({conn.msgtype}): {err}"
+                ) from None
+            yield conn.topic, conn.msgtype, log_ns, msg
