@@ -24,7 +24,7 @@ run "$venv/bin/python" -m pip install --upgrade pip
 run "$venv/bin/python" -m pip install -r "$root/requirements.txt"
 # --no-build-isolation: build with the pinned setuptools above, offline.
 pkgs=()
-for p in theodolite_common theodolite_plant adrc_controller pso_tuner; do pkgs+=(-e "$root/src/$p"); done
+for p in theodolite_common theodolite_plant adrc_controller pso_tuner theodolite_foxglove; do pkgs+=(-e "$root/src/$p"); done
 run "$venv/bin/python" -m pip install --no-deps --no-build-isolation "${pkgs[@]}"
 echo "$want" > "$stamp"
 echo "bootstrap: done" >&2

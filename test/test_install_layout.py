@@ -22,6 +22,7 @@ PACKAGES = {
     "theodolite_plant": ["plant"],
     "adrc_controller": ["controller"],
     "pso_tuner": ["tuner"],
+    "theodolite_foxglove": ["live"],
     "theodolite_common": [],
 }
 

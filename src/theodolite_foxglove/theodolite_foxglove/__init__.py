@@ -1,0 +1,1 @@
+"""Foxglove live view and layouts for the theodolite servo graph."""
