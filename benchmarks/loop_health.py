@@ -38,6 +38,11 @@ Before the graph, the bare rclpy anchor (``anchor.py``: one JointState out, one
 Float64 back per millisecond, both executors) runs in the same invocation, and the
 report holds the graph's latency, commands in time and CPU beside it and as ratios.
 
+``--viewer`` runs the graph twice in one invocation, the second time with
+``theodolite-live`` serving it and a Foxglove protocol client (theodolite_foxglove.probe,
+a process of its own, as the app is) watching every channel, and prints both reports
+and their commands-in-time ratio: watching must not disturb the loop.
+
 Scheduling options (priority, affinity, executor kind) exist to compare them; the
 defaults are what a user gets from the console scripts. Load average is printed
 before and after: the machine is shared.
@@ -49,6 +54,7 @@ import argparse
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import struct
@@ -70,6 +76,7 @@ GOAL_MISSED = 10  # samples without a command, per run
 GOAL_LATENCY_RATIO = 1.5  # sample-to-command p99, x the anchor's round-trip p99
 GOAL_CPU = 100.0  # % of one core, plant + controller + recorder
 GOAL_ITAE_RATIO = 1.05
+GOAL_VIEWER = 1.0  # % points: commands in time with a viewer watching, against without
 LOOP_TOPICS = ("encoder", "motor_voltage", "controller_state", "plant_truth")
 
 
@@ -93,6 +100,11 @@ def parse_args(argv=None):
         type=float,
         default=20.0,
         help="length of each bare-rclpy anchor run (anchor.py, both executors); 0: none",
+    )
+    p.add_argument(
+        "--viewer",
+        action="store_true",
+        help="also run with theodolite-live and a watching client; compare the two",
     )
     p.add_argument("--plant-arg", action="append", default=[], help="extra -p for the plant")
     p.add_argument("--controller-arg", action="append", default=[], help="extra -p, controller")
@@ -157,7 +169,25 @@ def wait_graph_and_reset(timeout: float = 30.0) -> None:
         rclpy.try_shutdown(context=ctx)
 
 
-def run_graph(args, bag: Path, logs: Path) -> dict:
+def start_viewer(procs, duration: float) -> None:
+    """theodolite-live, and a protocol client watching all it serves for ``duration``."""
+    procs.start("viewer", [str(graphproc.BIN / "theodolite-live"), "--ros-args", "-p", "port:=0"])
+    found = []
+
+    def listening():
+        found[:] = re.findall(r"ws://127\.0\.0\.1:(\d+)", procs.tail("viewer", 4000))
+        return bool(found)
+
+    if not graphproc.wait_for(listening, 30.0):
+        raise RuntimeError(f"theodolite-live did not start: {procs.tail('viewer')}")
+    procs.start(
+        "app",
+        [sys.executable, "-m", "theodolite_foxglove.probe", f"ws://127.0.0.1:{found[0]}"]
+        + ["--seconds", f"{duration:g}", "--channels", str(len(LOOP_TOPICS))],
+    )
+
+
+def run_graph(args, bag: Path, logs: Path, viewer: bool = False) -> dict:
     env = dict(os.environ)
     domain = graphproc.claim_domain(env)
     sc, cand, values = controller_params()
@@ -194,6 +224,8 @@ def run_graph(args, bag: Path, logs: Path) -> dict:
         )
         # os.environ must carry the domain for this process's own ROS context
         os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+        if viewer:
+            start_viewer(procs, args.duration + 5.0)
         wait_graph_and_reset()
         time.sleep(0.5)  # the plant and the controller settle into their first episode
         procs.check_alive()
@@ -215,7 +247,11 @@ def run_graph(args, bag: Path, logs: Path) -> dict:
         # the loop first, the recorder last, so the bag holds everything they sent
         procs.stop_all(order=("plant", "controller", "recorder"))
         run["plant_log"] = procs.tail("plant", 600)
-    run["cpu"] = {n: 100.0 * (cpu1[n] - cpu0[n]) / wall for n in pids}
+        if viewer:
+            run["viewer_counts"] = procs.tail("app", 2000).strip().splitlines()[-1:]
+    cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / wall for n in pids}
+    run["cpu"] = {n: cpu[n] for n in ("plant", "controller", "recorder")}
+    run["viewer_cpu"] = {n: cpu[n] for n in ("viewer", "app") if n in cpu}
     run["scenario"], run["candidate"] = sc, cand
     return run
 
@@ -475,6 +511,13 @@ def main(argv=None) -> int:
         ]
         run = run_graph(args, bag, tmp)
         fig = analyse(read_bag(bag), run, args.duration)
+        if args.viewer:
+            shutil.rmtree(tmp / "bag", ignore_errors=True)
+            vbag = bag.with_name(bag.name + "-viewer")
+            (tmp / "viewer").mkdir()
+            vrun = run_graph(args, vbag, tmp / "viewer", viewer=True)
+            vfig = analyse(read_bag(vbag), vrun, args.duration)
+            shutil.rmtree(vbag, ignore_errors=True)
     except KeyboardInterrupt:
         print("interrupted: nodes stopped", file=sys.stderr)
         return 130
@@ -482,6 +525,17 @@ def main(argv=None) -> int:
         if args.bag is None:
             shutil.rmtree(tmp / "bag", ignore_errors=True)
     print(report(fig, run, args, anchors))
+    if args.viewer:
+        print("\n--- the same, with theodolite-live serving and a client watching ---")
+        print(report(vfig, vrun, args, anchors))
+        a, b = fig["commands_in_time_pct"], vfig["commands_in_time_pct"]
+        print(
+            f"viewer: commands in time {b:.2f} % watched / {a:.2f} % unwatched "
+            f"(difference {b - a:+.2f} points; goal within {GOAL_VIEWER:g}: "
+            f"{'MET' if abs(b - a) <= GOAL_VIEWER else 'MISSED'}); viewer CPU "
+            + ", ".join(f"{k} {v:.1f} %" for k, v in vrun["viewer_cpu"].items())
+            + f"; messages received by the client {vrun.get('viewer_counts')}"
+        )
     if args.json:
         out = {k: v for k, v in fig.items()}
         out.update(

@@ -44,7 +44,7 @@ from std_srvs.srv import Trigger
 from pso_tuner.bag.schemas import schema_for
 from pso_tuner.recorder import message_class
 from theodolite_common.intake import Intake
-from theodolite_common.node_main import run
+from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec
 from theodolite_common.schema import Schema as ParamSchema
@@ -337,4 +337,4 @@ def _cdr(name: str, text: str) -> MessageSchema:
 
 
 def main(args=None) -> int:
-    return run(LiveNode, args)
+    return run(LiveNode, args, executor_factory=EventsLoop)

@@ -152,3 +152,31 @@ class ProbeClient:
         if not self.pump_until(lambda: call_id in self.service_replies, timeout):
             raise TimeoutError(f"no reply from service {name} within {timeout} s")
         return self.service_replies.pop(call_id)
+
+
+def main(argv=None) -> int:
+    """``python -m theodolite_foxglove.probe URL --seconds S``: watch every channel as
+    the app would for S seconds, then print the message count per topic (JSON)."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="theodolite_foxglove.probe", description=main.__doc__)
+    ap.add_argument("url")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--channels", type=int, default=1, help="wait for this many channels")
+    args = ap.parse_args(argv)
+    with ProbeClient(args.url, keep_payloads=False) as app:
+        if not app.pump_until(lambda: len(app.channels) >= args.channels, 30.0):
+            print(f"probe: {args.url} advertised {sorted(app.channels)}", file=sys.stderr)
+            return 1
+        app.subscribe(*app.channels)
+        try:
+            app.pump(args.seconds)
+        except KeyboardInterrupt:
+            pass  # stopped by whoever started it: the counts so far are the answer
+        print(json.dumps(app.counts), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
