@@ -20,5 +20,6 @@ ament_setup.package(
         "theodolite-bag": "pso_tuner.bag_tool:main",
         "theodolite-reproduce": "pso_tuner.reproduce:main",
         "theodolite-demo": "pso_tuner.demo:main",
+        "theodolite-identify": "pso_tuner.identify_tool:main",
     },
 )

@@ -1,0 +1,336 @@
+"""``theodolite-identify``: fit the plant's parameters to a recording.
+
+    theodolite-identify run -o bags/ident            # the experiment, live, recorded
+    theodolite-identify fit bags/ident               # estimates, plant params file, plot
+
+``run`` drives the running graph (or a real axis with the same topics) through the
+identification profile of :func:`pso_tuner.identify.experiment_reference`: it resets
+the plant, publishes the profile on ``reference`` sample by sample (the controller's
+``reference_mode`` must be ``topic``, its default) and records encoder, voltages and
+diagnostics to a bag. ``fit`` estimates J, kv, fc, fs, the Stribeck speed, the ripple
+amplitude and phase and a constant load from such a bag (pso_tuner.identify says
+how), prints each with its bootstrap uncertainty, writes a parameter file the plant
+node takes (``--ros-args --params-file``) and plots the encoder against the fitted
+plant simulated from the measured state, segment by segment.
+
+Motor constants (kT, ra, ke) and the model units are the bag's (the plant's recorded
+parameters) or given with ``--kT/--ra/--ke``. They cannot be fitted from motion data:
+every torque of the balance scales with kT/ra, and back-EMF damping kT*ke/ra is
+indistinguishable from viscous friction kv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from .identify import FITTED, Fit, Recording, experiment_reference, fit
+
+UNITS = {
+    "J": "N*m*s^2/{a}",
+    "kv": "N*m*s/{a}",
+    "fc": "N*m",
+    "fs": "N*m",
+    "omega_s": "{a}/s",
+    "ripple_amplitude": "N*m",
+    "ripple_phase": "rad",
+    "load_torque": "N*m",
+}
+
+
+# -- fit ---------------------------------------------------------------------------
+
+
+def recording_from_bag(path, episode=None):
+    """(Recording, the plant's recorded parameters) of the longest episode (or ``episode``)."""
+    from .bag.episodes import episodes
+    from .bag.reader import BagError
+    from .bag.streams import load
+
+    rec = load(path)
+    if "encoder" not in rec.streams:
+        raise BagError(f"{path}: no encoder topic (sensor_msgs/msg/JointState): nothing to fit")
+    eps = [e for e in episodes(rec) if e.n > 1]
+    if episode is not None:
+        eps = [e for e in eps if e.index == episode or e.name == episode]
+    if not eps:
+        raise BagError(f"{path}: no episode with encoder samples")
+    ep = max(eps, key=lambda e: e.n)
+    d = ep.data
+    if "true_u_applied" in d:
+        # plant_truth at sample k+1 holds the voltage applied from k to k+1
+        u = np.append(d["true_u_applied"][1:], np.nan)
+    elif "u" in d:
+        u = d["u"]  # the command answering sample k, held until k+1
+    else:
+        raise BagError(f"{path}: no voltage (plant_truth, controller_state or motor_voltage)")
+    keep = np.isfinite(u)
+    keep[-1] = False
+    cut = np.flatnonzero(~keep)
+    n = int(cut[0]) + 1 if cut.size else len(u)  # up to the first sample without a voltage
+    return Recording(d["t"][:n], d["y"][:n], d["omega"][:n], u[:n]), ep.plant_params, ep
+
+
+def _base_config(params: dict, args):
+    from .bag.episodes import plant_config
+
+    values = dict(params)
+    for name in ("kT", "ra", "ke"):
+        if getattr(args, name) is not None:
+            values[name] = getattr(args, name)
+    if args.model_units:
+        values["model_units"] = args.model_units
+    return plant_config(values)
+
+
+def params_yaml(node: str, result: Fit, base) -> str:
+    import yaml
+
+    values = {k: float(result.values[k]) for k in FITTED}
+    values["fs"] = max(values["fs"], values["fc"])  # the plant requires fs >= fc
+    values.update(model_units=base.model_units, kT=base.kT, ra=base.ra, ke=base.ke)
+    return yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False)
+
+
+def report(result: Fit, base, truth: dict | None = None) -> str:
+    unit = "deg" if base.model_units == "paper" else "rad"
+    lines = [
+        f"fitted {result.windows} windows of sliding samples ({result.intervals} intervals); "
+        f"torque-balance residual rms {result.residual_rms:.3g} N*m",
+        f"{'parameter':18} {'estimate':>12} {'+-':>10}  unit",
+    ]
+    for key in FITTED:
+        sig = result.sigma.get(key, float("nan"))
+        line = f"{key:18} {result.values[key]:12.6g} {sig:10.2g}  {UNITS[key].format(a=unit)}"
+        if truth and truth.get(key):
+            off = 100 * (result.values[key] / truth[key] - 1)
+            line += f"   (recorded plant: {truth[key]:.6g}, {off:+.2f} %)"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def plot_fit(rec: Recording, base, fitted, out: Path, segment: float = 0.2) -> None:
+    """Encoder angle and velocity against the fitted plant simulated from the measured
+    state at the start of each ``segment`` (multiple shooting), with the voltage."""
+    from theodolite_plant.model import plant_sample
+
+    from .bag.plot import _plt
+    from .identify import smooth_velocity
+    from .outputs import replacing
+
+    plt = _plt()
+    m = fitted.model_per_rad
+    c = fitted.coeffs()
+    w_est = smooth_velocity(rec.theta, base.sample_time)
+    n = len(rec.t)
+    step = max(2, int(round(segment / base.sample_time)))
+    sim_theta = np.full(n, np.nan)
+    sim_omega = np.full(n, np.nan)
+    x = np.zeros(2)
+    for a in range(0, n - 1, step):
+        x[0], x[1] = rec.theta[a] * m, (0.0 if rec.omega[a] == 0.0 else w_est[a] * m)
+        for k in range(a, min(a + step, n - 1)):
+            plant_sample(x, rec.u[k], rec.t[k], c)
+            sim_theta[k + 1], sim_omega[k + 1] = x[0] / m, x[1] / m
+    deg = 180.0 / math.pi
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    axes[0].plot(rec.t, rec.theta * deg, lw=0.8, label="encoder")
+    axes[0].plot(
+        rec.t, sim_theta * deg, lw=0.8, ls="--", label="fitted plant, from each segment's start"
+    )
+    axes[0].set_ylabel("angle (deg)")
+    axes[1].plot(rec.t, rec.omega * deg, lw=0.6, label="encoder")
+    axes[1].plot(rec.t, sim_omega * deg, lw=0.6, ls="--", label="fitted plant")
+    axes[1].set_ylabel("velocity (deg/s)")
+    axes[2].plot(rec.t, rec.u, lw=0.6, color="k")
+    axes[2].set_ylabel("applied voltage (V)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_title(
+        f"identification: encoder vs the fitted plant ({segment:g} s segments)", fontsize=10
+    )
+    fig.tight_layout()
+    with replacing(out) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+
+
+def fit_cmd(args) -> int:
+    from .outputs import check_file, replacing
+
+    params_out = check_file(args.params_out or Path(Path(args.bag).name + "-plant.yaml"))
+    plot_out = check_file(args.plot or Path(Path(args.bag).name + "-fit.png"))
+    rec, params, _ep = recording_from_bag(args.bag, args.episode)
+    base = _base_config(params, args)
+    result = fit(rec, base, window=args.window, seed=args.seed)
+    truth = {k: params.get(k) for k in FITTED} if args.compare else None
+    print(report(result, base, truth))
+    with replacing(params_out) as tmp:
+        tmp.write_text(params_yaml(args.node, result, base), encoding="utf-8")
+    plot_fit(rec, base, result.config(base), plot_out)
+    print(f"parameters: {params_out} (theodolite-plant --ros-args --params-file {params_out})")
+    print(f"plot: {plot_out}")
+    return 0
+
+
+# -- run (live) ----------------------------------------------------------------------
+
+
+def run_cmd(args) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from theodolite_common import qos
+
+    from .live import EpisodeClient, EpisodeError
+    from .outputs import check_new_dir
+    from .recorder import SNAPSHOT_TOPIC, Recorder
+
+    out = check_new_dir(args.output)
+    ref = experiment_reference(scale=args.scale)
+    rclpy.init(args=args.ros_args)
+    node = rclpy.create_node("identify")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    halt = threading.Event()
+
+    def spin_until_halted():
+        # spin_once until told: a plain spin() thread shut down from outside can die
+        # in the callback in progress (rclpy 7.1: shutdown does not wait for it)
+        while not halt.is_set():
+            executor.spin_once(timeout_sec=0.02)
+
+    spin = threading.Thread(target=spin_until_halted, daemon=True)
+    client = EpisodeClient(node, args.controller, args.plant, timeout=30.0)
+    pub = node.create_publisher(Float64, "reference", qos.LATCHED)
+    state = {"episode": None, "stamp0": None, "published": 0}
+    h = args.sample_time
+
+    def on_encoder(msg):
+        if state["episode"] is None or msg.header.frame_id != str(state["episode"]):
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if state["stamp0"] is None:
+            state["stamp0"] = stamp
+        k = int(round((stamp - state["stamp0"]) * 1e-9 / h)) + 1  # the next sample's
+        pub.publish(Float64(data=float(ref[min(k, len(ref) - 1)])))
+        state["published"] += 1
+
+    node.create_subscription(JointState, "encoder", on_encoder, qos.LOOP)
+    recorder = Recorder(
+        node, out, ["encoder", "motor_voltage", "controller_state", "plant_truth", "reference"]
+    )
+    spin.start()
+    rc = 0
+    try:
+        client.wait_ready(60.0)
+        mode = client.get_values("controller", ["reference_mode"])["reference_mode"]
+        if mode != "topic":
+            raise EpisodeError(
+                f"the controller's reference_mode is {mode!r}; the experiment needs 'topic'"
+            )
+        recorder.snapshot_parameters()
+        # the plant's parameters (motor constants, model units) must precede the episode
+        _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, 10.0)
+        pub.publish(Float64(data=float(ref[0])))
+        state["episode"] = client.last_episode + 1
+        recorder.start_episode(candidate="identification", gains={})
+        ep = client.run(len(ref), timeout=args.timeout, min_fraction=0.9)
+        recorder.end_episode(candidate="identification", samples=len(ep.y))
+        print(f"recorded {len(ep.y)} samples of the identification profile into {out}")
+    except (EpisodeError, KeyboardInterrupt) as err:
+        print(f"theodolite-identify: {err or 'interrupted'}", file=sys.stderr)
+        rc = 1
+    finally:
+        state["episode"] = None
+        halt.set()
+        spin.join(10.0)
+        recorder.close()
+        executor.shutdown(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+class _NONE:
+    count = 0
+
+
+def _wait_until(predicate, timeout: float) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        time.sleep(0.05)
+    return bool(predicate())
+
+
+# -- command line --------------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="theodolite-identify",
+        description=__doc__.split("\n\n")[0].replace("``", ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__.split("\n\n", 1)[1],
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run the identification experiment live and record it")
+    r.add_argument("-o", "--output", type=Path, required=True, help="bag folder to create")
+    r.add_argument("--scale", type=float, default=1.0, help="profile length factor (0.1..10)")
+    r.add_argument("--controller", default="controller")
+    r.add_argument("--plant", default="plant")
+    r.add_argument("--sample-time", type=float, default=0.001)
+    r.add_argument("--timeout", type=float, default=600.0, help="s of wall time at most")
+    r.set_defaults(func=run_cmd)
+    f = sub.add_parser("fit", help="fit the plant's parameters to a recorded bag")
+    f.add_argument("bag", type=Path)
+    f.add_argument("-e", "--episode", help="episode index or name (default: the longest)")
+    f.add_argument("--params-out", type=Path, help="plant parameter file (default BAG-plant.yaml)")
+    f.add_argument("--plot", type=Path, help="PNG (default BAG-fit.png)")
+    f.add_argument("--node", default="plant", help="node name in the parameter file")
+    f.add_argument("--kT", type=float, help="torque coefficient (default: the bag's)")
+    f.add_argument("--ra", type=float, help="armature resistance (default: the bag's)")
+    f.add_argument("--ke", type=float, help="back-EMF coefficient (default: the bag's)")
+    f.add_argument("--model-units", choices=("paper", "si"), help="default: the bag's")
+    f.add_argument("--window", type=int, default=10, help="samples per fitted window")
+    f.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    f.add_argument(
+        "--compare", action="store_true", help="print each estimate against the bag's plant"
+    )
+    f.set_defaults(func=fit_cmd)
+    return p
+
+
+def main(argv=None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    from .bag.reader import BagError
+    from .outputs import OutputError
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser().parse_args(remove_ros_args(["x", *argv])[1:])
+    args.ros_args = ["theodolite-identify", *argv]
+    if getattr(args, "scale", 1.0) is not None and not 0.1 <= getattr(args, "scale", 1.0) <= 10:
+        print("theodolite-identify: --scale must be within 0.1..10", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except (BagError, OutputError, ValueError) as err:
+        print(f"theodolite-identify: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
