@@ -324,7 +324,7 @@ def test_realtime_ticks_work_off_a_command_backlog(ctx):
     """Commands that queued up while the plant did not spin (a stall) are worked off by
     its ticks, COMMANDS_PER_TICK at a time, up to the newest; one per executor wake would
     keep the backlog (and every command taken as old as it) while the node is busy."""
-    plant = make_plant(ctx, command_timeout=5.0)
+    plant = make_plant(ctx, command_timeout=2.0)
     probe = rosutil.Probe("probe", ctx)
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
     volts = [0.01 * i for i in range(1, 301)]

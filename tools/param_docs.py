@@ -30,6 +30,22 @@ def render() -> str:
         "parameters from; `ros2 param describe /<node> <name>` shows the same text.",
         "Read-only parameters can only be given at start (`--ros-args -p name:=value`).",
         "",
+        "Every value is checked against its range here, and every set as a whole (e.g.",
+        "`fs >= fc`, NTSM's `q < p < 2q`, `feedback_timeout >= 2 sample_time`); a refused",
+        "change says why and the old values stay. The watchdog timeouts",
+        "(`command_timeout`, `feedback_timeout`) take 2 ms to 2 s: less would trip on one",
+        "late sample, more leaves a servo at full voltage unwatched for longer than a",
+        "watchdog is for. Angles (`initial_angle`, `reference_target`, and what the",
+        "controller takes from `encoder` and `reference`) are bounded by +-1e6 rad;",
+        "`use_sim_time` is fixed once a node runs. An integer given for a double",
+        "(`ros2 param set /controller beta1 50`, `beta1: 50` in a params file) is stored as",
+        "the double.",
+        "",
+        "At start-up a node refuses, with one line on stderr and exit status 2, a value",
+        "outside its range or of the wrong type, and any parameter it does not declare",
+        "(a misspelt name in `-p` or a params file). A params file with no entry for the",
+        "node's name (a misspelt node name) gets a warning naming the entries it has.",
+        "",
     ]
     for node, schema in _schemas():
         lines += [

@@ -178,6 +178,14 @@ class ControllerNode(Node):
             FLUSH_PERIOD, self._flush_idle, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
 
+    def started(self) -> str:
+        """node_main.run logs this once the start-up checks have passed."""
+        cfg = self._config
+        return (
+            f"controller up: {cfg.law} law, {cfg.eso} ESO, {cfg.model_units} units, "
+            f"reference {cfg.reference_mode}"
+        )
+
     # ---------------------------------------------------------------- parameters
 
     def _accepted(self, config: ControllerConfig, changes: dict):

@@ -234,7 +234,7 @@ class Tuner(Node):
                     continue
                 done[name] = values
                 self.get_logger().info(f"restored the {name}'s settings from before the run")
-        self.restored = done
+        self.restored = {**(self.restored or {}), **done}
         return done
 
     # --- the tuning run (worker thread) -----------------------------------------------

@@ -147,6 +147,9 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
             )
         for line in params_file_warnings(node, args):
             node.get_logger().warning(line)
+        started = getattr(node, "started", None)
+        if started is not None:
+            node.get_logger().info(started())
         _warm_logging()
         # what start-up allocated (imports, numba, the node) lives as long as the
         # process: kept out of the cyclic collector, a full collection costs ~2 us

@@ -204,7 +204,10 @@ class PlantNode(Node):
             self._last_cmd_ns: int | None = None
             self._tripped = False
             self._timer = self.create_timer(self._config.sample_time, self._on_tick)
-        self.get_logger().info(
+
+    def started(self) -> str:
+        """node_main.run logs this once the start-up checks have passed."""
+        return (
             f"plant up: {self._settings.clock_mode}, {self._config.model_units} units, "
             f"{self._config.friction} friction, {self._config.effective_substeps} sub-steps, "
             f"at {self._settings.initial_angle:g} rad"
