@@ -21,5 +21,6 @@ ament_setup.package(
         "theodolite-reproduce": "pso_tuner.reproduce:main",
         "theodolite-demo": "pso_tuner.demo:main",
         "theodolite-identify": "pso_tuner.identify_tool:main",
+        "theodolite-analyze": "pso_tuner.analyze_tool:_main_safe",
     },
 )
