@@ -17,9 +17,15 @@ def _schemas():
     from adrc_controller.config import SCHEMA as CONTROLLER
     from adrc_controller.controller_node import NODE_SCHEMA as CONTROLLER_NODE
     from pso_tuner.tuner_node import SCHEMA as TUNER
+    from theodolite_foxglove.live_node import SCHEMA as LIVE
     from theodolite_plant.plant_node import FULL_SCHEMA as PLANT
 
-    return (("plant", PLANT), ("controller", [*CONTROLLER, *CONTROLLER_NODE]), ("tuner", TUNER))
+    return (
+        ("plant", PLANT),
+        ("controller", [*CONTROLLER, *CONTROLLER_NODE]),
+        ("tuner", TUNER),
+        ("live (theodolite_foxglove)", LIVE),
+    )
 
 
 def render() -> str:

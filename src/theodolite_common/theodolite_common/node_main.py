@@ -91,9 +91,16 @@ def _warm_logging():
     inspect.getframeinfo(sys._getframe())
 
 
+_signalled = False  # set by the signal handler, which must not take a lock (below)
+
+
+def stopped() -> bool:
+    return _signalled or STOP.is_set()
+
+
 def spin_until_stopped(executor, context):
-    """Spin until :data:`STOP` is set or the context is shut down."""
-    while not STOP.is_set() and context.ok():
+    """Spin until :data:`STOP` is set, a stop signal came, or the context is shut down."""
+    while not stopped() and context.ok():
         executor.spin_once(timeout_sec=STOP_POLL)
 
 
@@ -117,7 +124,12 @@ class _Spin:
 
 
 def _on_signal(_signum, _frame):
-    STOP.set()
+    # Not STOP.set(): Event.set takes a lock, and a second signal that arrives while
+    # the first handler holds it (Ctrl-C twice, SIGINT then timeout's SIGTERM) runs
+    # this handler again inside it and waits on that lock forever. Seen: a node hung
+    # after SIGINT + SIGTERM with four nested handler frames in Event.set.
+    global _signalled
+    _signalled = True
 
 
 def _startup_error(args, err) -> int:
@@ -128,7 +140,9 @@ def _startup_error(args, err) -> int:
 
 def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int:
     args = list(args if args is not None else sys.argv)
+    global _signalled
     STOP.clear()
+    _signalled = False
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = executor = None

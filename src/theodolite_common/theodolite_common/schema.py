@@ -45,6 +45,10 @@ class ParamSpec:
     def range_text(self) -> str:
         if self.choices is not None:
             return "one of " + ", ".join(self.choices)
+        if self.kind is str:
+            return "any text"
+        if self.kind is bool:
+            return "true or false"
         if self.lo is None and self.hi is None:
             return "any finite value"
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
