@@ -60,6 +60,9 @@ def test_quick_report_figures_exist_and_cover_every_variant(quick_report):
     assert {"S4_fig9_pso.png", "S4_long.png", "S4_fig10_paper_stick.png"} <= set(figures)
     assert "Table 2 of the paper beside ours" in text
     assert "31.2358" in text  # the paper's tuned gains and their stability test
+    # the PSO scores what the tuner scores: the encoder angle (model.md), not the truth
+    assert "fitness ITAE of the encoder angle y" in text and "ITAE of the true" not in text
+    assert "In short" not in text  # a quick run gets no canned conclusions
 
 
 def test_quick_report_results_json(quick_report):
@@ -77,6 +80,7 @@ def test_the_committed_report_is_a_full_run_covering_every_claim():
         pytest.skip("docs/report not generated yet")
     text = report.read_text(encoding="utf-8")
     assert "QUICK MODE" not in text
+    assert "ITAE of the true" not in text
     assert sorted(_claim_rows(text)) == sorted(CLAIM_IDS)
     for name in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text):
         assert (report.parent / name).is_file(), name
