@@ -67,20 +67,16 @@ def one(truth: dict, scale: float, tmp: Path) -> tuple[dict, float, float]:
             "controller", [str(graphproc.BIN / "theodolite-controller"), "--ros-args", *sim]
         )
         t0 = time.monotonic()
-        subprocess.run(
-            [
-                str(graphproc.BIN / "theodolite-identify"),
-                "run",
-                "-o",
-                str(bag),
-                "--scale",
-                str(scale),
-            ],
+        res = subprocess.run(
+            [str(graphproc.BIN / "theodolite-identify"), "run", "-o", str(bag)]
+            + ["--scale", str(scale)],
             env=env,
-            check=True,
             capture_output=True,
+            text=True,
             timeout=1800,
         )
+        if res.returncode != 0:
+            raise RuntimeError(f"the experiment failed: {res.stderr.strip()[-500:]}")
         t_run = time.monotonic() - t0
     t0 = time.monotonic()
     subprocess.run(
