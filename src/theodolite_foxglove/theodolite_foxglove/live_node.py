@@ -12,9 +12,10 @@ Watching must never disturb the 1 kHz loop, so:
 - a topic is subscribed only while a client watches it, with best-effort, depth-1
   readers: the loop's publishers never wait for the viewer, and a reader holds the
   newest message only;
-- one timer at ``max_rate`` takes the newest message of each watched topic and sends
-  it on: at most ``max_rate`` messages a second per topic (batched diagnostics carry
-  10 samples a message, so they arrive whole up to 10x that rate in samples);
+- one timer at ``max_rate`` (default 50 Hz), running only while a client watches,
+  takes the newest message of each watched topic and sends it on: at most
+  ``max_rate`` messages a second per topic (batched diagnostics carry 10 samples a
+  message, so they arrive whole up to 10x that rate in samples);
 - the viewer is its own process: its Python and the SDK's WebSocket threads never
   share a GIL with the plant or the controller.
 
@@ -64,8 +65,9 @@ SCHEMA = ParamSchema(
         ),
         ParamSpec(
             "max_rate",
-            200.0,
-            "most messages per second sent on per topic; the newest message wins",
+            50.0,
+            "most messages per second sent on per topic; the newest message wins (a "
+            "plot needs no more; each message costs the 2-core machine the loop runs on)",
             "Hz",
             lo=1.0,
             hi=1000.0,
@@ -181,6 +183,7 @@ class LiveNode(Node):
             services=services or None,
         )
         self._tick = self.create_timer(1.0 / v["max_rate"], self._forward)
+        self._tick.cancel()
         self.create_timer(DISCOVERY_PERIOD, self._discover)
         self.get_logger().info(
             f"Foxglove WebSocket on ws://{v['address']}:{self._server.port} serving "
@@ -195,10 +198,19 @@ class LiveNode(Node):
         if "max_rate" in changes:
             self.destroy_timer(self._tick)
             self._tick = self.create_timer(1.0 / changes["max_rate"], self._forward)
+            self._tick.cancel()  # the next look at the graph starts it if someone watches
 
     # -- topics --------------------------------------------------------------------
 
     def _discover(self):
+        # the forwarding timer runs only while someone watches: idle, the node costs
+        # next to nothing (measured: 5 % of a core for a bare 200 Hz timer)
+        with self._lock:
+            watching = bool(self._watched) or any(s.intake for s in self._served.values())
+        if watching and self._tick.is_canceled():
+            self._tick.reset()
+        elif not watching and not self._tick.is_canceled():
+            self._tick.cancel()
         for topic, types in self.get_topic_names_and_types():
             if topic not in self._wanted or topic in self._served:
                 continue

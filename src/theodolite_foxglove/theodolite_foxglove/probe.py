@@ -47,12 +47,13 @@ class ProbeClient:
     counts: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self):
-        self._ws = connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None)
+        self._connection = connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None)
+        self._ws = self._connection.__enter__()
         self._subs: dict[int, str] = {}  # subscription id -> topic
         self._next = 1
 
     def close(self):
-        self._ws.close()
+        self._connection.__exit__(None, None, None)
 
     def __enter__(self):
         return self
@@ -158,6 +159,7 @@ def main(argv=None) -> int:
     """``python -m theodolite_foxglove.probe URL --seconds S``: watch every channel as
     the app would for S seconds, then print the message count per topic (JSON)."""
     import argparse
+    import signal
     import sys
 
     ap = argparse.ArgumentParser(prog="theodolite_foxglove.probe", description=main.__doc__)
@@ -170,10 +172,12 @@ def main(argv=None) -> int:
             print(f"probe: {args.url} advertised {sorted(app.channels)}", file=sys.stderr)
             return 1
         app.subscribe(*app.channels)
-        try:
-            app.pump(args.seconds)
-        except KeyboardInterrupt:
-            pass  # stopped by whoever started it: the counts so far are the answer
+        stop = []  # a signal only sets this: the counts so far are the answer
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.append(True))
+        deadline = time.monotonic() + args.seconds
+        while not stop and time.monotonic() < deadline:
+            app.pump(min(0.2, deadline - time.monotonic()))
         print(json.dumps(app.counts), flush=True)
     return 0
 
