@@ -60,7 +60,7 @@ def test_identify_a_random_plant_live_and_start_a_plant_from_the_fit(processes, 
         procutil.stop(proc)  # the drawn plant goes; the fitted one comes below
     out = tmp_path / "plant.yaml"
     res = subprocess.run(
-        [str(BIN / "theodolite-identify"), "fit", str(bag), "--compare"]
+        [str(BIN / "theodolite-identify"), "fit", str(bag), "--compare", "--node", "fitted"]
         + ["--params-out", str(out), "--plot", str(tmp_path / "fit.png")],
         capture_output=True,
         text=True,
@@ -68,18 +68,20 @@ def test_identify_a_random_plant_live_and_start_a_plant_from_the_fit(processes, 
     )
     assert res.returncode == 0, res.stderr
     assert "recorded plant" in res.stdout  # the bag carried the plant's parameters
-    fitted = yaml.safe_load(out.read_text())["plant"]["ros__parameters"]
+    fitted = yaml.safe_load(out.read_text())["fitted"]["ros__parameters"]
     errors = {k: fitted[k] / truth[k] - 1 for k in REQUIRED}
     assert max(abs(e) for e in errors.values()) < 0.05, errors
     assert (tmp_path / "fit.png").stat().st_size > 20_000
 
-    # the parameter file is one the plant node takes, as a user starts it
+    # the parameter file is one the plant node takes (a new name: the graph may still
+    # list the stopped /plant's services for a while, and a request to those is lost)
     plant2 = processes.start(
-        [str(BIN / "theodolite-plant"), "--ros-args", "--params-file", str(out)]
+        [str(BIN / "theodolite-plant"), "--ros-args", "-r", "__node:=fitted"]
+        + ["--params-file", str(out)]
     )
     with rosutil.ros_context() as ctx:
         probe = rosutil.Probe("identify_probe", ctx)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
-            got = probe.get_parameters("plant", ["J", "fs"], timeout=60.0)
+            got = probe.get_parameters("fitted", ["J", "fs"], timeout=60.0)
     assert plant2.poll() is None
     assert got == {"J": fitted["J"], "fs": fitted["fs"]}
