@@ -248,6 +248,7 @@ def run_graph(args, bag: Path, logs: Path, viewer: bool = False) -> dict:
         procs.stop_all(order=("plant", "controller", "recorder"))
         run["plant_log"] = procs.tail("plant", 600)
         if viewer:
+            procs.stop("app")  # it prints what it received when it stops
             run["viewer_counts"] = procs.tail("app", 2000).strip().splitlines()[-1:]
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / wall for n in pids}
     run["cpu"] = {n: cpu[n] for n in ("plant", "controller", "recorder")}

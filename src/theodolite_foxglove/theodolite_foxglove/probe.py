@@ -171,6 +171,7 @@ def main(argv=None) -> int:
         if not app.pump_until(lambda: len(app.channels) >= args.channels, 30.0):
             print(f"probe: {args.url} advertised {sorted(app.channels)}", file=sys.stderr)
             return 1
+        app.pump(1.5)  # channels come as the server discovers their publishers
         app.subscribe(*app.channels)
         stop = []  # a signal only sets this: the counts so far are the answer
         for sig in (signal.SIGINT, signal.SIGTERM):
