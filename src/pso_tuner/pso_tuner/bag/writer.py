@@ -157,7 +157,7 @@ class BagWriter:
     ``path`` must not exist or be an empty directory. ``compression`` applies to MCAP
     chunks ("zstd", "lz4" or "none"). rosbag2 Jazzy writes uncompressed chunks unless
     a preset such as ``zstd_fast`` asks for zstd; zstd is the default here because
-    servo streams compress well (bags/sample: to 37 %). ``flush_interval`` bounds what
+    servo streams of float64 rows compress well. ``flush_interval`` bounds what
     a SIGKILL loses (seconds); ``background_flush`` keeps that bound when no message
     arrives (off for batch writers such as recovery).
     """
