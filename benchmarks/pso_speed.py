@@ -1,4 +1,4 @@
-"""Paper-scale PSO wall time against the plain scalar per-episode loop (issue 5).
+"""Paper-scale PSO wall time against the plain scalar per-episode loop.
 
     .venv/bin/python benchmarks/pso_speed.py             # the two times and their ratio
     .venv/bin/python benchmarks/pso_speed.py --compare   # also the means that were tried

@@ -9,10 +9,15 @@ one plant episode, de-duplicated by stamp (lockstep republishes a sample while i
 waits), in stamp order, ``t = stamp - stamp[0]``, ``y`` and ``omega`` from the
 encoder, each joined to
 
-- controller_state by the encoder stamp it reports using (nearest within 1 us: the
-  stamp travels as float64 seconds),
-- plant_truth by sample number (its ``t`` is episode time, k*T),
-- applied_voltage, motor_voltage, reference by receive time.
+- controller_state and plant_truth by the stamp each row carries (nearest within
+  1 us: the stamp travels as float64 seconds); plant_truth of bags recorded before
+  its rows carried stamps by sample number (its ``t`` is episode time, k*T),
+- applied_voltage, motor_voltage, reference by receive time; where controller_state
+  is missing, motor_voltage and reference fill its command and reference.
+
+``ep.notes`` says what an episode lacks, with counts (samples the plant skipped,
+samples without a controller_state or plant_truth row); the metrics use the samples
+that have every signal, at the nominal sample time.
 
 The TD and ESO states (v1, v2, fh, z1..z3) are in the controller's model units; they
 are converted to SI with its ``model_units`` parameter from the bag (default: the
