@@ -219,10 +219,16 @@ def fit(
     p, sse = _solve(A, b, scale)
     values = _values(p, ws)
     fs_max, _ = breakaway_torque(rec, base, values)
-    fitted = base.replace(
-        **{k: v for k, v in values.items() if k in FITTED and k != "fs"},
-        fs=max(values["fs"], values["fc"]),
-    )
+    try:
+        fitted = base.replace(
+            **{k: v for k, v in values.items() if k in FITTED and k != "fs"},
+            fs=max(values["fs"], values["fc"]),
+        )
+    except ValueError as err:  # e.g. a negative friction: the data did not pin it down
+        raise ValueError(
+            f"the fit gives no valid plant ({err}): the recording does not excite every "
+            "parameter; record the identification experiment (theodolite-identify run)"
+        ) from None
     fs, _events = shoot_stiction(rec, fitted, max(fs_max or 0.0, values["fs"]) * 1.2)
     if fs is not None:
         values["fs"] = fs

@@ -171,11 +171,18 @@ def fit_cmd(args) -> int:
     rec, params, _ep = recording_from_bag(args.bag, args.episode)
     base = _base_config(params, args)
     result = fit(rec, base, window=args.window, seed=args.seed)
+    try:
+        fitted = result.config(base)
+    except ValueError as err:  # e.g. a negative friction: the data did not pin it down
+        raise ValueError(
+            f"the fit gives no valid plant ({err}): the recording does not excite every "
+            "parameter; record the identification experiment (theodolite-identify run)"
+        ) from None
     truth = {k: params.get(k) for k in FITTED} if args.compare else None
     print(report(result, base, truth))
     with replacing(params_out) as tmp:
         tmp.write_text(params_yaml(args.node, result, base), encoding="utf-8")
-    plot_fit(rec, base, result.config(base), plot_out)
+    plot_fit(rec, base, fitted, plot_out)
     print(f"parameters: {params_out} (theodolite-plant --ros-args --params-file {params_out})")
     print(f"plot: {plot_out}")
     return 0
@@ -322,7 +329,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser().parse_args(remove_ros_args(["x", *argv])[1:])
     args.ros_args = ["theodolite-identify", *argv]
-    if getattr(args, "scale", 1.0) is not None and not 0.1 <= getattr(args, "scale", 1.0) <= 10:
+    if args.command == "run" and not 0.1 <= args.scale <= 10:
         print("theodolite-identify: --scale must be within 0.1..10", file=sys.stderr)
         return 2
     try:

@@ -4,6 +4,7 @@ numbers: lockstep equals it bit for bit), with plants drawn at random around Tab
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from pso_tuner import identify, scenario, sim
 from pso_tuner.identify import Recording, experiment_reference, fit
 
 REQUIRED = ("J", "kv", "fc", "fs", "ripple_amplitude")
+SAMPLE = Path(__file__).resolve().parents[3] / "bags" / "sample"
 
 
 def _draw(rng, base):
@@ -80,3 +82,22 @@ def test_experiment_has_steps_of_both_signs_slow_ramps_and_a_fast_run():
     assert np.isclose(rate, 0.2).sum() > 5000  # 5 s or more at 0.2 deg/s
     assert np.isclose(rate, 5.0).sum() >= 3999  # the constant-speed run
     assert identify.FITTED[0] == "J"
+
+
+@pytest.mark.skipif(not (SAMPLE / "metadata.yaml").exists(), reason="no bags/sample")
+def test_a_recording_that_does_not_excite_the_parameters_gives_no_plant(tmp_path):
+    # bags/sample holds 0.5 s tuning steps, no identification experiment: its fit has a
+    # negative friction, and the command must say so instead of writing that plant
+    import subprocess
+    import sys
+
+    out = tmp_path / "plant.yaml"
+    res = subprocess.run(
+        [sys.executable, "-m", "pso_tuner.identify_tool", "fit", str(SAMPLE)]
+        + ["--params-out", str(out), "--plot", str(tmp_path / "fit.png")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 1 and "does not excite" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and not out.exists()
