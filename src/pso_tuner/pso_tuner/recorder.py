@@ -251,7 +251,9 @@ class Recorder:
         """Write what every topic has queued now; return how many messages."""
         if self._closed:
             return 0
-        return sum(sink.drain(self.DRAIN_LIMIT) for sink in self._subs.values() if sink is not None)
+        # a copy: snapshot_parameters may add a topic from another thread meanwhile
+        sinks = list(self._subs.values())
+        return sum(sink.drain(self.DRAIN_LIMIT) for sink in sinks if sink is not None)
 
     # -- markers -------------------------------------------------------------------
 
