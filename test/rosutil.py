@@ -220,8 +220,16 @@ class Probe(Node):
         if not client.wait_for_service(timeout_sec=timeout):
             known = sorted(n for n, _ in self.get_service_names_and_types())
             raise TimeoutError(f"service {name} not available within {timeout} s; {known}")
-        future = client.call_async(request if request is not None else srv_type.Request())
-        return result(future, timeout)
+        # a request sent just after discovery (or to a server the graph still lists
+        # after it stopped) can be lost before the server's reader has matched; asking
+        # again is the known remedy (pso_tuner.live does the same)
+        request = request if request is not None else srv_type.Request()
+        for _ in range(3):
+            future = client.call_async(request)
+            if wait_for(future.done, timeout / 3):
+                return future.result()
+            client.remove_pending_request(future)
+        raise TimeoutError(f"no answer from {name} within {timeout} s (asked 3 times)")
 
     def set_parameters(self, node_name: str, values: dict, timeout: float = 30.0) -> list:
         """Set parameters of ``node_name`` in one ``set_parameters`` request; one

@@ -42,7 +42,6 @@ its own (waiting for, say, process exit or a DDS liveliness timeout) would fail.
 
 from __future__ import annotations
 
-import bisect
 import math
 import os
 import signal
@@ -443,55 +442,63 @@ def replay_ok(state, row) -> bool:
 
 def replay_from_reset(encoder, rows) -> tuple[int, int]:
     """Replay a controller episode from the reset state at its first sample through
-    ``rows`` (every controller_state row it published, in order), on the encoder
-    samples this probe saw: TD at rest at the angle y0 of the first sample, ESO z1 =
-    y0, all else 0, ramp from y0; one controller_step per sample it published a row
-    for. A sample without a row was answered in an outage (older than
-    feedback_timeout): 0 V out, state frozen; at the first row after one, ESO z1 and
-    z2 are re-seeded from that sample's angle and velocity. Every row must come out
-    exactly. Returns (samples, samples answered in an outage)."""
+    ``rows`` (every controller_state row it published, in order): TD at rest at the
+    angle y0 of the first sample, ESO z1 = y0, all else 0, ramp from y0; one
+    controller_step per sample it published a row for, on the angle the row says it
+    read. Samples are placed on the plant's 1 ms stamp grid, so a sample this busy
+    probe missed on the encoder does not shift the others. A sample without a row was
+    answered in an outage (older than feedback_timeout): 0 V out, state frozen; at the
+    first row after one, ESO z1 and z2 are re-seeded from that sample's angle and
+    velocity (from the encoder; should the probe have missed that sample too, the
+    replay takes the row's state and goes on). Every other row must come out exactly.
+    Returns (samples, samples answered in an outage)."""
     period = round(GAINS[G_H] * 1e9)
-    sample = {stamp: (y, w) for _, stamp, y, w in encoder}
-    stamps = sorted(sample)
-
-    def index_of(row) -> int:
-        # the row's stamp travels as float seconds (about 0.24 us resolution)
-        i = bisect.bisect_left(stamps, round(row[COL["stamp"]] * 1e9) - 5_000)
-        assert i < len(stamps) and abs(stamps[i] - row[COL["stamp"]] * 1e9) < 5_000
-        return i
-
-    by_index = {index_of(row): row for row in rows}
+    seen = {stamp: (y, w) for _, stamp, y, w in encoder}
     first = rows[0]
     assert first[COL["t"]] == 0.0, "not the episode's first row"
-    i0 = index_of(first)
-    t0, y0 = stamps[i0], sample[stamps[i0]][0]
+    # the row's stamp travels as float seconds (about 0.24 us resolution)
+    t0 = round(first[COL["stamp"]] * 1e9)
+
+    def index_of(row) -> int:
+        k = round((row[COL["stamp"]] * 1e9 - t0) / period)
+        assert abs(row[COL["stamp"]] * 1e9 - (t0 + k * period)) < 5_000, row
+        return k
+
+    by_index = {index_of(row): row for row in rows}
+    y0 = first[COL["y"]]
     mpr = GAINS[G_MPR]
     S = np.zeros(N_STATE)
     S[S_V1] = S[S_Z1] = y0 * mpr
     outage = frozen = 0
-    for i in range(i0, max(by_index) + 1):
-        row = by_index.get(i)
+    for k in range(max(by_index) + 1):
+        row = by_index.get(k)
         if row is None:  # answered stale: 0 V, frozen
             S[S_U] = 0.0
             outage = True
             frozen += 1
             continue
-        y, w = sample[stamps[i]]
+        y = row[COL["y"]]
+        stamp = t0 + k * period
+        assert stamp not in seen or seen[stamp][0] == y, "the row's angle is the encoder's"
+        got = np.asarray(row[S0 : S0 + N_STATE])
         if outage:
-            S[S_Z1], S[S_Z2] = y * mpr, w * mpr
             outage = False
-        t = round((stamps[i] - t0) / period) * GAINS[G_H]
+            if stamp not in seen:
+                S[:] = got  # its re-seed velocity was not seen: go on from the row
+                continue
+            w = seen[stamp][1]
+            S[S_Z1], S[S_Z2] = y * mpr, w * mpr
+        t = k * GAINS[G_H]
         ref = reference_at("ramp", t, RAMP["reference_target"], RAMP["reference_rate"], y0)
         u = controller_step(S, GAINS, y, ref)
-        got = np.asarray(row[S0 : S0 + N_STATE])
-        assert row[COL["y"]] == y and row[COL["t"]] == t and row[COL["ref"]] == ref, (row, t)
+        assert row[COL["t"]] == t and row[COL["ref"]] == ref, (row, t)
         if not (u == row[COL["u"]] and np.array_equal(S, got)):
             which = [f for f, a, b in zip(FIELDS[S0:], S, got, strict=False) if a != b]
             raise AssertionError(
-                f"sample {i - i0} of the new controller's episode (t = {t:.3f} s) differs "
+                f"sample {k} of the new controller's episode (t = {t:.3f} s) differs "
                 f"from the replay from reset in {which}: {S.tolist()} != {got.tolist()}"
             )
-    return max(by_index) + 1 - i0, frozen
+    return max(by_index) + 1, frozen
 
 
 def check_alive(*procs):
