@@ -46,6 +46,8 @@ from . import metrics, pso, scenario
 from .live import Episode, EpisodeClient, EpisodeError, parameter
 from .recorder import Recorder
 
+GRAPH_TIMEOUT = 120.0  # s the tuner waits at start for the plant's and controller's topics
+
 SCHEMA = Schema(
     [
         ParamSpec(
@@ -240,6 +242,10 @@ class Tuner(Node):
     # --- the tuning run (worker thread) -----------------------------------------------
     def _run(self):
         try:
+            # plant and controller may come up after the tuner (three terminals, or a
+            # busy machine starting three processes at once): wait for them here, once,
+            # longer than a single call waits
+            self.client.wait_ready(GRAPH_TIMEOUT)
             result = self.tune()
             # the plant runs on again; the controller keeps the tuned settings
             saved = self._saved.get("plant", {})
