@@ -32,6 +32,14 @@ LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+#: a viewer of the loop (theodolite-live): best effort, newest only, so the loop's
+#: reliable publishers never wait for it (a latched topic is read with LATCHED)
+VIEWER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 #: /clock in lockstep (rclpy's time source subscribes best effort, depth 1)
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

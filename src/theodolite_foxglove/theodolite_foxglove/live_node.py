@@ -38,12 +38,13 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from std_srvs.srv import Trigger
 
 from pso_tuner.bag.schemas import schema_for
 from pso_tuner.recorder import message_class
+from theodolite_common import qos
 from theodolite_common.intake import Intake
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
@@ -96,20 +97,6 @@ SCHEMA = ParamSchema(
 CALL_TIMEOUT = 2.0  # s: a parameter or service call the app waits for
 DISCOVERY_PERIOD = 1.0  # s between looks at the graph for the topics' types
 SEPARATOR = "."  # "/controller.beta1", as foxglove_bridge names node parameters
-#: best effort, newest only: the loop's reliable publishers never wait for a viewer
-WATCH_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
-#: a latched topic (the reference) keeps its last value for a late viewer
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
 
 
 def split_names(text: str) -> list[str]:
@@ -242,8 +229,8 @@ class LiveNode(Node):
             watched = set(self._watched)
         for s in served:
             if s.topic in watched and s.intake is None:
-                qos = LATCHED_QOS if s.latched else WATCH_QOS
-                s.intake = Intake(self, message_class(s.type_name), s.topic, qos, raw=True)
+                profile = qos.LATCHED if s.latched else qos.VIEWER
+                s.intake = Intake(self, message_class(s.type_name), s.topic, profile, raw=True)
             elif s.topic not in watched and s.intake is not None:
                 s.intake.destroy()
                 s.intake = None
