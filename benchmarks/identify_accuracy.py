@@ -15,7 +15,6 @@ amplitude within 5 % of the truth, median 3 %; a fit within 60 s).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import subprocess
 import sys
@@ -29,25 +28,11 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graphproc  # noqa: E402
 
+from pso_tuner.identify import random_plant  # noqa: E402
 from theodolite_plant.config import PlantConfig  # noqa: E402
 
 REQUIRED = ("J", "kv", "fc", "fs", "ripple_amplitude")
 GOAL_MAX, GOAL_MEDIAN, GOAL_FIT_S = 0.05, 0.03, 60.0
-
-
-def draw(rng) -> dict:
-    base = PlantConfig()
-    f = lambda v: float(v * rng.uniform(0.5, 1.5))  # noqa: E731
-    fc = f(base.fc)
-    return {
-        "J": f(base.J),
-        "kv": f(base.kv),
-        "fc": fc,
-        "fs": max(1.05 * fc, f(base.fs)),
-        "omega_s": f(base.omega_s),
-        "ripple_amplitude": f(base.ripple_amplitude),
-        "ripple_phase": float(rng.uniform(-math.pi, math.pi)),
-    }
 
 
 def one(truth: dict, scale: float, tmp: Path) -> tuple[dict, float, float]:
@@ -102,7 +87,7 @@ def main(argv=None) -> int:
     print(f"{args.draws} draws, seed {args.seed}, experiment scale {args.scale:g}")
     errs, fits = [], []
     for i in range(args.draws):
-        truth = draw(rng)
+        truth = random_plant(rng, PlantConfig())
         with tempfile.TemporaryDirectory(prefix="identify-") as tmp:
             e, t_run, t_fit = one(truth, args.scale, Path(tmp))
         errs.append([e[k] for k in REQUIRED])

@@ -6,7 +6,6 @@ parameter file it writes."""
 
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +16,7 @@ import pytest
 import rosutil
 import yaml
 
+from pso_tuner.identify import random_plant
 from theodolite_plant.config import PlantConfig
 
 BIN = Path(sys.executable).parent
@@ -24,18 +24,7 @@ REQUIRED = ("J", "kv", "fc", "fs", "ripple_amplitude")
 
 
 def _drawn(seed: int) -> dict:
-    rng = np.random.default_rng(seed)
-    base = PlantConfig()
-    f = lambda v: float(v * rng.uniform(0.5, 1.5))  # noqa: E731
-    fc = f(base.fc)
-    return {
-        "J": f(base.J),
-        "kv": f(base.kv),
-        "fc": fc,
-        "fs": max(1.05 * fc, f(base.fs)),
-        "ripple_amplitude": f(base.ripple_amplitude),
-        "ripple_phase": float(rng.uniform(-math.pi, math.pi)),
-    }
+    return random_plant(np.random.default_rng(seed), PlantConfig())
 
 
 def _params(values: dict) -> list[str]:

@@ -44,6 +44,26 @@ FITTED = ("J", "kv", "fc", "fs", "omega_s", "ripple_amplitude", "ripple_phase", 
 DEG = math.pi / 180.0
 
 
+def random_plant(rng: np.random.Generator, base: PlantConfig, spread: float = 0.5) -> dict:
+    """Parameters of a plant drawn around ``base``: J, kv, fc, fs, the Stribeck speed
+    and the ripple amplitude each uniform within +-``spread`` of it (fs kept at least
+    5 % above fc), the ripple phase uniform. For testing the fit against known truth."""
+
+    def f(v):
+        return float(v * rng.uniform(1.0 - spread, 1.0 + spread))
+
+    fc = f(base.fc)
+    return {
+        "J": f(base.J),
+        "kv": f(base.kv),
+        "fc": fc,
+        "fs": max(1.05 * fc, f(base.fs)),
+        "omega_s": f(base.omega_s),
+        "ripple_amplitude": f(base.ripple_amplitude),
+        "ripple_phase": float(rng.uniform(-math.pi, math.pi)),
+    }
+
+
 def experiment_reference(sample_time: float = 0.001, scale: float = 1.0) -> np.ndarray:
     """The identification profile as a reference (rad per sample), ``scale`` x its length.
 
@@ -229,7 +249,12 @@ def fit(
             f"the fit gives no valid plant ({err}): the recording does not excite every "
             "parameter; record the identification experiment (theodolite-identify run)"
         ) from None
-    fs, _events = shoot_stiction(rec, fitted, max(fs_max or 0.0, values["fs"]) * 1.2)
+    # the search range comes from the stuck samples: the largest torque the shaft
+    # withstood is at most a little above fs (it creeps unseen after breakaway). The
+    # sliding fit's fs is no bound: with a small Stribeck bump (fs near fc) it is
+    # ill-determined and can come out at any size
+    hi = 1.5 * (fs_max if fs_max is not None else max(values["fs"], values["fc"]))
+    fs, _events = shoot_stiction(rec, fitted, max(hi, 1.01 * values["fc"]))
     if fs is not None:
         values["fs"] = fs
     rng = np.random.default_rng(seed)

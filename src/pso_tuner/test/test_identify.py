@@ -3,31 +3,20 @@ numbers: lockstep equals it bit for bit), with plants drawn at random around Tab
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pso_tuner import identify, scenario, sim
-from pso_tuner.identify import Recording, experiment_reference, fit
+from pso_tuner.identify import Recording, experiment_reference, fit, random_plant
 
 REQUIRED = ("J", "kv", "fc", "fs", "ripple_amplitude")
 SAMPLE = Path(__file__).resolve().parents[3] / "bags" / "sample"
 
 
 def _draw(rng, base):
-    f = lambda v: v * rng.uniform(0.5, 1.5)  # noqa: E731
-    fc = f(base.fc)
-    return base.replace(
-        J=f(base.J),
-        kv=f(base.kv),
-        fc=fc,
-        fs=max(1.05 * fc, f(base.fs)),
-        omega_s=f(base.omega_s),
-        ripple_amplitude=f(base.ripple_amplitude),
-        ripple_phase=rng.uniform(-math.pi, math.pi),
-    )
+    return base.replace(**random_plant(rng, base))
 
 
 def _record(plant, scale=0.5, exact=False) -> Recording:
