@@ -420,7 +420,7 @@ def analyse(rec: dict, run: dict, duration: float) -> dict:
     in_time = [u_by_k.get(k - 1) == p_u[k] for k in range(1, n)]
     fig["commands_in_time_pct"] = 100.0 * float(np.mean(in_time))
 
-    from pso_tuner import metrics
+    from theodolite_common import metrics
 
     sc, cand = run["scenario"], run["candidate"]
     h = sc.sample_time

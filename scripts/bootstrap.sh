@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Create or refresh the project's virtual environment (.venv) on a machine with
-# nothing but Python 3.11: the pinned wheels of requirements.txt, then the four
+# nothing but Python 3.11: the pinned wheels of requirements.txt, then the
 # workspace packages in editable mode. Does nothing when .venv is up to date.
 # Usage: scripts/bootstrap.sh        (sourced by demo.sh and test.sh)
 set -euo pipefail
@@ -24,7 +24,7 @@ run "$venv/bin/python" -m pip install --upgrade pip
 run "$venv/bin/python" -m pip install -r "$root/requirements.txt"
 # --no-build-isolation: build with the pinned setuptools above, offline.
 pkgs=()
-for p in theodolite_common theodolite_plant adrc_controller pso_tuner theodolite_foxglove; do pkgs+=(-e "$root/src/$p"); done
+for p in theodolite_common theodolite_plant adrc_controller theodolite_bag pso_tuner theodolite_report theodolite_foxglove; do pkgs+=(-e "$root/src/$p"); done
 run "$venv/bin/python" -m pip install --no-deps --no-build-isolation "${pkgs[@]}"
 echo "$want" > "$stamp"
 echo "bootstrap: done" >&2

@@ -23,12 +23,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from adrc_controller.controller_node import FIELDS as CS_FIELDS
-from pso_tuner import metrics
-from pso_tuner.bag.episodes import episodes, sample_time
-from pso_tuner.bag.plot import summary_text
-from pso_tuner.bag.streams import load
-from pso_tuner.bag.writer import BagWriter
-from theodolite_common import qos
+from theodolite_bag.episodes import episodes, sample_time
+from theodolite_bag.plot import summary_text
+from theodolite_bag.streams import load
+from theodolite_bag.writer import BagWriter
+from theodolite_common import metrics, qos
 from theodolite_common.diagnostics import RowBatcher
 from theodolite_plant.plant_node import ROW_FIELDS as TRUTH_ROW
 
@@ -104,7 +103,7 @@ def bags(tmp_path_factory):
 
 def tool(*args, cwd=None):
     return subprocess.run(
-        [sys.executable, "-m", "pso_tuner.bag_tool", *map(str, args)],
+        [sys.executable, "-m", "theodolite_bag.bag_tool", *map(str, args)],
         capture_output=True,
         text=True,
         timeout=120,

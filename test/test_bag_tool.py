@@ -25,11 +25,11 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
-from pso_tuner import bag_tool, metrics
-from pso_tuner.bag.episodes import episodes
-from pso_tuner.bag.streams import load
-from pso_tuner.bag.writer import BagWriter
-from theodolite_common import qos
+from theodolite_bag import bag_tool
+from theodolite_bag.episodes import episodes
+from theodolite_bag.streams import load
+from theodolite_bag.writer import BagWriter
+from theodolite_common import metrics, qos
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import TRUTH_FIELDS, total_disturbance
 
@@ -422,7 +422,14 @@ def test_bare_mcap_and_console_entry(synth):
     path, info = synth
     # a separate process, as a user runs it; the bare .mcap instead of the directory
     out = subprocess.run(
-        [sys.executable, "-m", "pso_tuner.bag_tool", "info", str(path / "synth_0.mcap"), "--json"],
+        [
+            sys.executable,
+            "-m",
+            "theodolite_bag.bag_tool",
+            "info",
+            str(path / "synth_0.mcap"),
+            "--json",
+        ],
         capture_output=True,
         text=True,
         timeout=60,
@@ -458,7 +465,7 @@ def test_sample_bag(tmp_path):
     assert rc == 0
     assert all(math.isfinite(row["itae"]) for row in json.loads(out))
     # the box of a tuning episode's figure: its law and tuned gains, its metrics
-    from pso_tuner.bag.plot import summary_text
+    from theodolite_bag.plot import summary_text
 
     box = summary_text(episodes(load(SAMPLE))[-1])
     assert box.startswith("law ") and "beta1" in box and "ITAE" in box

@@ -23,6 +23,8 @@ PACKAGES = {
     "adrc_controller": ["controller"],
     "pso_tuner": ["tuner"],
     "theodolite_foxglove": ["live"],
+    "theodolite_bag": ["record"],
+    "theodolite_report": [],
     "theodolite_common": [],
 }
 

@@ -18,7 +18,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 from validators import converted_counts, doctor_errors
 
-from pso_tuner.bag.writer import BagWriter
+from theodolite_bag.writer import BagWriter
 
 BIN = Path(sys.executable).parent
 MCAP_MAGIC = b"\x89MCAP0\r\n"

@@ -20,9 +20,10 @@ import numpy as np
 import pytest
 import rosutil
 
-from pso_tuner import metrics, scenario
+from pso_tuner import scenario
 from pso_tuner.live import EpisodeClient
 from pso_tuner.tuner_node import controller_values
+from theodolite_common import metrics
 
 BIN = Path(sys.executable).parent
 DURATION = 2.0

@@ -41,8 +41,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from validators import converted_counts, doctor_errors
 
-from pso_tuner.bag.schemas import msg_definition, type_hash
-from pso_tuner.recorder import EPISODE_TOPIC, SNAPSHOT_TOPIC, Recorder
+from theodolite_bag.recorder import EPISODE_TOPIC, SNAPSHOT_TOPIC, Recorder
+from theodolite_bag.schemas import msg_definition, type_hash
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 TOPICS = {
@@ -343,7 +343,7 @@ def record_process(tmp_path):
     procs = []
 
     def start(bag: Path, *args):
-        cmd = [sys.executable, "-m", "pso_tuner.record", "-o", str(bag), *args]
+        cmd = [sys.executable, "-m", "theodolite_bag.record_tool", "-o", str(bag), *args]
         proc = subprocess.Popen(
             cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
         )
@@ -411,7 +411,7 @@ def test_sigkill_then_recover_keeps_all_but_the_last_second(tmp_path, contexts, 
         Reader(bag / "killed_0.mcap").open()
 
     res = subprocess.run(
-        [sys.executable, "-m", "pso_tuner.bag_tool", "recover", str(bag)],
+        [sys.executable, "-m", "theodolite_bag.bag_tool", "recover", str(bag)],
         capture_output=True,
         text=True,
         timeout=60,

@@ -19,9 +19,9 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.parameter import Parameter
 
 from adrc_controller.controller_node import ControllerNode
-from pso_tuner import metrics, scenario
+from pso_tuner import scenario
 from pso_tuner.tuner_node import Tuner
-from theodolite_common import diagnostics
+from theodolite_common import diagnostics, metrics
 from theodolite_plant.plant_node import PlantNode
 
 SIM_TIME = Parameter("use_sim_time", value=True)

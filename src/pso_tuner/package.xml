@@ -3,13 +3,14 @@
 <package format="3">
   <name>pso_tuner</name>
   <version>0.1.0</version>
-  <description>Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the theodolite servo.</description>
+  <description>Batch closed-loop simulator, scenarios, PSO tuning, plant identification, loop analysis and the tuner node for the theodolite servo.</description>
   <maintainer email="maintainers@theodolite-servo.invalid">theodolite-servo maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>theodolite_common</exec_depend>
   <exec_depend>theodolite_plant</exec_depend>
   <exec_depend>adrc_controller</exec_depend>
+  <exec_depend>theodolite_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -9,16 +9,13 @@ import ament_setup  # noqa: E402
 
 ament_setup.package(
     "pso_tuner",
-    "Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the "
-    "theodolite servo.",
+    "Batch closed-loop simulator, scenarios, PSO tuning, plant identification, loop "
+    "analysis and the tuner node for the theodolite servo.",
     HERE,
     # `ros2 run pso_tuner <key>` runs console script <value>
     nodes={"tuner": "theodolite-tuner"},
     scripts={
         "theodolite-tuner": "pso_tuner.tuner_node:main",
-        "theodolite-record": "pso_tuner.record:main",
-        "theodolite-bag": "pso_tuner.bag_tool:main",
-        "theodolite-reproduce": "pso_tuner.reproduce:main",
         "theodolite-demo": "pso_tuner.demo:main",
         "theodolite-identify": "pso_tuner.identify_tool:main",
         "theodolite-analyze": "pso_tuner.analyze_tool:_main_safe",

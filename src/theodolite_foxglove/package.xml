@@ -10,6 +10,7 @@
   <exec_depend>theodolite_common</exec_depend>
   <exec_depend>theodolite_plant</exec_depend>
   <exec_depend>adrc_controller</exec_depend>
+  <exec_depend>theodolite_bag</exec_depend>
   <exec_depend>pso_tuner</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

@@ -1,2 +1,2 @@
-"""Batch closed-loop simulator, PSO tuning, MCAP recording and bag tools for the
-theodolite servo, and the tuner node."""
+"""Batch closed-loop simulator, scenarios, PSO tuning, plant identification and loop
+analysis for the theodolite servo, and the tuner node."""

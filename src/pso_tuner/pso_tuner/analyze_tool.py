@@ -44,10 +44,10 @@ def plot(rows, plant, out: Path, delay: int) -> None:
     import control
 
     from adrc_controller.controller import S_V1, S_V2
+    from theodolite_bag.plot import _plt
+    from theodolite_common.outputs import replacing
 
     from . import sim
-    from .bag.plot import _plt
-    from .outputs import replacing
 
     plt = _plt()
     fig, (am, ap, ay) = plt.subplots(3, 1, figsize=(9, 10))
@@ -83,7 +83,7 @@ def plot(rows, plant, out: Path, delay: int) -> None:
 
 
 def main(argv=None) -> int:
-    from .outputs import OutputError, check_file
+    from theodolite_common.outputs import OutputError, check_file
 
     ap = argparse.ArgumentParser(
         prog="theodolite-analyze",

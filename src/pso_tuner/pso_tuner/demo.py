@@ -18,8 +18,7 @@ from datetime import datetime
 from pathlib import Path
 
 from theodolite_common.isolation import claim_domain
-
-from .outputs import OutputError, check_new_dir
+from theodolite_common.outputs import OutputError, check_new_dir
 
 
 def _start(cmd: list[str], log: Path) -> subprocess.Popen:

@@ -48,9 +48,9 @@ UNITS = {
 
 def recording_from_bag(path, episode=None):
     """(Recording, the plant's recorded parameters) of the longest episode (or ``episode``)."""
-    from .bag.episodes import episodes
-    from .bag.reader import BagError
-    from .bag.streams import load
+    from theodolite_bag.episodes import episodes
+    from theodolite_bag.reader import BagError
+    from theodolite_bag.streams import load
 
     rec = load(path)
     if "encoder" not in rec.streams:
@@ -77,7 +77,7 @@ def recording_from_bag(path, episode=None):
 
 
 def _base_config(params: dict, args):
-    from .bag.episodes import plant_config
+    from theodolite_bag.episodes import plant_config
 
     values = dict(params)
     for name in ("kT", "ra", "ke"):
@@ -117,11 +117,11 @@ def report(result: Fit, base, truth: dict | None = None) -> str:
 def plot_fit(rec: Recording, base, fitted, out: Path, segment: float = 0.2) -> None:
     """Encoder angle and velocity against the fitted plant simulated from the measured
     state at the start of each ``segment`` (multiple shooting), with the voltage."""
+    from theodolite_bag.plot import _plt
+    from theodolite_common.outputs import replacing
     from theodolite_plant.model import plant_sample
 
-    from .bag.plot import _plt
     from .identify import smooth_velocity
-    from .outputs import replacing
 
     plt = _plt()
     m = fitted.model_per_rad
@@ -164,7 +164,7 @@ def plot_fit(rec: Recording, base, fitted, out: Path, segment: float = 0.2) -> N
 
 
 def fit_cmd(args) -> int:
-    from .outputs import check_file, replacing
+    from theodolite_common.outputs import check_file, replacing
 
     params_out = check_file(args.params_out or Path(Path(args.bag).name + "-plant.yaml"))
     plot_out = check_file(args.plot or Path(Path(args.bag).name + "-fit.png"))
@@ -197,11 +197,11 @@ def run_cmd(args) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
+    from theodolite_bag.recorder import SNAPSHOT_TOPIC, Recorder
     from theodolite_common import qos
+    from theodolite_common.outputs import check_new_dir
 
     from .live import EpisodeClient, EpisodeError
-    from .outputs import check_new_dir
-    from .recorder import SNAPSHOT_TOPIC, Recorder
 
     out = check_new_dir(args.output)
     ref = experiment_reference(scale=args.scale)
@@ -323,8 +323,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     from rclpy.utilities import remove_ros_args
 
-    from .bag.reader import BagError
-    from .outputs import OutputError
+    from theodolite_bag.reader import BagError
+    from theodolite_common.outputs import OutputError
 
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser().parse_args(remove_ros_args(["x", *argv])[1:])

@@ -170,7 +170,7 @@ class Traces:
 
     def metrics(self, i: int) -> dict[str, float]:
         """:func:`metrics.episode_metrics` of candidate ``i`` on the true angle (SI)."""
-        from .metrics import episode_metrics
+        from theodolite_common.metrics import episode_metrics
 
         return episode_metrics(
             self.t,

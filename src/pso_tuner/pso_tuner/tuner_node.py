@@ -37,14 +37,14 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from adrc_controller.config import SCHEMA as CONTROLLER_SCHEMA
-from theodolite_common import node_main
+from theodolite_bag.recorder import Recorder
+from theodolite_common import metrics, node_main
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 from theodolite_common.units import DEG_PER_RAD
 
-from . import metrics, pso, scenario
+from . import pso, scenario
 from .live import Episode, EpisodeClient, EpisodeError, parameter
-from .recorder import Recorder
 
 GRAPH_TIMEOUT = 120.0  # s the tuner waits at start for the plant's and controller's topics
 

@@ -10,7 +10,8 @@ import pytest
 from adrc_controller.config import G_B1, ControllerConfig
 from adrc_controller.controller import S_Z3, Controller
 from adrc_controller.reference import reference_at
-from pso_tuner import metrics, sim
+from pso_tuner import sim
+from theodolite_common import metrics
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import Plant
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pso_tuner.bag.episodes import episodes, plant_config
-from pso_tuner.bag.streams import load
+from theodolite_bag.episodes import episodes, plant_config
+from theodolite_bag.streams import load
 from theodolite_foxglove import layouts
 
 REPO = Path(__file__).resolve().parents[3]

@@ -42,8 +42,8 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from std_srvs.srv import Trigger
 
-from pso_tuner.bag.schemas import schema_for
-from pso_tuner.recorder import message_class
+from theodolite_bag.recorder import message_class
+from theodolite_bag.schemas import schema_for
 from theodolite_common import qos
 from theodolite_common.intake import Intake
 from theodolite_common.node_main import EventsLoop, run

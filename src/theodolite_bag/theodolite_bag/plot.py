@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..outputs import check_file, replacing
+from theodolite_common.outputs import check_file, replacing
+
 from .episodes import sample_time
 
 #: the gains the box on a figure names (the rest are in the bag's parameter events)

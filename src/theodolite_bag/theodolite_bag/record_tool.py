@@ -17,8 +17,7 @@ import time
 from pathlib import Path
 
 from theodolite_common.node_main import EventsLoop, run
-
-from .outputs import OutputError, check_new_dir
+from theodolite_common.outputs import OutputError, check_new_dir
 
 DEFAULT_DIR = Path("bags")
 

@@ -404,7 +404,7 @@ def episodes(rec: Recording, prefix: str = "") -> list[Episode]:
 
 def episode_metrics(ep: Episode) -> dict:
     """The offline simulator's metrics for one episode, computed as the tuner does."""
-    from .. import metrics
+    from theodolite_common import metrics
 
     d = ep.data
     keys = ("t", "ref", "y", "u_cmd", "omega")

@@ -14,7 +14,7 @@ writes, so ``ros2 bag info``, the ``rosbags`` package and mcap-ros2-support read
 Durability: the open chunk is finished and handed to the OS at least every
 ``flush_interval`` seconds (on the next write, or by a small background thread when
 no message comes), so a writer killed with SIGKILL loses at most that much; the
-complete chunks before it are recovered by :mod:`pso_tuner.bag.recover`.
+complete chunks before it are recovered by :mod:`theodolite_bag.recover`.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ from pathlib import Path
 import yaml
 from mcap.writer import CompressionType, IndexType, Writer
 
-from .qos import qos_list, qos_yaml
+from .qos_yaml import qos_list, qos_yaml
 from .schemas import MessageSchema, schema_for
 
 METADATA_VERSION = 9
-LIBRARY = "pso_tuner.bag"
+LIBRARY = "theodolite_bag"
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
     "lz4": CompressionType.LZ4,

@@ -24,9 +24,9 @@ from pathlib import Path
 def _episodes(args, require_samples: bool = True):
     """The selected episodes; with ``require_samples``, a bag without the servo
     topics, or an episode without samples, is an error that names what is missing."""
-    from .bag.episodes import episodes
-    from .bag.reader import BagError
-    from .bag.streams import ROLES, load
+    from .episodes import episodes
+    from .reader import BagError
+    from .streams import ROLES, load
 
     rec = load(args.bag, args.prefix)
     if require_samples and not {"encoder", "controller_state"} & rec.streams.keys():
@@ -64,7 +64,7 @@ def topic_spans(bag) -> dict[str, tuple[int, int, int]]:
 
 
 def info(args) -> dict:
-    from .bag.reader import Bag
+    from .reader import Bag
 
     with Bag(args.bag) as bag:
         spans = topic_spans(bag)
@@ -138,8 +138,9 @@ def _dur(ep) -> float:
 
 
 def metrics_cmd(args) -> int:
-    from . import metrics as m
-    from .bag.episodes import episode_metrics
+    from theodolite_common import metrics as m
+
+    from .episodes import episode_metrics
 
     _, eps = _episodes(args)
     rows = []
@@ -191,8 +192,9 @@ def _print_metrics(rows, units, deg: bool) -> None:
 
 
 def plot_cmd(args) -> int:
-    from .bag.plot import plot_episodes
-    from .outputs import check_file
+    from theodolite_common.outputs import check_file
+
+    from .plot import plot_episodes
 
     out = check_file(args.output or Path(Path(args.bag).name + ".png"))
     _, eps = _episodes(args)
@@ -205,9 +207,10 @@ def plot_cmd(args) -> int:
 
 
 def export_cmd(args) -> int:
-    from .bag.export import episodes_csv, topic_csv
-    from .bag.reader import Bag, BagError
-    from .outputs import check_file
+    from theodolite_common.outputs import check_file
+
+    from .export import episodes_csv, topic_csv
+    from .reader import Bag, BagError
 
     out = check_file(args.output or Path(Path(args.bag).name + ".csv"))
     if args.topic:
@@ -228,7 +231,7 @@ def export_cmd(args) -> int:
 
 
 def recover_cmd(args) -> int:
-    from .bag.recover import is_complete, recover
+    from .recover import is_complete, recover
 
     if args.output is None and is_complete(args.bag) and not args.force:
         print(f"{args.bag} is complete; nothing to recover (--force rebuilds it anyway)")
@@ -303,8 +306,9 @@ def _episode_key(text: str):
 
 
 def main(argv=None) -> int:
-    from .bag.reader import BagError
-    from .outputs import OutputError
+    from theodolite_common.outputs import OutputError
+
+    from .reader import BagError
 
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from pso_tuner import reproduce
+from theodolite_report import reproduce
 
 ROOT = Path(__file__).resolve().parents[3]
 CLAIM_IDS = (

@@ -25,7 +25,7 @@ import yaml
 from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from .qos import parse_qos_yaml
+from .qos_yaml import parse_qos_yaml
 from .reader import BagError, check_mcap_file
 from .schemas import MessageSchema
 from .writer import BagWriter

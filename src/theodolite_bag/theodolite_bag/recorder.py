@@ -49,7 +49,7 @@ from rclpy.serialization import serialize_message
 
 from theodolite_common.intake import Intake
 
-from .bag.writer import BagWriter
+from .writer import BagWriter
 
 EPISODE_TOPIC = "/tuner/episode"
 SNAPSHOT_TOPIC = "/recorder/parameter_snapshot"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pso_tuner import metrics
+from theodolite_common import metrics
 
 H = 0.001
 

@@ -23,12 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from adrc_controller.eso import hurwitz_stable, small_signal_gains
+from pso_tuner import pso, scenario, sim
+from pso_tuner.scenario import Candidate, Scenario
+from theodolite_common.metrics import in_degrees
+from theodolite_common.outputs import OutputError, check_dir
 from theodolite_plant.config import PlantConfig
 
-from . import plots, pso, scenario, sim
-from .metrics import in_degrees
-from .outputs import OutputError, check_dir
-from .scenario import Candidate, Scenario
+from . import figures as plots
 
 DEG = 180.0 / math.pi
 SWEEPS = ("S1", "S2", "S3")

@@ -14,7 +14,7 @@ from dataclasses import fields, is_dataclass
 
 import numpy as np
 
-from ..outputs import replacing
+from theodolite_common.outputs import replacing
 
 FIRST = ("t", "stamp", "y", "ref", "u_cmd", "u", "omega")
 

@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>theodolite_bag</name>
+  <version>0.1.0</version>
+  <description>Recording the servo loop to rosbag2 MCAP, and reading, plotting, exporting and recovering such bags.</description>
+  <maintainer email="maintainers@theodolite-servo.invalid">theodolite-servo maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>theodolite_common</exec_depend>
+  <exec_depend>theodolite_plant</exec_depend>
+  <exec_depend>adrc_controller</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- mcap and rosbags are on PyPI only (pip install mcap rosbags) -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
