@@ -103,9 +103,12 @@ class EpisodeClient:
     ):
         self.node = node
         self.timeout = timeout
-        self._params = node.create_client(
-            SetParametersAtomically, f"{controller}/set_parameters_atomically"
-        )
+        self._set = {
+            name: node.create_client(
+                SetParametersAtomically, f"{node_name}/set_parameters_atomically"
+            )
+            for name, node_name in (("controller", controller), ("plant", plant))
+        }
         self._reset = node.create_client(Trigger, f"{plant}/reset")
         self._get = {
             "controller": node.create_client(GetParameters, f"{controller}/get_parameters"),
@@ -220,15 +223,20 @@ class EpisodeClient:
         res = self._call(self._get[which], GetParameters.Request(names=names), timeout=timeout)
         return {n: value_of(v) for n, v in zip(names, res.values, strict=True)}
 
+    def set_values(self, which: str, values: dict, timeout: float | None = None):
+        """Set ``values`` on the ``controller`` or ``plant`` as one atomic set;
+        (accepted, reason). Works after abort() too: restoring on the way out uses it."""
+        req = SetParametersAtomically.Request(
+            parameters=[parameter(k, v) for k, v in values.items()]
+        )
+        result = self._call(self._set[which], req, timeout=timeout).result
+        return result.successful, result.reason
+
     def set_gains(self, values: dict) -> tuple[bool, str]:
         """Set ``values`` on the controller as one atomic set; (accepted, reason)."""
         self._check_aborted()
         self.wait_ready()
-        req = SetParametersAtomically.Request(
-            parameters=[parameter(k, v) for k, v in values.items()]
-        )
-        result = self._call(self._params, req).result
-        return result.successful, result.reason
+        return self.set_values("controller", values)
 
     def run(
         self, n_samples: int, timeout: float | None = None, min_fraction: float = 1.0

@@ -41,10 +41,9 @@ from theodolite_bag.recorder import Recorder
 from theodolite_common import metrics, node_main
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
-from theodolite_common.units import DEG_PER_RAD
 
 from . import pso, scenario
-from .live import Episode, EpisodeClient, EpisodeError, parameter
+from .live import Episode, EpisodeClient, EpisodeError
 
 GRAPH_TIMEOUT = 120.0  # s the tuner waits at start for the plant's and controller's topics
 
@@ -194,12 +193,9 @@ class Tuner(Node):
         return ep, m
 
     def _set_plant(self, values: dict, timeout: float | None = None):
-        req = SetParametersAtomically.Request(
-            parameters=[parameter(k, v) for k, v in values.items()]
-        )
-        res = self.client._call(self._plant_params, req, timeout=timeout).result  # noqa: SLF001
-        if not res.successful:
-            raise EpisodeError(f"plant refused {values}: {res.reason}")
+        ok, reason = self.client.set_values("plant", values, timeout)
+        if not ok:
+            raise EpisodeError(f"plant refused {values}: {reason}")
 
     def _save(self, which: str, values: dict):
         """Remember the current values of what is about to change (once a run)."""
@@ -218,19 +214,9 @@ class Tuner(Node):
                 if not values:
                     continue
                 try:
-                    if name == "plant":
-                        self._set_plant(values, timeout=RESTORE_TIMEOUT)
-                    else:
-                        req = SetParametersAtomically.Request(
-                            parameters=[parameter(k, v) for k, v in values.items()]
-                        )
-                        res = self.client._call(  # noqa: SLF001
-                            self.client._params,
-                            req,
-                            timeout=RESTORE_TIMEOUT,  # noqa: SLF001
-                        ).result
-                        if not res.successful:
-                            raise EpisodeError(res.reason)
+                    ok, reason = self.client.set_values(name, values, RESTORE_TIMEOUT)
+                    if not ok:
+                        raise EpisodeError(reason)
                 except EpisodeError as err:
                     self.get_logger().error(f"could not restore the {name}'s settings: {err}")
                     continue
@@ -274,22 +260,8 @@ class Tuner(Node):
         log = self.get_logger()
         sc, key = load_scenario(p["scenario"], p["candidate"])
         base = sc.candidate(key).controller
-        T = sc.sample_time
-        n = int(round(p["episode_duration"] / T))
-        # episode_samples: in lockstep the plant holds after each episode, so nothing
-        # runs (or is recorded) between episodes
-        plant = {
-            "model_units": sc.plant.model_units,
-            "friction": sc.plant.friction,
-            "U0": sc.plant.U0,
-            "initial_angle": sc.reference.initial,
-            "episode_samples": n,
-        }
-        with self._changes:
-            if self._stopping.is_set():
-                raise EpisodeError("stopped")
-            self._save("plant", plant)
-            self._set_plant(plant)
+        n = int(round(p["episode_duration"] / sc.sample_time))
+        self._prepare_plant(sc, n)
         settings = (sc.pso or pso.PSOSettings()).replace(
             iterations=p["iterations"], particles=p["particles"], seed=p["seed"]
         )
@@ -305,54 +277,10 @@ class Tuner(Node):
         def values_of(position) -> dict:
             return controller_values(config_of(position), sc.reference)
 
-        before_values = controller_values(base, sc.reference)
-        before_ep, before = self.episode("before", before_values, n)
+        before_ep, before = self.episode("before", controller_values(base, sc.reference), n)
         log.info(f"before: ITAE {before['itae']:.6g} rad*s^2")
-
-        if p["mode"] == "offline":
-            ref = sc.reference.series(n, T)
-            res = pso.tune(sc.plant, base, ref, settings, initial_angle=sc.reference.initial)
-            log.info(
-                f"offline PSO: {settings.iterations} x {settings.particles} episodes "
-                f"in {res.wall_time:.2f} s, best simulated ITAE {res.best_fitness:.6g}"
-            )
-            flat_f = res.fitness.reshape(-1)
-            flat_x = res.positions.reshape(-1, len(names))
-            order = np.argsort(flat_f, kind="stable")
-            picks, seen = [], set()
-            for j in order:
-                k = tuple(np.round(flat_x[j], 9))
-                if k not in seen and math.isfinite(flat_f[j]):
-                    seen.add(k)
-                    picks.append((flat_x[j], flat_f[j]))
-                if len(picks) == p["confirm"]:
-                    break
-            trials = []
-            for i, (x, simulated) in enumerate(picks):
-                _, m = self.episode(f"confirm {i}", values_of(x), n)
-                gains = ", ".join(f"{k}={v:.4f}" for k, v in zip(names, x, strict=True))
-                log.info(
-                    f"confirm {i}: {gains}: live ITAE {m['itae']:.6g}, simulated {simulated:.6g}"
-                )
-                trials.append((m["itae"], i, x))
-            best_x = min(trials, key=lambda tr: (tr[0], tr[1]))[2]
-            history = res.history
-        else:
-            count = [0]
-
-            def live_fitness(pos):
-                out = np.empty(pos.shape[0])
-                for i, x in enumerate(pos):
-                    _, m = self.episode(f"online {count[0]}", values_of(x), n)
-                    count[0] += 1
-                    out[i] = m["itae"]
-                return out
-
-            res = pso.minimize(live_fitness, settings, progress=False, desc="online PSO")
-            best_x = res.best
-            history = res.history
-            log.info(f"online PSO: {count[0]} live episodes, best ITAE {res.best_fitness:.6g}")
-
+        search = self._offline if p["mode"] == "offline" else self._online
+        best_x, history = search(sc, base, settings, values_of, n)
         after_values = values_of(best_x)
         after_ep, after = self.episode("after", after_values, n)
         tuned = {k: after_values[k] for k in names}
@@ -361,6 +289,60 @@ class Tuner(Node):
         return self._write(
             sc, key, before_ep, before, after_ep, after, tuned, history, settings_after
         )
+
+    def _prepare_plant(self, sc, n: int):
+        """The scenario's plant settings; ``episode_samples`` makes a lockstep plant
+        hold after each episode, so nothing runs (or is recorded) between episodes."""
+        plant = {
+            "model_units": sc.plant.model_units,
+            "friction": sc.plant.friction,
+            "U0": sc.plant.U0,
+            "initial_angle": sc.reference.initial,
+            "episode_samples": n,
+        }
+        with self._changes:
+            if self._stopping.is_set():
+                raise EpisodeError("stopped")
+            self._save("plant", plant)
+            self._set_plant(plant)
+
+    def _offline(self, sc, base, settings, values_of, n: int):
+        """PSO on the batch simulator, then the best distinct candidates live; the
+        best live one wins (the first on a tie)."""
+        ref = sc.reference.series(n, sc.sample_time)
+        res = pso.tune(sc.plant, base, ref, settings, initial_angle=sc.reference.initial)
+        self.get_logger().info(
+            f"offline PSO: {settings.iterations} x {settings.particles} episodes "
+            f"in {res.wall_time:.2f} s, best simulated ITAE {res.best_fitness:.6g}"
+        )
+        trials = []
+        for i, (x, simulated) in enumerate(distinct_best(res, self.guard.values["confirm"])):
+            _, m = self.episode(f"confirm {i}", values_of(x), n)
+            gains = ", ".join(f"{k}={v:.4f}" for k, v in zip(settings.parameters, x, strict=True))
+            self.get_logger().info(
+                f"confirm {i}: {gains}: live ITAE {m['itae']:.6g}, simulated {simulated:.6g}"
+            )
+            trials.append((m["itae"], i, x))
+        return min(trials, key=lambda tr: (tr[0], tr[1]))[2], res.history
+
+    def _online(self, sc, base, settings, values_of, n: int):
+        """PSO with every fitness evaluation a live episode."""
+        count = 0
+
+        def live_fitness(pos):
+            nonlocal count
+            out = np.empty(pos.shape[0])
+            for i, x in enumerate(pos):
+                _, m = self.episode(f"online {count}", values_of(x), n)
+                count += 1
+                out[i] = m["itae"]
+            return out
+
+        res = pso.minimize(live_fitness, settings, progress=False, desc="online PSO")
+        self.get_logger().info(
+            f"online PSO: {count} live episodes, best ITAE {res.best_fitness:.6g}"
+        )
+        return res.best, res.history
 
     def _write(
         self, sc, key, before_ep, before, after_ep, after, tuned, history, settings_after
@@ -385,7 +367,9 @@ class Tuner(Node):
             tuned_yaml(self.guard.values["controller"], settings_after, comment)
         )
         if before_ep is not None and after_ep is not None:
-            plot_before_after(before_ep, after_ep, self.bag / "before_after.png", sc.id)
+            plot_before_after(
+                before_ep, after_ep, self.bag / "before_after.png", sc.id, settings_after
+            )
         self.get_logger().info(f"wrote {self.bag}/summary.json, tuned.yaml, before_after.png")
         return summary
 
@@ -402,27 +386,41 @@ class Tuner(Node):
             self.recorder.close()
 
 
-def plot_before_after(before: Episode, after: Episode, path: Path, title: str):
-    import matplotlib
+def distinct_best(res, k: int, decimals: int = 9) -> list[tuple[np.ndarray, float]]:
+    """The ``k`` best finite (position, fitness) pairs a PSO run evaluated, best first,
+    no two at the same position (rounded to ``decimals``): a converged swarm evaluates
+    one point many times, and confirming it live again and again says nothing new."""
+    flat_f = res.fitness.reshape(-1)
+    flat_x = res.positions.reshape(len(flat_f), -1)
+    picks, seen = [], set()
+    for j in np.argsort(flat_f, kind="stable"):
+        key = tuple(np.round(flat_x[j], decimals))
+        if key not in seen and math.isfinite(flat_f[j]):
+            seen.add(key)
+            picks.append((flat_x[j], float(flat_f[j])))
+            if len(picks) == k:
+                break
+    return picks
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for ep, name in ((before, "before"), (after, "after")):
-        ax[0].plot(ep.t, ep.y * DEG_PER_RAD, label=name)
-        ax[1].plot(ep.t, ep.state["u_cmd"], label=name)
-    ax[0].plot(before.t, before.state["ref"] * DEG_PER_RAD, "k--", lw=0.8, label="reference")
-    ax[0].set_ylabel("angle (deg)")
-    ax[1].set_ylabel("commanded voltage (V)")
-    ax[1].set_xlabel("time (s)")
-    ax[0].set_title(f"{title}: before and after tuning (live episodes)")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-        a.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+def plot_before_after(before: Episode, after: Episode, path: Path, title: str, params: dict):
+    """The bag tool's overlay figure of the two live episodes."""
+    from theodolite_bag.episodes import Episode as Recorded
+    from theodolite_bag.plot import plot_episodes
+
+    recorded = [
+        Recorded(
+            index=i,
+            name=name,
+            plant_episode=ep.episode,
+            start_ns=int(ep.stamp[0] * 1e9),
+            end_ns=int(ep.stamp[-1] * 1e9),
+            data={**ep.state, "t": ep.t, "y": ep.y, "omega": ep.omega},
+            controller_params=params,
+        )
+        for i, (name, ep) in enumerate((("before", before), ("after", after)))
+    ]
+    plot_episodes(recorded, path, overlay=True, title=f"{title}: before and after tuning")
 
 
 def main(args=None) -> int:
