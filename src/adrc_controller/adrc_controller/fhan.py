@@ -2,16 +2,8 @@
 
 import math
 
+import numpy as np
 from numba import njit
-
-
-@njit(cache=True)
-def _sgn(x):
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return 0.0
 
 
 @njit(cache=True)
@@ -22,11 +14,11 @@ def fhan(x1, x2, r, h0):
     a0 = h0 * x2
     y = x1 + a0
     a1 = math.sqrt(d * (d + 8.0 * abs(y)))
-    a2 = a0 + _sgn(y) * (a1 - d) / 2.0
-    sy = (_sgn(y + d) - _sgn(y - d)) / 2.0
+    a2 = a0 + np.sign(y) * (a1 - d) / 2.0
+    sy = (np.sign(y + d) - np.sign(y - d)) / 2.0
     a = (a0 + y - a2) * sy + a2
-    sa = (_sgn(a + d) - _sgn(a - d)) / 2.0
-    return -r * (a / d - _sgn(a)) * sa - r * _sgn(a)
+    sa = (np.sign(a + d) - np.sign(a - d)) / 2.0
+    return -r * (a / d - np.sign(a)) * sa - r * np.sign(a)
 
 
 def fhan_piecewise(x1, x2, r, h0):

@@ -35,16 +35,6 @@ def stribeck_magnitude(w, c):
 
 
 @njit(cache=True)
-def sgn(x):
-    """Sign with sgn(0) = 0."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return 0.0
-
-
-@njit(cache=True)
 def ripple_torque(x1, c):
     """Cogging ripple locked to the physical angle: A sin(N theta_rad + phi)."""
     return c[P_RIPA] * math.sin(c[P_RIPN] * (x1 * c[P_RAD]) + c[P_RIPPHI])

@@ -7,7 +7,7 @@ in ``substeps`` RK4 steps with the voltage held (zero-order hold).
 Friction ``stick`` (Karnopp): at w = 0 the shaft stays while |Tdrive| <= fs; a sign
 change of w inside a step ends that step at w = 0 (located by regula falsi) and the
 stick test runs again for the rest of it, so the plant never chatters around w = 0.
-Friction ``slide``: the Stribeck curve with sgn(0) = 0 evaluated at every RK4 stage,
+Friction ``slide``: the Stribeck curve with sgn(0) = 0 (np.sign) evaluated at every RK4 stage,
 no stick test (eq. 5 taken literally).
 
 The JIT-compiled functions here are the only implementation of the plant: the node
@@ -41,7 +41,6 @@ from .friction import (
     drive_torque_at_rest,
     load_torque,
     ripple_torque,
-    sgn,
     stribeck_magnitude,
 )
 
@@ -52,7 +51,7 @@ _MAX_EVENTS = 4  # reversals handled inside one sub-step; more would be numerica
 def _accel(x1, x2, u, t, d, c):
     """dx2/dt with friction direction ``d`` (+1/-1 fixed, or 0: sgn of x2 itself)."""
     if d == 0.0:
-        tf = stribeck_magnitude(x2, c) * sgn(x2)
+        tf = stribeck_magnitude(x2, c) * np.sign(x2)
     else:
         tf = stribeck_magnitude(x2, c) * d
     return c[P_A] * x2 + c[P_B] * u - (tf + ripple_torque(x1, c) + load_torque(t, c)) / c[P_J]
@@ -81,9 +80,9 @@ def _substep_stick(x1, x2, u, t, dt, c):
             td = drive_torque_at_rest(x1, u, t, c)
             if abs(td) <= c[P_FS]:
                 return x1, 0.0
-            d = sgn(td)
+            d = np.sign(td)
         else:
-            d = sgn(x2)
+            d = np.sign(x2)
         n1, n2 = _rk4(x1, x2, u, t, remaining, d, c)
         if n2 * d >= 0.0:
             return n1, n2
@@ -164,11 +163,11 @@ def encoder_reading(x1, x2, noise, resolution, c):
 def friction_torque(x1, x2, u, t, c):
     """Friction torque acting at state (x1, x2) with voltage u (static while stuck)."""
     if x2 != 0.0:
-        return stribeck_magnitude(x2, c) * sgn(x2)
+        return stribeck_magnitude(x2, c) * np.sign(x2)
     td = drive_torque_at_rest(x1, u, t, c)
     if c[P_STICK] != 0.0 and abs(td) <= c[P_FS]:
         return td
-    return c[P_FS] * sgn(td) if c[P_STICK] != 0.0 else 0.0
+    return c[P_FS] * np.sign(td) if c[P_STICK] != 0.0 else 0.0
 
 
 TRUTH_FIELDS = (
