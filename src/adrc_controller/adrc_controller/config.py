@@ -1,17 +1,22 @@
 """Controller configuration: one schema for every gain (name, default, description,
-unit, range), a frozen dataclass validated as a whole, and the flat gain array the
-JIT-compiled step reads. Defaults are the paper's conventional ADRC (model.md S4).
+unit, range), the frozen dataclass made from it and validated as a whole, and the flat
+gain array the JIT-compiled step reads. Defaults are the paper's conventional ADRC
+(model.md S4); :data:`SCHEMA` is the only place they are written.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from theodolite_common.schema import ParameterError, ParamSpec, Schema
+from theodolite_common.schema import (
+    ParameterError,
+    ParamSpec,
+    Schema,
+    SchemaConfig,
+    config_dataclass,
+)
 from theodolite_common.units import ANGLE_LIMIT, MODEL_UNITS, model_per_rad
 
 from . import eso, nlsef, ntsm
@@ -132,54 +137,29 @@ SCHEMA = Schema(
     ]
 )
 
-# Index of each entry of the flat gain array the JIT-compiled step reads.
+#: Entries of the flat gain array the JIT-compiled step reads, in order: the setting
+#: of that name in force (``beta1..3``, ``kp``, ``kd`` as the ESO kind and omega_c
+#: make them), ``law`` as its LAW_CODE, ``linear`` 1.0 for the linear ESO, and
+#: ``model_per_rad`` of ``model_units``.
+GAIN_FIELDS = ("law", "linear", "r", "h0", "beta1", "beta2", "beta3", "kp", "kd",
+               "alpha1", "alpha2", "delta", "b0", "ntsm_beta", "ntsm_p", "ntsm_q",
+               "ntsm_k", "ntsm_lg", "ntsm_eta", "ntsm_phi", "voltage_limit",
+               "sample_time", "model_per_rad")  # fmt: skip
 (G_LAW, G_LINEAR, G_R, G_H0, G_B1, G_B2, G_B3, G_KP, G_KD, G_A1, G_A2, G_DELTA, G_B0,
- G_NB, G_P, G_Q, G_K, G_LG, G_ETA, G_PHI, G_UMAX, G_H, G_MPR) = range(23)  # fmt: skip
-N_GAINS = 23
+ G_NB, G_P, G_Q, G_K, G_LG, G_ETA, G_PHI, G_UMAX, G_H, G_MPR) = range(len(GAIN_FIELDS))  # fmt: skip
+N_GAINS = len(GAIN_FIELDS)
 LAW_CODE = {name: i for i, name in enumerate(LAWS)}
 
 
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Every controller setting, checked as a whole when made."""
-
-    model_units: str = "paper"
-    law: str = "nlsef"
-    eso: str = "nonlinear"
-    r: float = 16.0
-    h0: float = 0.001
-    beta1: float = 40.0
-    beta2: float = 1000.0
-    beta3: float = 8000.0
-    omega_o: float = 15.0
-    kp: float = 25.0
-    kd: float = 10.0
-    omega_c: float = 0.0
-    alpha1: float = 0.75
-    alpha2: float = 1.25
-    delta: float = 0.2
-    b0: float = 1.7
-    ntsm_beta: float = 5.0
-    ntsm_p: int = 5
-    ntsm_q: int = 3
-    ntsm_k: float = 10.0
-    ntsm_lg: float = 0.78
-    ntsm_eta: float = 0.2
-    ntsm_phi: float = 0.0
-    voltage_limit: float = 9.0
-    sample_time: float = 0.001
-    feedback_timeout: float = 0.02
-    reference_mode: str = "topic"
-    reference_target: float = 0.0
-    reference_rate: float = 0.0
+@config_dataclass(SCHEMA)
+class ControllerConfig(SchemaConfig):
+    """Every controller setting, one field per :data:`SCHEMA` parameter (its default
+    included), checked as a whole when made."""
 
     def __post_init__(self):
-        values = dataclasses.asdict(self)
+        # +inf is allowed in the core (unlimited sweeps), not through ROS
         unlimited = math.isinf(self.voltage_limit) and self.voltage_limit > 0
-        if unlimited:  # allowed in the core (unlimited sweeps), not through ROS
-            values.pop("voltage_limit")
-        for name, value in SCHEMA.check(values).items():
-            object.__setattr__(self, name, value)
+        self.check_schema(skip=("voltage_limit",) if unlimited else ())
         try:
             ntsm.check_exponents(self.ntsm_p, self.ntsm_q)
         except ValueError as err:
@@ -202,13 +182,6 @@ class ControllerConfig:
         if not self.r * self.h0 * self.h0 > 0.0:
             raise ParameterError(f"r*h0^2 = {self.r * self.h0**2:g} underflows: TD unusable")
 
-    @classmethod
-    def from_values(cls, values: dict) -> ControllerConfig:
-        return cls(**values)
-
-    def replace(self, **changes) -> ControllerConfig:
-        return dataclasses.replace(self, **changes)
-
     @property
     def beta(self) -> tuple[float, float, float]:
         """ESO gains in force: beta1..3, or from omega_o for the linear ESO."""
@@ -227,21 +200,19 @@ class ControllerConfig:
         return eso.hurwitz_stable(self.beta, self.delta, self.eso)
 
     def gains(self) -> np.ndarray:
-        g = np.zeros(N_GAINS)
-        g[G_LAW] = LAW_CODE[self.law]
-        g[G_LINEAR] = 1.0 if self.eso == "linear" else 0.0
-        g[G_R], g[G_H0] = self.r, self.h0
-        g[G_B1], g[G_B2], g[G_B3] = self.beta
-        g[G_KP], g[G_KD] = self.kp_kd
-        g[G_A1], g[G_A2], g[G_DELTA], g[G_B0] = self.alpha1, self.alpha2, self.delta, self.b0
-        g[G_NB], g[G_P], g[G_Q] = self.ntsm_beta, self.ntsm_p, self.ntsm_q
-        g[G_K], g[G_LG], g[G_ETA], g[G_PHI] = (
-            self.ntsm_k,
-            self.ntsm_lg,
-            self.ntsm_eta,
-            self.ntsm_phi,
+        """The flat gain array of the JIT-compiled step, in :data:`GAIN_FIELDS` order."""
+        (b1, b2, b3), (kp, kd) = self.beta, self.kp_kd
+        in_force = {
+            "law": LAW_CODE[self.law],
+            "linear": 1.0 if self.eso == "linear" else 0.0,
+            "beta1": b1,
+            "beta2": b2,
+            "beta3": b3,
+            "kp": kp,
+            "kd": kd,
+            "model_per_rad": model_per_rad(self.model_units),
+        }
+        return np.array(
+            [in_force[name] if name in in_force else getattr(self, name) for name in GAIN_FIELDS],
+            dtype=np.float64,
         )
-        g[G_UMAX] = self.voltage_limit
-        g[G_H] = self.sample_time
-        g[G_MPR] = model_per_rad(self.model_units)
-        return g

@@ -2,11 +2,14 @@
 
 z1 -> the angle, z2 -> its rate, z3 -> the total disturbance f. ``u`` is the voltage
 actually applied during the last sample (after the limit).
+
+The block is its JIT-compiled sample, :func:`eso_update`, and the gain and stability
+helpers below; its settings (``eso``, ``beta1..3``, ``omega_o``, ``delta``, ``b0``) are
+:class:`~adrc_controller.config.ControllerConfig` fields, checked there, and
+:func:`~adrc_controller.controller.controller_step` runs it.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -54,49 +57,3 @@ def discrete_matrix(beta, h: float) -> np.ndarray:
     """The linear ESO's error dynamics matrix per sample (its poles are eigenvalues)."""
     b1, b2, b3 = beta
     return np.eye(3) + h * np.array([[-b1, 1.0, 0.0], [-b2, 0.0, 1.0], [-b3, 0.0, 0.0]])
-
-
-@dataclass(frozen=True)
-class ESOConfig:
-    kind: str = "nonlinear"
-    beta: tuple[float, float, float] = (40.0, 1000.0, 8000.0)
-    delta: float = 0.2
-    b0: float = 1.7
-    h: float = 0.001
-
-    def __post_init__(self):
-        if self.kind not in ESO_KINDS:
-            raise ValueError(f"ESO kind must be one of {ESO_KINDS}, got {self.kind!r}")
-        if len(self.beta) != 3 or not all(np.isfinite(b) and b > 0 for b in self.beta):
-            raise ValueError(f"ESO gains beta1..3 must be finite and > 0, got {self.beta}")
-        for name in ("delta", "b0", "h"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"ESO {name} must be finite and > 0, got {value}")
-
-    @classmethod
-    def linear(cls, omega0: float, **kw) -> ESOConfig:
-        if not (np.isfinite(omega0) and omega0 > 0):
-            raise ValueError(f"ESO bandwidth omega0 must be finite and > 0, got {omega0}")
-        return cls(kind="linear", beta=bandwidth_gains(omega0), **kw)
-
-
-class ESO:
-    """ESO on a batch of ``n`` loops (arrays), or on one (n = 1)."""
-
-    def __init__(self, config: ESOConfig | None = None, n: int = 1):
-        self.config = config or ESOConfig()
-        self.z = np.zeros((n, 3))
-
-    def reset(self, z1=0.0, z2=0.0, z3=0.0):
-        self.z[:] = (z1, z2, z3)
-
-    def update(self, y, u):
-        c = self.config
-        y = np.broadcast_to(np.asarray(y, dtype=float), self.z.shape[:1])
-        u = np.broadcast_to(np.asarray(u, dtype=float), self.z.shape[:1])
-        for i in range(self.z.shape[0]):
-            self.z[i] = eso_update(
-                *self.z[i], y[i], u[i], *c.beta, c.delta, c.b0, c.h, c.kind == "linear"
-            )
-        return self.z

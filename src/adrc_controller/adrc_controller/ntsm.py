@@ -1,8 +1,11 @@
-"""Nonsingular terminal sliding mode law (paper eqs. 20-21, Feng-Yu-Man)."""
+"""Nonsingular terminal sliding mode law (paper eqs. 20-21, Feng-Yu-Man).
+
+The block is its JIT-compiled law, :func:`ntsm_law`, and :func:`check_exponents`; its
+settings (``ntsm_*``, ``b0``) are :class:`~adrc_controller.config.ControllerConfig`
+fields, checked there, and :func:`~adrc_controller.controller.controller_step` runs it.
+"""
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -31,39 +34,3 @@ def check_exponents(p, q):
             raise ValueError(f"NTSM {name} must be a positive odd integer, got {v}")
     if not q < p < 2 * q:
         raise ValueError(f"NTSM exponents need q < p < 2q, got p={p:g}, q={q:g}")
-
-
-@dataclass(frozen=True)
-class NTSMConfig:
-    beta: float = 5.0
-    p: int = 5
-    q: int = 3
-    k: float = 10.0
-    lg: float = 0.78
-    eta: float = 0.2
-    phi: float = 0.0
-    b0: float = 1.7
-
-    def __post_init__(self):
-        check_exponents(self.p, self.q)
-        for name in ("beta", "k", "lg", "eta", "phi", "b0"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0 or (value == 0 and name in ("beta", "b0")):
-                raise ValueError(f"NTSM {name} must be finite and >= 0 (beta, b0 > 0), got {value}")
-
-
-class NTSM:
-    """Stateless law; ``update`` returns (u before the limit, s) for arrays."""
-
-    def __init__(self, config: NTSMConfig | None = None):
-        self.config = config or NTSMConfig()
-
-    def reset(self):
-        pass
-
-    def update(self, v1, v2, fh, z1, z2, z3):
-        c = self.config
-        law = np.vectorize(
-            lambda *a: ntsm_law(*a, c.beta, float(c.p), float(c.q), c.k, c.lg, c.eta, c.phi, c.b0)
-        )
-        return law(v1, v2, fh, z1, z2, z3)

@@ -7,14 +7,23 @@ import pytest
 
 from adrc_controller import config as cfgmod
 from adrc_controller.config import SCHEMA, ControllerConfig
-from theodolite_common.schema import ParameterError
+from theodolite_common.schema import ParameterError, SchemaConfig, config_dataclass
 
 
-def test_dataclass_and_schema_declare_the_same_defaults():
-    # two declarations of one thing: they must not drift apart
-    fields = {f.name: f.default for f in dataclasses.fields(ControllerConfig)}
-    assert fields == SCHEMA.defaults()
+def test_fields_and_defaults_come_from_the_schema():
+    fields = dataclasses.fields(ControllerConfig)
+    assert [f.name for f in fields] == [spec.name for spec in SCHEMA]
+    assert {f.name: f.default for f in fields} == SCHEMA.defaults()
+    assert all(f.metadata["spec"] is SCHEMA.specs[f.name] for f in fields)
     ControllerConfig.from_values(SCHEMA.defaults())
+
+
+def test_a_schema_parameter_cannot_be_declared_twice():
+    with pytest.raises(TypeError, match="beta1"):
+
+        @config_dataclass(SCHEMA)
+        class _Twice(SchemaConfig):
+            beta1: float = 41.0
 
 
 def test_every_parameter_is_documented_and_bounded():
@@ -51,6 +60,18 @@ def test_gain_array():
     assert tuple(g[[cfgmod.G_KP, cfgmod.G_KD]]) == (400.0, 40.0)
     assert g[cfgmod.G_MPR] == 1.0
     assert ControllerConfig().gains()[cfgmod.G_MPR] == pytest.approx(180.0 / math.pi)
+
+
+def test_gain_array_copies_each_direct_setting_to_its_named_entry():
+    c = ControllerConfig(r=17.0, h0=0.002, beta1=41.0, alpha1=0.7, ntsm_p=7, ntsm_q=5)
+    g = c.gains()
+    direct = [name for name in cfgmod.GAIN_FIELDS if name in SCHEMA and name != "law"]
+    assert len(direct) == cfgmod.N_GAINS - 3  # law, linear, model_per_rad are coded
+    for name in direct:
+        assert g[cfgmod.GAIN_FIELDS.index(name)] == getattr(c, name), name
+    named = {cfgmod.G_B1: "beta1", cfgmod.G_NB: "ntsm_beta", cfgmod.G_PHI: "ntsm_phi"}
+    named |= {cfgmod.G_UMAX: "voltage_limit", cfgmod.G_H: "sample_time"}
+    assert all(cfgmod.GAIN_FIELDS[i] == name for i, name in named.items())
 
 
 def test_unlimited_voltage_only_in_the_core():
@@ -101,6 +122,12 @@ INVALID = [
     ({"r": "fast"}, "number"),
     ({"kp": True}, "number"),
     ({"law": 1}, "string"),
+    ({"r": -1.0}, "r"),
+    ({"r": math.inf}, "finite"),
+    ({"sample_time": math.nan}, "finite"),
+    ({"kd": math.nan}, "finite"),
+    ({"omega_o": math.nan}, "finite"),
+    ({"ntsm_lg": math.nan}, "finite"),
 ]
 
 

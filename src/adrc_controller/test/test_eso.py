@@ -8,14 +8,13 @@ import pytest
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import S_Z3, Controller
 from adrc_controller.eso import (
-    ESO,
-    ESOConfig,
     bandwidth_gains,
     discrete_matrix,
     eso_update,
     hurwitz_stable,
     small_signal_gains,
 )
+from theodolite_common.schema import ParameterError
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import Plant, total_disturbance
 
@@ -37,7 +36,7 @@ def _transition_matrix(omega0, h=T):
 def test_linear_eso_poles(omega0):
     # model.md fixes beta = (3w, 3w^2, w^3): the continuous poles are all at -w. Forward
     # Euler maps a pole s to 1 + s*T, so the discrete triple pole is exactly 1 - w*T; the
-    # issue's exp(-w*T) is the exact (ZOH) image of -w, which 1 - w*T equals to
+    # exp(-w*T), the exact (ZOH) image of -w, equals 1 - w*T to
     # O((w*T)^2): 0 <= exp(-x) - (1 - x) <= x^2/2 for x >= 0 (Taylor with remainder).
     M = _transition_matrix(omega0)
     assert np.allclose(M, discrete_matrix(bandwidth_gains(omega0), T), rtol=0, atol=1e-15)
@@ -125,41 +124,25 @@ def test_tracks_a_sinusoidal_load_within_the_observer_lag(omega0):
     assert np.max(np.abs(f)) > 1.5  # the disturbance is really there
 
 
-def test_batch_class_matches_the_scalar_function():
-    cfg = ESOConfig()
-    eso = ESO(cfg, n=2)
-    ys, us = np.array([0.1, -0.3]), np.array([1.0, 2.0])
-    z = np.zeros((2, 3))
-    for _ in range(100):
-        eso.update(ys, us)
-        z = np.array(
-            [
-                eso_update(*z[i], ys[i], us[i], *cfg.beta, cfg.delta, cfg.b0, cfg.h, False)
-                for i in range(2)
-            ]
-        )
-        assert np.array_equal(eso.z, z)
-
-
 @pytest.mark.parametrize(
     "bad",
     [
-        {"beta": (0.0, 1.0, 1.0)},
-        {"beta": (1.0, math.nan, 1.0)},
-        {"beta": (1.0, 1.0)},
+        {"beta1": 0.0},
+        {"beta2": math.nan},
         {"b0": 0.0},
         {"b0": -1.7},
         {"delta": 0.0},
-        {"h": -1e-3},
-        {"kind": "kalman"},
+        {"sample_time": -1e-3},
+        {"eso": "kalman"},
     ],
 )
 def test_invalid_settings_refused(bad):
-    with pytest.raises(ValueError):
-        ESOConfig(**bad)
+    # the ESO's settings are ControllerConfig's, checked there
+    with pytest.raises(ParameterError):
+        ControllerConfig(**bad)
 
 
 @pytest.mark.parametrize("omega0", [0.0, -5.0, math.nan, math.inf])
 def test_invalid_bandwidth_refused(omega0):
-    with pytest.raises(ValueError):
-        ESOConfig.linear(omega0)
+    with pytest.raises(ParameterError, match="omega_o"):
+        ControllerConfig(eso="linear", omega_o=omega0)

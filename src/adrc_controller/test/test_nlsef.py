@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from adrc_controller.config import ControllerConfig
 from adrc_controller.fal import fal
-from adrc_controller.nlsef import NLSEF, NLSEFConfig, bandwidth_gains, nlsef_law, nlsef_u0
+from adrc_controller.nlsef import bandwidth_gains, nlsef_law, nlsef_u0
+from theodolite_common.schema import ParameterError
 
 
 def test_bandwidth_gains_are_the_unswapped_ones():
@@ -30,13 +32,6 @@ def test_law_cancels_the_disturbance_estimate():
     assert u == pytest.approx((u0 - z3) / 1.7)
 
 
-def test_class_matches_the_scalar_function():
-    law = NLSEF()
-    u, u0 = law.update(np.array([0.4, -0.4]), 0.0, 0.0, 0.0, 1.0)
-    for i, v1 in enumerate((0.4, -0.4)):
-        assert (u[i], u0[i]) == nlsef_law(v1, 0.0, 0.0, 0.0, 1.0, 25.0, 10.0, 0.75, 1.25, 0.2, 1.7)
-
-
 @pytest.mark.parametrize(
     "bad",
     [
@@ -49,5 +44,6 @@ def test_class_matches_the_scalar_function():
     ],
 )
 def test_invalid_settings_refused(bad):
-    with pytest.raises(ValueError):
-        NLSEFConfig(**bad)
+    # the law's settings are ControllerConfig's, checked there
+    with pytest.raises(ParameterError):
+        ControllerConfig(**bad)

@@ -15,7 +15,8 @@ from numba import njit
 
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import S_S, S_V1, Controller
-from adrc_controller.ntsm import NTSM, NTSMConfig, check_exponents, ntsm_law
+from adrc_controller.ntsm import check_exponents, ntsm_law
+from theodolite_common.schema import ParameterError
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import Plant
 
@@ -112,18 +113,10 @@ def test_cancels_disturbance_and_feeds_forward_the_profile():
     assert u == pytest.approx((3.0 - 0.5) / B0)
 
 
-def test_class_matches_the_scalar_function():
-    law = NTSM()
-    u, s = law.update(np.array([0.0, 0.1]), 0.0, 0.0, np.array([0.3, -0.2]), 0.1, 0.0)
-    for i, (v1, z1) in enumerate([(0.0, 0.3), (0.1, -0.2)]):
-        ui, si = ntsm_law(v1, 0.0, 0.0, z1, 0.1, 0.0, BETA, P, Q, K, LG, ETA, 0.0, B0)
-        assert u[i] == ui and s[i] == si
-
-
 @pytest.mark.parametrize(("p", "q"), [(5, 3), (7, 5), (9, 7), (11, 7), (13, 9), (5.0, 3.0)])
 def test_valid_exponents(p, q):
     check_exponents(p, q)
-    NTSMConfig(p=p, q=q)
+    ControllerConfig(law="ntsm", ntsm_p=p, ntsm_q=q)
 
 
 @pytest.mark.parametrize(
@@ -145,22 +138,24 @@ def test_valid_exponents(p, q):
 def test_invalid_exponents_refused(p, q, why):
     with pytest.raises(ValueError, match=why):
         check_exponents(p, q)
-    with pytest.raises(ValueError, match=why):
-        NTSMConfig(p=p, q=q)
+    # the schema may refuse first (range, integer), with its own reason
+    with pytest.raises(ParameterError):
+        ControllerConfig(law="ntsm", ntsm_p=p, ntsm_q=q)
 
 
 @pytest.mark.parametrize(
     "bad",
     [
-        {"beta": 0.0},
-        {"beta": -1.0},
+        {"ntsm_beta": 0.0},
+        {"ntsm_beta": -1.0},
         {"b0": 0.0},
-        {"k": -1.0},
-        {"lg": math.nan},
-        {"eta": math.inf},
-        {"phi": -0.1},
+        {"ntsm_k": -1.0},
+        {"ntsm_lg": math.nan},
+        {"ntsm_eta": math.inf},
+        {"ntsm_phi": -0.1},
     ],
 )
 def test_invalid_gains_refused(bad):
-    with pytest.raises(ValueError):
-        NTSMConfig(**bad)
+    # the law's settings are ControllerConfig's, checked there
+    with pytest.raises(ParameterError):
+        ControllerConfig(law="ntsm", **bad)

@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 from numba import njit
 
-from adrc_controller.td import TD, TDConfig, td_update
+from adrc_controller.config import ControllerConfig
+from adrc_controller.td import td_update
+from theodolite_common.schema import ParameterError
 
 H = 1e-3
 
@@ -85,22 +87,10 @@ def test_larger_h0_filters_and_is_slower():
     assert 0.4 - slow[n] > 100 * abs(0.4 - fast[n])
 
 
-def test_batch_class_matches_the_scalar_function():
-    td = TD(TDConfig(r=16.0), n=3)
-    cmd = np.array([0.4, -1.0, 0.0])
-    singles = [(0.0, 0.0)] * 3
-    for _ in range(500):
-        v1, v2, fh = td.update(cmd)
-        singles = [
-            td_update(a, b, c, 16.0, H, H)[:2] for (a, b), c in zip(singles, cmd, strict=True)
-        ]
-        assert np.array_equal(v1, [s[0] for s in singles])
-        assert np.array_equal(v2, [s[1] for s in singles])
-
-
 @pytest.mark.parametrize(
-    "bad", [{"r": 0.0}, {"r": -1.0}, {"h0": 0.0}, {"h": math.nan}, {"r": math.inf}]
+    "bad", [{"r": 0.0}, {"r": -1.0}, {"h0": 0.0}, {"sample_time": math.nan}, {"r": math.inf}]
 )
 def test_invalid_settings_refused(bad):
-    with pytest.raises(ValueError):
-        TDConfig(**bad)
+    # the TD's settings are ControllerConfig's, checked there
+    with pytest.raises(ParameterError):
+        ControllerConfig(**bad)

@@ -1,10 +1,13 @@
 """Parameter schemas: one declaration per parameter (name, default, description,
-unit, range) that both documents and validates it. Pure Python: the ROS wrapper in
-:mod:`theodolite_common.ros_params` declares node parameters from the same schema.
+unit, range) that documents it, validates it and gives the config dataclasses their
+fields. Pure Python: the ROS wrapper in :mod:`theodolite_common.ros_params` declares
+node parameters from the same schema, and :func:`config_dataclass` makes a frozen
+dataclass with one field per parameter, so no default is written twice.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -121,3 +124,49 @@ class Schema:
         new = dict(current)
         new.update(self.check(changes))
         return new
+
+
+def config_dataclass(schema: Schema):
+    """Class decorator: a frozen dataclass with one field per parameter of ``schema``.
+
+    The fields come first, in schema order, typed by each parameter's kind, with its
+    default and its :class:`ParamSpec` as ``metadata["spec"]``; fields the class
+    declares itself (settings that are no parameter) follow. Subclass
+    :class:`SchemaConfig` for the checks and helpers every such config shares.
+    """
+
+    def make(cls):
+        own = dict(cls.__dict__.get("__annotations__", {}))
+        clash = sorted(set(own) & set(schema.specs))
+        if clash:
+            raise TypeError(f"{cls.__name__} declares schema parameters again: {clash}")
+        for spec in schema:
+            field = dataclasses.field(default=spec.default, metadata={"spec": spec})
+            setattr(cls, spec.name, field)
+        cls.__annotations__ = {**{s.name: s.kind for s in schema}, **own}
+        cls.SCHEMA = schema
+        return dataclass(frozen=True)(cls)
+
+    return make
+
+
+class SchemaConfig:
+    """Base of a :func:`config_dataclass`: whole-set construction and the schema check."""
+
+    SCHEMA: Schema
+
+    @classmethod
+    def from_values(cls, values: Mapping):
+        return cls(**values)
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+    def check_schema(self, skip: Iterable[str] = ()) -> None:
+        """Check every schema parameter but ``skip`` and store it converted (an int
+        given for a float becomes the float); for ``__post_init__``."""
+        skipped = set(skip)
+        names = [name for name in self.SCHEMA.specs if name not in skipped]
+        checked = self.SCHEMA.check({name: getattr(self, name) for name in names})
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)

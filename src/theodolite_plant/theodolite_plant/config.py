@@ -1,19 +1,24 @@
 """Plant configuration: Table 1 of the paper as one schema and a frozen dataclass.
 
 The schema is the single declaration of every plant parameter (name, default,
-description, unit, range); the plant node declares its ROS parameters from it, and
+description, unit, range); the plant node declares its ROS parameters from it,
+:class:`PlantConfig` takes its fields and defaults from it, and
 :func:`PlantConfig.from_values` validates a whole set with the same rules.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from theodolite_common.schema import ParameterError, ParamSpec, Schema
+from theodolite_common.schema import (
+    ParameterError,
+    ParamSpec,
+    Schema,
+    SchemaConfig,
+    config_dataclass,
+)
 from theodolite_common.units import MODEL_UNITS, model_per_rad
 
 FRICTION_MODELS = ("stick", "slide")
@@ -100,50 +105,29 @@ SCHEMA = Schema(
     ]
 )
 
-# Index of each coefficient in the flat array the JIT-compiled model reads.
+#: Entries of the flat coefficient array the JIT-compiled model reads, in order: the
+#: parameter of that name, or the derived ``a``, ``b``, ``rad_per_model``, ``stick``
+#: (1.0 for stick friction), ``load_sine_omega`` (rad/s) and ``effective_substeps``.
+COEFF_FIELDS = ("a", "b", "J", "kT", "ra", "ke", "kv", "fc", "fs", "omega_s",
+                "ripple_amplitude", "ripple_teeth", "ripple_phase", "rad_per_model", "U0",
+                "stick", "load_torque", "load_step_time", "load_step_torque",
+                "load_sine_amplitude", "load_sine_omega", "load_sine_phase",
+                "effective_substeps", "sample_time")  # fmt: skip
 (P_A, P_B, P_J, P_KT, P_RA, P_KE, P_KV, P_FC, P_FS, P_WS, P_RIPA, P_RIPN, P_RIPPHI,
  P_RAD, P_U0, P_STICK, P_L0, P_LSTEP_T, P_LSTEP, P_LSIN_A, P_LSIN_W, P_LSIN_PHI,
- P_SUBSTEPS, P_H) = range(24)  # fmt: skip
-N_COEFFS = 24
+ P_SUBSTEPS, P_H) = range(len(COEFF_FIELDS))  # fmt: skip
+N_COEFFS = len(COEFF_FIELDS)
 
 
-@dataclass(frozen=True)
-class PlantConfig:
-    """Every plant parameter; defaults are Table 1 of the paper (model.md)."""
+@config_dataclass(SCHEMA)
+class PlantConfig(SchemaConfig):
+    """Every plant parameter, one field per :data:`SCHEMA` entry with its default
+    (Table 1 of the paper, model.md), and the sample time, which is no parameter."""
 
-    model_units: str = "paper"
-    friction: str = "stick"
-    U0: float = 9.0
-    ra: float = 2.76
-    kT: float = 1.2
-    kv: float = 0.2
-    ke: float = 0.7
-    J: float = 0.2
-    fc: float = 2.0
-    fs: float = 2.6
-    omega_s: float = 0.06
-    ripple_amplitude: float = 0.154
-    ripple_teeth: int = 79
-    ripple_phase: float = 0.0
-    load_torque: float = 0.0
-    load_step_time: float = 0.0
-    load_step_torque: float = 0.0
-    load_sine_amplitude: float = 0.0
-    load_sine_frequency: float = 0.0
-    load_sine_phase: float = 0.0
-    substeps: int = 4
-    substeps_slide: int = 16
-    encoder_cpr: int = 2**23
-    encoder_noise: float = 0.0
-    noise_seed: int = 0
     sample_time: float = SAMPLE_TIME
 
     def __post_init__(self):
-        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        values.pop("sample_time")
-        checked = SCHEMA.check(values)
-        for name, value in checked.items():
-            object.__setattr__(self, name, value)
+        self.check_schema()
         if self.fs < self.fc:
             raise ParameterError(f"fs ({self.fs:g} N*m) must be >= fc ({self.fc:g} N*m)")
         if not (math.isfinite(self.sample_time) and self.sample_time > 0):
@@ -157,13 +141,6 @@ class PlantConfig:
             raise ParameterError(f"these plant parameters give no usable model: {err}") from None
         if not np.all(np.isfinite(c)):
             raise ParameterError("these plant parameters make a model coefficient overflow")
-
-    @classmethod
-    def from_values(cls, values: dict) -> PlantConfig:
-        return cls(**values)
-
-    def replace(self, **changes) -> PlantConfig:
-        return dataclasses.replace(self, **changes)
 
     @property
     def a(self) -> float:
@@ -189,30 +166,20 @@ class PlantConfig:
         """One encoder count in rad (0 for an ideal encoder)."""
         return 0.0 if self.encoder_cpr == 0 else 2.0 * math.pi / self.encoder_cpr
 
+    @property
+    def rad_per_model(self) -> float:
+        return 1.0 / self.model_per_rad
+
+    @property
+    def stick(self) -> float:
+        """1.0 for the stiction model, 0.0 for slide (the kernel's flag)."""
+        return 1.0 if self.friction == "stick" else 0.0
+
+    @property
+    def load_sine_omega(self) -> float:
+        """Angular frequency of the sinusoidal load (rad/s)."""
+        return 2.0 * math.pi * self.load_sine_frequency
+
     def coeffs(self) -> np.ndarray:
-        """The flat coefficient array of the JIT-compiled model."""
-        c = np.zeros(N_COEFFS)
-        c[P_A], c[P_B], c[P_J] = self.a, self.b, self.J
-        c[P_KT], c[P_RA], c[P_KE], c[P_KV] = self.kT, self.ra, self.ke, self.kv
-        c[P_FC], c[P_FS], c[P_WS] = self.fc, self.fs, self.omega_s
-        c[P_RIPA], c[P_RIPN], c[P_RIPPHI] = (
-            self.ripple_amplitude,
-            self.ripple_teeth,
-            self.ripple_phase,
-        )
-        c[P_RAD] = 1.0 / self.model_per_rad
-        c[P_U0] = self.U0
-        c[P_STICK] = 1.0 if self.friction == "stick" else 0.0
-        c[P_L0], c[P_LSTEP_T], c[P_LSTEP] = (
-            self.load_torque,
-            self.load_step_time,
-            self.load_step_torque,
-        )
-        c[P_LSIN_A], c[P_LSIN_W], c[P_LSIN_PHI] = (
-            self.load_sine_amplitude,
-            2.0 * math.pi * self.load_sine_frequency,
-            self.load_sine_phase,
-        )
-        c[P_SUBSTEPS] = self.effective_substeps
-        c[P_H] = self.sample_time
-        return c
+        """The flat coefficient array of the JIT-compiled model, in COEFF_FIELDS order."""
+        return np.array([getattr(self, name) for name in COEFF_FIELDS], dtype=np.float64)
