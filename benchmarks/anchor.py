@@ -16,7 +16,7 @@ invocation and print their figures beside it and as a ratio to it.
   the figure is simulated seconds (1 ms per sample) per wall second.
 
 Both processes are started in process groups of their own, in a ROS domain of their
-own, and always stopped (graphproc.Processes). Executors: ``events`` (rclpy's
+own, and always stopped (theodolite_common.processes). Executors: ``events`` (rclpy's
 EventsExecutor, spun by ``spin_once`` as the project's loop nodes spin it) and
 ``single`` (SingleThreadedExecutor).
 """
@@ -32,6 +32,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graphproc  # noqa: E402
+
+from theodolite_common.isolation import claim_domain  # noqa: E402
+from theodolite_common.processes import Processes, wait_until  # noqa: E402
 
 T_NS = 1_000_000
 MODES = ("realtime", "lockstep")
@@ -162,18 +165,17 @@ def run(mode: str, kind: str, seconds: float, env: dict | None = None) -> dict:
     """One anchor measurement; returns its figures (see the module docstring)."""
     if env is None:
         env = dict(os.environ)
-        graphproc.claim_domain(env)
+        claim_domain(env)
     samples = int(round(seconds * 1e9 / T_NS))
     logs = graphproc.logdir("anchor-")
     me = [sys.executable, str(Path(__file__).resolve())]
-    with graphproc.Processes(env, logs) as procs:
+    with Processes(logs, env) as procs:
         echo = logs / "echo.json"
         src = logs / "source.json"
         procs.start(
-            "echo", [*me, "--role", "echo", "--executor", kind, "-n", str(samples), str(echo)]
+            [*me, "--role", "echo", "--executor", kind, "-n", str(samples), str(echo)], name="echo"
         )
         procs.start(
-            "source",
             [
                 *me,
                 "--role",
@@ -186,15 +188,16 @@ def run(mode: str, kind: str, seconds: float, env: dict | None = None) -> dict:
                 str(samples),
                 str(src),
             ],
+            name="source",
         )
         limit = time.monotonic() + seconds * 3 + 60
-        while procs.procs["source"].poll() is None:
+        while procs["source"].poll() is None:
             if time.monotonic() > limit:
-                raise RuntimeError(f"anchor source hung: {procs.tail('source')}")
+                raise RuntimeError(f"anchor source hung: {procs['source'].output(2000)}")
             time.sleep(0.1)
         if not src.exists():
-            raise RuntimeError(f"anchor source failed: {procs.tail('source')}")
-        graphproc.wait_for(echo.exists, 5.0)
+            raise RuntimeError(f"anchor source failed: {procs['source'].output(2000)}")
+        wait_until(echo.exists, 5.0)
         res = json.loads(src.read_text())
         res["cpu_pct"] = {"source": res["cpu_pct"]}
         if echo.exists():
@@ -237,9 +240,7 @@ def main(argv=None) -> int:
             res = run(mode, kind, args.duration)
             results.append(res)
             print(describe(res), flush=True)
-    print(f"load average after {graphproc.load()}")
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+    graphproc.finish(results, args.json)
     return 0
 
 

@@ -29,6 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import graphproc  # noqa: E402
 
 from pso_tuner.identify import random_plant  # noqa: E402
+from theodolite_common.isolation import claim_domain  # noqa: E402
+from theodolite_common.processes import Processes  # noqa: E402
 from theodolite_plant.config import PlantConfig  # noqa: E402
 
 REQUIRED = ("J", "kv", "fc", "fs", "ripple_amplitude")
@@ -37,19 +39,19 @@ GOAL_MAX, GOAL_MEDIAN, GOAL_FIT_S = 0.05, 0.03, 60.0
 
 def one(truth: dict, scale: float, tmp: Path) -> tuple[dict, float, float]:
     env = dict(os.environ)
-    graphproc.claim_domain(env)
+    claim_domain(env)
     params = [x for k, v in truth.items() for x in ("-p", f"{k}:={v!r}")]
     sim = ["-p", "use_sim_time:=true"]
     bag, out = tmp / "ident", tmp / "plant.yaml"
-    with graphproc.Processes(env, tmp) as procs:
+    with Processes(tmp, env) as procs:
         procs.start(
-            "plant",
             [str(graphproc.BIN / "theodolite-plant"), "--ros-args", "-p", "clock_mode:=lockstep"]
             + sim
             + params,
+            name="plant",
         )
         procs.start(
-            "controller", [str(graphproc.BIN / "theodolite-controller"), "--ros-args", *sim]
+            [str(graphproc.BIN / "theodolite-controller"), "--ros-args", *sim], name="controller"
         )
         t0 = time.monotonic()
         res = subprocess.run(

@@ -26,9 +26,7 @@ machine is shared.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import signal
 import struct
 import sys
 import time
@@ -38,6 +36,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import anchor  # noqa: E402
 import graphproc  # noqa: E402
 from loop_health import LOOP_TOPICS, controller_params, ros_params  # noqa: E402
+
+from theodolite_common.isolation import claim_domain  # noqa: E402
+from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa: E402
 
 GOAL_RATIO = 0.8  # across processes: x the bare rclpy pair's lockstep speed (anchor.py)
 GOAL_ONE = 3.0  # x real time, both nodes in one process
@@ -74,16 +75,14 @@ def across_processes(args, n: int) -> list[float]:
     from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
+    claim_domain()  # for the processes and this process's own context
     env = dict(os.environ)
-    graphproc.claim_domain(env)
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     _, _, values = controller_params()
     logs = graphproc.logdir("lockstep_speed-")
     speeds = []
-    with graphproc.Processes(env, logs) as procs:
+    with Processes(logs, env) as procs:
         if args.record:
             procs.start(
-                "recorder",
                 [
                     str(graphproc.BIN / "theodolite-record"),
                     "-o",
@@ -91,15 +90,15 @@ def across_processes(args, n: int) -> list[float]:
                     "--no-snapshot",
                     *LOOP_TOPICS,
                 ],
+                name="recorder",
             )
         procs.start(
-            "controller",
             graphproc.node_command(
                 "controller", args.executor, ["-p", "use_sim_time:=true", *ros_params(values)]
             ),
+            name="controller",
         )
         procs.start(
-            "plant",
             graphproc.node_command(
                 "plant",
                 args.executor,
@@ -112,6 +111,7 @@ def across_processes(args, n: int) -> list[float]:
                     f"episode_samples:={n}",
                 ],
             ),
+            name="plant",
         )
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
@@ -149,7 +149,7 @@ def across_processes(args, n: int) -> list[float]:
                     raise RuntimeError("graph not up")
                 ex.spin_once(timeout_sec=0.05)
             time.sleep(1.0)  # the recorder subscribes to every topic
-            pids = {name: p.pid for name, p in procs.procs.items()}
+            pids = procs.pids()
             cpus = (
                 [{int(c) for c in part.split(",")} for part in args.affinity.split("/")]
                 if args.affinity
@@ -202,9 +202,7 @@ def one_process(args, n: int) -> list[float]:
     from adrc_controller.controller_node import ControllerNode
     from theodolite_plant.plant_node import PlantNode
 
-    env = dict(os.environ)
-    graphproc.claim_domain(env)
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    claim_domain()  # a domain of its own for this process's context
     _, _, values = controller_params()
     sim = Parameter("use_sim_time", value=True)
     ctx = rclpy.Context()
@@ -251,7 +249,7 @@ def one_process(args, n: int) -> list[float]:
 def main(argv=None) -> int:
     args = parse_args(argv)
     n = int(round(args.seconds / T))
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    interrupt_on_sigterm()
     print(f"machine: {graphproc.machine()}; load average {graphproc.load()}")
     print(
         f"executor {args.executor or 'the nodes own'}, {args.seconds:g} s episodes, "
@@ -287,10 +285,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted: nodes stopped", file=sys.stderr)
         return 130
-    out["load_after"] = graphproc.load()
-    print(f"load average after {out['load_after']}")
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=1))
+    out["load_after"] = graphproc.finish(out, args.json)
     return 0
 
 

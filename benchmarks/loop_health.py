@@ -56,7 +56,6 @@ import math
 import os
 import re
 import shutil
-import signal
 import struct
 import sys
 import tempfile
@@ -68,6 +67,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import anchor  # noqa: E402
 import graphproc  # noqa: E402
+
+from theodolite_common.isolation import claim_domain  # noqa: E402
+from theodolite_common.processes import Processes, interrupt_on_sigterm, wait_until  # noqa: E402
 
 T_NS = 1_000_000  # 1 kHz
 GOAL_FRESH = 99.0  # % of ticks
@@ -171,33 +173,34 @@ def wait_graph_and_reset(timeout: float = 30.0) -> None:
 
 def start_viewer(procs, duration: float) -> None:
     """theodolite-live, and a protocol client watching all it serves for ``duration``."""
-    procs.start("viewer", [str(graphproc.BIN / "theodolite-live"), "--ros-args", "-p", "port:=0"])
+    procs.start(
+        [str(graphproc.BIN / "theodolite-live"), "--ros-args", "-p", "port:=0"], name="viewer"
+    )
     found = []
 
     def listening():
-        found[:] = re.findall(r"ws://127\.0\.0\.1:(\d+)", procs.tail("viewer", 4000))
+        found[:] = re.findall(r"ws://127\.0\.0\.1:(\d+)", procs["viewer"].output(4000))
         return bool(found)
 
-    if not graphproc.wait_for(listening, 30.0):
-        raise RuntimeError(f"theodolite-live did not start: {procs.tail('viewer')}")
+    if not wait_until(listening, 30.0):
+        raise RuntimeError(f"theodolite-live did not start: {procs['viewer'].output(2000)}")
     procs.start(
-        "app",
         [sys.executable, "-m", "theodolite_foxglove.probe", f"ws://127.0.0.1:{found[0]}"]
         + ["--seconds", f"{duration:g}", "--channels", str(len(LOOP_TOPICS))],
+        name="app",
     )
 
 
 def run_graph(args, bag: Path, logs: Path, viewer: bool = False) -> dict:
+    domain = claim_domain()  # for the processes and this process's own context
     env = dict(os.environ)
-    domain = graphproc.claim_domain(env)
     sc, cand, values = controller_params()
     cpus = None
     if args.affinity:
         cpus = [{int(c) for c in part.split(",")} for part in args.affinity.split("/")]
     run = {"domain": domain, "load_before": graphproc.load()}
-    with graphproc.Processes(env, logs) as procs:
+    with Processes(logs, env) as procs:
         procs.start(
-            "recorder",
             [
                 str(graphproc.BIN / "theodolite-record"),
                 "-o",
@@ -205,31 +208,30 @@ def run_graph(args, bag: Path, logs: Path, viewer: bool = False) -> dict:
                 "--no-snapshot",
                 *LOOP_TOPICS,
             ],
+            name="recorder",
         )
         procs.start(
-            "controller",
             graphproc.node_command(
                 "controller",
                 args.executor,
                 ros_params(values) + [x for a in args.controller_arg for x in ("-p", a)],
             ),
+            name="controller",
         )
         procs.start(
-            "plant",
             graphproc.node_command(
                 "plant",
                 args.plant_executor or args.executor,
                 [x for a in args.plant_arg for x in ("-p", a)],
             ),
+            name="plant",
         )
-        # os.environ must carry the domain for this process's own ROS context
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
         if viewer:
             start_viewer(procs, args.duration + 5.0)
         wait_graph_and_reset()
         time.sleep(0.5)  # the plant and the controller settle into their first episode
         procs.check_alive()
-        pids = {n: p.pid for n, p in procs.procs.items()}
+        pids = procs.pids()
         for i, name in enumerate(("plant", "controller", "recorder")):
             graphproc.apply_scheduling(
                 pids[name],
@@ -246,10 +248,10 @@ def run_graph(args, bag: Path, logs: Path, viewer: bool = False) -> dict:
         run["load_after"] = graphproc.load()
         # the loop first, the recorder last, so the bag holds everything they sent
         procs.stop_all(order=("plant", "controller", "recorder"))
-        run["plant_log"] = procs.tail("plant", 600)
+        run["plant_log"] = procs["plant"].output(600)
         if viewer:
             procs.stop("app")  # it prints what it received when it stops
-            run["viewer_counts"] = procs.tail("app", 2000).strip().splitlines()[-1:]
+            run["viewer_counts"] = procs["app"].output(2000).strip().splitlines()[-1:]
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / wall for n in pids}
     run["cpu"] = {n: cpu[n] for n in ("plant", "controller", "recorder")}
     run["viewer_cpu"] = {n: cpu[n] for n in ("viewer", "app") if n in cpu}
@@ -503,7 +505,7 @@ def main(argv=None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="loop_health-"))
     bag = args.bag or tmp / "bag"
     # Ctrl-C and SIGTERM unwind through the Processes block, which stops every node
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    interrupt_on_sigterm()
     try:
         # the bare rclpy pair first, in the same invocation (anchor.py)
         anchors = [
