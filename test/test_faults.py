@@ -517,19 +517,25 @@ def start_loop(processes, probe, feedback_timeout):
     return plant, controller
 
 
+def kill_and_wait_for_zero(proc, probe, series, zeros: int, who: str) -> int:
+    """SIGKILL ``proc`` (its own session: only that process) and wait until ``series``
+    holds ``zeros`` samples of 0 V after the kill; the kill time (ns, wall clock)."""
+    kill_ns = time.time_ns()
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    assert rosutil.wait_for(
+        lambda: sum(1 for _, v in probe.after(series, kill_ns) if v == 0.0) >= zeros, 15.0
+    ), f"the {who} did not go to 0 V"
+    return kill_ns
+
+
 @pytest.mark.realtime
 @pytest.mark.timeout(240)
 def test_controller_killed_plant_applies_zero_then_new_controller_takes_over(ctx, processes):
     probe = LoopProbe(ctx)
     with rosutil.Spinner(rosutil.executor(ctx, probe)):
         plant, controller = start_loop(processes, probe, CALM_FEEDBACK_TIMEOUT)
-        kill_ns = time.time_ns()
-        os.killpg(controller.pid, signal.SIGKILL)  # its own session: only this process
-        controller.wait(10)
-        assert rosutil.wait_for(
-            lambda: sum(1 for _, v in probe.after(probe.applied, kill_ns) if v == 0.0) >= 500,
-            15.0,
-        ), "the plant did not go to 0 V"
+        kill_ns = kill_and_wait_for_zero(controller, probe, probe.applied, 500, "plant")
         zero_stamp, run, (_, last_u) = final_zero_run(probe.applied)
         last_cmd_ns = max(t for t, _ in list(probe.command))
         check_alive(plant)
@@ -594,13 +600,7 @@ def test_plant_killed_controller_outputs_zero_then_resumes_with_a_new_plant(ctx,
     probe = LoopProbe(ctx)
     with rosutil.Spinner(rosutil.executor(ctx, probe)):
         plant, controller = start_loop(processes, probe, FEEDBACK_TIMEOUT)
-        kill_ns = time.time_ns()
-        os.killpg(plant.pid, signal.SIGKILL)
-        plant.wait(10)
-        assert rosutil.wait_for(
-            lambda: sum(1 for _, v in probe.after(probe.command, kill_ns) if v == 0.0) >= 300,
-            15.0,
-        ), "the controller did not go to 0 V"
+        kill_ns = kill_and_wait_for_zero(plant, probe, probe.command, 300, "controller")
         zero_ns, run, (_, last_u) = final_zero_run(probe.command)
         last_state = list(probe.state)[-1][1]
         t_zero_end = time.time_ns()

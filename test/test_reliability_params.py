@@ -367,43 +367,37 @@ def rig():
 # --- the properties -----------------------------------------------------------------------
 
 
-def _single(rig: Rig, target: Target, pairs):
-    """Parameters sent in one set_parameters request, one result each, in order: each
-    taken or refused on its own, against the values left by the ones before it."""
-    rig.restore(target)
-    results = rig.set_each(target, pairs)
-    assert len(results) == len(pairs)
-    for (name, value), res in zip(pairs, results, strict=True):
-        new, why = target.check(rig.current[target], {name: value})
-        ok = new is not None
-        assert res.successful == ok, (
-            f"{target.node_name} {name}={value!r}: node says {res.successful} "
-            f"({res.reason!r}), library says {ok} ({why})"
-        )
-        if ok:
-            rig.current[target] = new
-            rig.stats["accepted"] += 1
-        else:
-            assert res.reason.strip(), f"{name}={value!r} refused without a reason"
-            rig.stats["refused"] += 1
-    rig.check_state(target, pairs)
-
-
-def _atomic(rig: Rig, target: Target, pairs):
-    rig.restore(target)
-    res = rig.set_atomically(target, pairs)
-    new, why = target.check(rig.current[target], dict(pairs))
+def _judge(rig: Rig, target: Target, change: dict, res, what: str):
+    """The node's answer to one request must be the library's verdict on ``change``
+    against the values left by the requests before it; a refusal names its reason."""
+    new, why = target.check(rig.current[target], change)
     ok = new is not None
     assert res.successful == ok, (
-        f"{target.node_name} {pairs!r}: node says {res.successful} ({res.reason!r}), "
-        f"library says {ok} ({why})"
+        f"{target.node_name} {what}: node says {res.successful} "
+        f"({res.reason!r}), library says {ok} ({why})"
     )
     if ok:
         rig.current[target] = new
         rig.stats["accepted"] += 1
     else:
-        assert res.reason.strip(), f"{pairs!r} refused without a reason"
+        assert res.reason.strip(), f"{what} refused without a reason"
         rig.stats["refused"] += 1
+
+
+def _single(rig: Rig, target: Target, pairs):
+    """Parameters sent in one set_parameters request, one result each, in order: each
+    taken or refused on its own."""
+    rig.restore(target)
+    results = rig.set_each(target, pairs)
+    assert len(results) == len(pairs)
+    for (name, value), res in zip(pairs, results, strict=True):
+        _judge(rig, target, {name: value}, res, f"{name}={value!r}")
+    rig.check_state(target, pairs)
+
+
+def _atomic(rig: Rig, target: Target, pairs):
+    rig.restore(target)
+    _judge(rig, target, dict(pairs), rig.set_atomically(target, pairs), repr(pairs))
     rig.check_state(target, pairs)
 
 

@@ -11,39 +11,25 @@ from the time it was sent.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+
+def _keep_last(
+    depth: int,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability, durability=durability
+    )
+
+
 #: encoder, motor_voltage: the 1 kHz loop itself
-LOOP = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+LOOP = _keep_last(1000)
 #: plant_truth, controller_state: diagnostics at 1 kHz
-DIAGNOSTIC = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+DIAGNOSTIC = _keep_last(1000)
 #: reference: latched, so a controller started later still gets the current target
-LATCHED = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+LATCHED = _keep_last(1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: a viewer of the loop (theodolite-live): best effort, newest only, so the loop's
 #: reliable publishers never wait for it (a latched topic is read with LATCHED)
-VIEWER = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
+VIEWER = _keep_last(1, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: /clock in lockstep (rclpy's time source subscribes best effort, depth 1)
-CLOCK = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+CLOCK = _keep_last(1)
