@@ -10,8 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
-import subprocess
 import sys
 import time
 from datetime import datetime
@@ -19,22 +17,9 @@ from pathlib import Path
 
 from theodolite_common.isolation import claim_domain
 from theodolite_common.outputs import OutputError, check_new_dir
+from theodolite_common.processes import Process, Processes, interrupt_on_sigterm
 
-
-def _start(cmd: list[str], log: Path) -> subprocess.Popen:
-    out = open(log, "w")  # noqa: SIM115 (closed with the process)
-    return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 10.0):
-    if proc.poll() is not None:
-        return
-    os.killpg(proc.pid, signal.SIGINT)
-    try:
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+BIN = Path(sys.executable).parent
 
 
 def table(summary: dict) -> str:
@@ -52,7 +37,7 @@ def table(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=None, help="bag folder (default bags/demo-DATE)")
     ap.add_argument(
@@ -64,75 +49,67 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.iterations < 1 or args.particles < 1:
         ap.error("--iterations and --particles must be at least 1")
+    args.out = args.out or Path("bags") / f"demo-{datetime.now():%Y%m%d-%H%M%S}"
+    return args
 
-    out = args.out or Path("bags") / f"demo-{datetime.now():%Y%m%d-%H%M%S}"
+
+def start_graph(procs: Processes, args) -> Process:
+    """Plant, controller and tuner by their console scripts, as three terminals would;
+    returns the tuner."""
+    mode = "realtime" if args.realtime else "lockstep"
+    ros = ["--ros-args", "-p", f"use_sim_time:={'false' if args.realtime else 'true'}"]
+    tuner_params = {
+        "scenario": "S4",
+        "iterations": args.iterations,
+        "particles": args.particles,
+        "seed": args.seed,
+        "bag": args.out,
+        "exit_when_done": "true",
+    }
+    procs.start([BIN / "theodolite-plant", *ros, "-p", f"clock_mode:={mode}"], name="plant")
+    procs.start([BIN / "theodolite-controller", *ros], name="controller")
+    tuner_args = [x for k, v in tuner_params.items() for x in ("-p", f"{k}:={v}")]
+    tuner = procs.start([BIN / "theodolite-tuner", *ros, *tuner_args], name="tuner")
+    print(f"plant, controller and tuner running ({mode}); logs in {procs.logdir}/")
+    return tuner
+
+
+def follow(proc: Process) -> int:
+    """Copy the process's log to stdout as it grows, until it exits; its exit status."""
+    with open(proc.log) as log:
+        while proc.poll() is None:
+            line = log.readline()
+            if line:
+                sys.stdout.write(line)
+            else:
+                time.sleep(0.1)
+        sys.stdout.write(log.read())
+    return proc.returncode
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    out = args.out
     try:
         check_new_dir(out)
     except OutputError as err:
         print(f"theodolite-demo: {err}", file=sys.stderr)
         return 2
-    out.parent.mkdir(parents=True, exist_ok=True)
     logs = out.parent / f"{out.name}-logs"
     logs.mkdir(parents=True, exist_ok=True)
     if "ROS_DOMAIN_ID" not in os.environ:
         print(f"ROS_DOMAIN_ID={claim_domain()} (localhost only)")
-    mode = "realtime" if args.realtime else "lockstep"
-    sim = ["-p", f"use_sim_time:={'false' if args.realtime else 'true'}"]
-    bindir = Path(sys.executable).parent
-    procs = []
+    interrupt_on_sigterm()  # SIGTERM stops the nodes as Ctrl-C does
     try:
-        procs.append(
-            _start(
-                [str(bindir / "theodolite-plant"), "--ros-args", "-p", f"clock_mode:={mode}", *sim],
-                logs / "plant.log",
-            )
-        )
-        procs.append(
-            _start(
-                [str(bindir / "theodolite-controller"), "--ros-args", *sim], logs / "controller.log"
-            )
-        )
-        tuner = _start(
-            [
-                str(bindir / "theodolite-tuner"),
-                "--ros-args",
-                *sim,
-                "-p",
-                "scenario:=S4",
-                "-p",
-                f"iterations:={args.iterations}",
-                "-p",
-                f"particles:={args.particles}",
-                "-p",
-                f"seed:={args.seed}",
-                "-p",
-                f"bag:={out}",
-                "-p",
-                "exit_when_done:=true",
-            ],
-            logs / "tuner.log",
-        )
-        procs.append(tuner)
-        print(f"plant, controller and tuner running ({mode}); logs in {logs}/")
-        with open(logs / "tuner.log") as follow:
-            while tuner.poll() is None:
-                line = follow.readline()
-                if line:
-                    sys.stdout.write(line)
-                else:
-                    time.sleep(0.1)
-            sys.stdout.write(follow.read())
-        if tuner.returncode != 0:
-            print(f"tuner failed (exit {tuner.returncode}); see {logs}/", file=sys.stderr)
-            return 1
-        summary = json.loads((out / "summary.json").read_text())
-        print()
-        print(table(summary))
-        print(f"\nbag: {out}/  plot: {out / 'before_after.png'}  gains: {out / 'tuned.yaml'}")
-        return 0
+        with Processes(logs) as procs:  # every process stopped when this block ends
+            code = follow(start_graph(procs, args))
     except KeyboardInterrupt:
-        print("\ninterrupted; stopping the nodes", file=sys.stderr)
+        print("\ninterrupted; the nodes are stopped", file=sys.stderr)
         return 130
-    finally:
-        for proc in reversed(procs):
-            _stop(proc)
+    if code != 0:
+        print(f"tuner failed (exit {code}); see {logs}/", file=sys.stderr)
+        return 1
+    print()
+    print(table(json.loads((out / "summary.json").read_text())))
+    print(f"\nbag: {out}/  plot: {out / 'before_after.png'}  gains: {out / 'tuned.yaml'}")
+    return 0

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +24,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from theodolite_common import diagnostics, qos
+from theodolite_common.processes import wait_until
 
 
 def _deep(profile: QoSProfile, depth: int = 20_000) -> QoSProfile:
@@ -37,15 +37,6 @@ def _key(stamp_ns: int) -> float:
     """A sample's key: its stamp in float64 seconds, formed as the controller forms the
     ``stamp`` field of controller_state (int ns * 1e-9), so the two match bit for bit."""
     return stamp_ns * 1e-9
-
-
-def _wait(predicate, timeout: float, period: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(period)
-    return True
 
 
 class EpisodeError(RuntimeError):
@@ -189,7 +180,7 @@ class EpisodeClient:
     def wait_ready(self, timeout: float | None = None):
         """Block until plant and controller are both spinning (their topics flow)."""
         timeout = self.timeout if timeout is None else timeout
-        ready = _wait(
+        ready = wait_until(
             lambda: self._aborted.is_set() or (self.last_episode >= 0 and self.state_fields),
             timeout,
         )
