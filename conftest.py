@@ -19,9 +19,3 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if item.get_closest_marker("realtime") is not None:
             item.add_marker(pytest.mark.flaky(reruns=2))
-    # The loop-as-processes tests run first, while this pytest process holds no DDS
-    # participants of earlier tests: after the fault tests an episode here lost up to
-    # half its samples on every attempt now and then (BENCHMARKS.md, session 2), in a
-    # fresh process never. The order of the others is kept.
-    first = ("test_realtime_loop.py", "test_soak.py")
-    items.sort(key=lambda item: item.path.name not in first)

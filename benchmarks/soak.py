@@ -1,4 +1,4 @@
-"""Soak: the 1 kHz realtime loop with recording, for a long time (issue 9).
+"""Soak: the 1 kHz realtime loop with recording, for a long time.
 
     .venv/bin/python benchmarks/soak.py                     # 600 s after a 30 s warm-up
     .venv/bin/python benchmarks/soak.py --duration 20 --warmup 5 --json soak.json
@@ -42,18 +42,17 @@ from __future__ import annotations
 
 import argparse
 import bisect
-import ctypes
 import json
 import os
 import re
 import signal
-import struct
-import subprocess
 import sys
 import tempfile
 import time
 from contextlib import suppress
 from pathlib import Path
+
+from theodolite_common.processes import Processes, interrupt_on_sigterm, wait_until
 
 BIN = Path(sys.executable).parent
 T_NS = 1_000_000  # the loop's 1 ms
@@ -63,58 +62,15 @@ CONTROLLER_PARAMS = {
     "reference_rate": 0.2,  # rad/s: 120 rad in 10 minutes
     "reference_target": 1.0e5,
 }
-_PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent():
-    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
-class Proc:
-    """A node process in its own session, output to a log file; stopped by its own
-    process group id, never by name."""
-
-    def __init__(self, name: str, cmd: list[str], logdir: Path):
-        self.name = name
-        self.log_path = logdir / f"{name}.log"
-        self._log = open(self.log_path, "wb")  # noqa: SIM115 (closed in stop())
-        self.proc = subprocess.Popen(
-            cmd,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-            preexec_fn=_die_with_parent,
-        )
-        self.pid = self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def rss_kb(self) -> int:
-        with open(f"/proc/{self.pid}/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
-        raise RuntimeError(f"no VmRSS for {self.name}")
-
-    def stop(self, sig=signal.SIGINT, timeout: float = 30.0) -> int | None:
-        if self.proc.poll() is None:
-            with suppress(ProcessLookupError):
-                os.killpg(self.pid, sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                with suppress(ProcessLookupError):
-                    os.killpg(self.pid, signal.SIGKILL)
-                self.proc.wait(5.0)
-        else:
-            with suppress(ProcessLookupError):
-                os.killpg(self.pid, signal.SIGKILL)  # anything it left behind
-        self._log.close()
-        return self.proc.returncode
-
-    def output(self) -> str:
-        return self.log_path.read_text(errors="replace")
+def rss_kb(proc) -> int:
+    """Resident memory of a process (VmRSS in /proc/PID/status), kB."""
+    with open(f"/proc/{proc.pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    raise RuntimeError(f"no VmRSS for {proc.name}")
 
 
 def _ros_args(params: dict) -> list[str]:
@@ -145,50 +101,29 @@ def streamed_topics(mcap_path: Path) -> dict[str, int]:
     return counts
 
 
-def _stamp(data: bytes) -> int:
-    """header.stamp of a CDR (little endian) JointState: the first two fields."""
-    assert data[1] == 1, "not little-endian CDR"
-    sec, nanosec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
 def check_bag(bag: Path) -> dict:
-    """Counts per topic from two readers, and the content sequences described above."""
+    """Counts per topic from three readers, and the content sequences described above."""
     from mcap.reader import make_reader
-    from rclpy.serialization import deserialize_message
-    from rosbags.rosbag2 import Reader
-    from std_msgs.msg import Float64MultiArray
 
-    from theodolite_common import diagnostics
+    from theodolite_bag import streams
+    from theodolite_bag.reader import Bag
 
-    def rows(data: bytes):
-        return diagnostics.rows(deserialize_message(data, Float64MultiArray))
-
-    with Reader(bag) as reader:  # strict: metadata, footer, profile, type hashes
-        rosbags_counts = {c.topic: c.msgcount for c in reader.connections}
-    mcap_path = bag / f"{bag.name}_0.mcap"
-    enc, truth_k, state_stamps = [], [], []
-    n_rows = {"/plant_truth": 0, "/controller_state": 0}
-    counts: dict[str, int] = {}
-    with open(mcap_path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        channels = {cid: ch.topic for cid, ch in summary.channels.items()}
-        stats = summary.statistics.channel_message_counts
-        mcap_counts = {channels[cid]: n for cid, n in stats.items()}
-        for _schema, channel, message in reader.iter_messages(topics=list(TOPICS)):
-            topic = channel.topic
+    with Bag(bag) as b:  # rosbags, strict: metadata, footer, profile, type hashes
+        rosbags_counts = {t.name: t.count for t in b.topics}
+        counts: dict[str, int] = {}
+        for topic, *_ in b.raw(TOPICS):
             counts[topic] = counts.get(topic, 0) + 1
-            if topic == "/encoder":
-                enc.append(_stamp(message.data))
-            elif topic == "/plant_truth":
-                fields, table = rows(message.data)
-                n_rows[topic] += len(table)
-                truth_k.extend(round(t / 1e-3) for t in table[:, fields.index("t")].tolist())
-            elif topic == "/controller_state":
-                fields, table = rows(message.data)
-                n_rows[topic] += len(table)
-                state_stamps.extend(round(s * 1e9) for s in table[:, fields.index("stamp")])
+    with open(bag / f"{bag.name}_0.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    channels = {cid: ch.topic for cid, ch in summary.channels.items()}
+    stats = summary.statistics.channel_message_counts
+    mcap_counts = {channels[cid]: n for cid, n in stats.items()}
+    rec = streams.load(bag).streams
+    enc = rec["encoder"].cols["stamp_ns"].tolist() if "encoder" in rec else []
+    truth, state = rec.get("plant_truth"), rec.get("controller_state")
+    truth_k = [round(t / 1e-3) for t in truth.cols["t"].tolist()] if truth else []
+    state_stamps = [round(s * 1e9) for s in state.cols["stamp"].tolist()] if state else []
+    n_rows = {"/plant_truth": len(truth or ()), "/controller_state": len(state or ())}
     out = {"counts": counts, "rows": n_rows, "rosbags_counts": rosbags_counts}
     out["mcap_counts"] = mcap_counts
 
@@ -244,36 +179,27 @@ def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0
 
     out_dir.mkdir(parents=True, exist_ok=True)
     bag = out_dir / "soak"
-    procs: dict[str, Proc] = {}
+    procs = Processes(out_dir)
     result: dict = {"duration": duration, "warmup": warmup, "load_before": os.getloadavg()}
     try:
-        procs["plant"] = Proc("plant", [str(BIN / "theodolite-plant")], out_dir)
-        procs["controller"] = Proc(
-            "controller",
-            [str(BIN / "theodolite-controller"), *_ros_args(CONTROLLER_PARAMS)],
-            out_dir,
+        procs.start([BIN / "theodolite-plant"], name="plant")
+        procs.start(
+            [BIN / "theodolite-controller", *_ros_args(CONTROLLER_PARAMS)], name="controller"
         )
-        procs["recorder"] = Proc(
-            "recorder",
-            [str(BIN / "theodolite-record"), "-o", str(bag), *TOPICS],
-            out_dir,
-        )
-        # up: every loop topic has complete chunks in the bag
-        deadline = time.monotonic() + 120.0
-        while True:
-            dead = [n for n, p in procs.items() if not p.alive()]
-            if dead:
-                raise RuntimeError(f"{dead} died at start:\n" + procs[dead[0]].output()[-3000:])
-            seen = streamed_topics(bag / "soak_0.mcap")
-            if all(seen.get(t, 0) > 0 for t in TOPICS):
-                break
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the loop did not come up within 120 s: {seen}")
-            time.sleep(0.5)
+        procs.start([BIN / "theodolite-record", "-o", bag, *TOPICS], name="recorder")
+        seen: dict[str, int] = {}
+
+        def up() -> bool:  # every loop topic has complete chunks in the bag
+            procs.check_alive()
+            seen.update(streamed_topics(bag / "soak_0.mcap"))
+            return all(seen.get(t, 0) > 0 for t in TOPICS)
+
+        if not wait_until(up, 120.0, period=0.5):
+            raise RuntimeError(f"the loop did not come up within 120 s: {seen}")
         log(f"loop up and recorded; warming up for {warmup:g} s")
         time.sleep(warmup)
 
-        rss0 = {n: p.rss_kb() for n, p in procs.items()}
+        rss0 = {p.name: rss_kb(p) for p in procs}
         peak = dict(rss0)
         t0 = time.monotonic()
         start_mb = ", ".join(f"{n} {kb / 1024:.1f}" for n, kb in rss0.items())
@@ -281,30 +207,29 @@ def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0
         next_report = t0 + 60.0
         while (now := time.monotonic()) < t0 + duration:
             time.sleep(min(sample_every, t0 + duration - now))
-            for n, p in procs.items():
-                if not p.alive():
-                    raise RuntimeError(f"{n} died during the soak:\n" + p.output()[-3000:])
-                peak[n] = max(peak[n], p.rss_kb())
+            procs.check_alive()
+            for p in procs:
+                peak[p.name] = max(peak[p.name], rss_kb(p))
             if time.monotonic() >= next_report:
                 next_report += 60.0
-                now_mb = ", ".join(f"{n} {p.rss_kb() / 1024:.1f}" for n, p in procs.items())
+                now_mb = ", ".join(f"{p.name} {rss_kb(p) / 1024:.1f}" for p in procs)
                 log(f"  {time.monotonic() - t0:5.0f} s: RSS (MB) {now_mb}")
-        rss1 = {n: p.rss_kb() for n, p in procs.items()}
+        rss1 = {p.name: rss_kb(p) for p in procs}
         result["measured_s"] = time.monotonic() - t0
         result["memory_kb"] = {
             n: {"start": rss0[n], "end": rss1[n], "peak": max(peak[n], rss1[n]),
                 "growth": rss1[n] - rss0[n]}
-            for n in procs
+            for n in rss0
         }  # fmt: skip
 
         # stop the recorder while the loop still publishes: the bag's span is all loop
         code = procs["recorder"].stop(signal.SIGINT, timeout=120.0)
-        recorder_out = procs["recorder"].output()
+        recorder_out = procs["recorder"].output(None)
         result["recorder_exit"] = code
         result["recorder"] = parse_recorder_close(recorder_out)
         for name in ("controller", "plant"):
             result[f"{name}_exit"] = procs[name].stop(signal.SIGINT)
-        plant_log, controller_log = procs["plant"].output(), procs["controller"].output()
+        plant_log, controller_log = procs["plant"].output(None), procs["controller"].output(None)
         result["plant_log"] = {
             "skip_warnings": plant_log.count("samples behind the clock"),
             "watchdog_trips": _last_count(r"watchdog trips (\d+)", plant_log),
@@ -317,8 +242,7 @@ def run(duration: float, warmup: float, out_dir: Path, sample_every: float = 5.0
         result["bag"] = check_bag(bag)
         result["bag_path"] = str(bag)
     finally:
-        for p in reversed(list(procs.values())):
-            p.stop()
+        procs.stop_all()
     result["verdict"] = verdict(result)
     return result
 
@@ -433,11 +357,6 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _interrupt(*_):
-    """SIGTERM ends the run like Ctrl-C: run()'s finally clause stops every process."""
-    raise KeyboardInterrupt
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--duration", type=float, default=600.0, help="measured seconds (600)")
@@ -452,7 +371,7 @@ def main(argv=None) -> int:
     domain = claim_domain()  # a domain of its own, inherited by the three processes
     out = args.out or Path(tempfile.mkdtemp(prefix="soak-"))
     print(f"soak in {out}, ROS_DOMAIN_ID={domain}", flush=True)
-    signal.signal(signal.SIGTERM, _interrupt)
+    interrupt_on_sigterm()  # SIGTERM ends the run like Ctrl-C: run() stops every process
     result = run(args.duration, args.warmup, out, log=lambda s: print(s, flush=True))
     result["verdict"] = verdict(result, args.max_growth)
     print(table(result))

@@ -1,15 +1,43 @@
-"""Fixtures shared by the integration tests (ROS isolation itself is in ../conftest.py)."""
+"""Fixtures shared by the integration tests. ../conftest.py gives the run a ROS domain
+of its own; here every test gets one of its own on top (``own_ros_domain``)."""
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
+from theodolite_common import isolation
+from theodolite_common.processes import Processes, wait_until
+
 sys.path.insert(0, str(Path(__file__).parent))
 
-import procutil  # noqa: E402
+
+@pytest.fixture(autouse=True)
+def own_ros_domain(monkeypatch):
+    """Each test in a ROS domain of its own, claimed (and locked) as the run's is and
+    given back when the test ends, after its processes and contexts are gone.
+
+    What one test leaves in its domain stays there: the participants of processes it
+    SIGKILLed stay in the graph until their DDS lease runs out (and their shared-memory
+    ports in /dev/shm), a participant of this process lives until it is destroyed. In
+    the run's one domain a later test saw those stale nodes, and a realtime loop of
+    processes then lost up to half its samples; no test can meet another's now, in
+    whatever order they run."""
+    scratch: dict = {}
+    domain = isolation.claim_domain(scratch)
+    # claim_domain keeps the lock (an open file) for the life of the process; this
+    # one is taken back to close it at the end of the test
+    lock = isolation._held.pop()
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, scratch[key])
+    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+    try:
+        yield domain
+    finally:
+        os.close(lock)
 
 
 class Graph:
@@ -26,9 +54,11 @@ class Graph:
         return set(self.node.get_node_names())
 
     def wait_for_node(self, name: str, timeout: float) -> bool:
-        return procutil.wait_until(lambda: name in self.node_names(), timeout, period=0.2)
+        return wait_until(lambda: name in self.node_names(), timeout, period=0.2)
 
-    stop = staticmethod(procutil.stop)
+    @staticmethod
+    def stop(proc, *args, **kw):
+        return proc.stop(*args, **kw)
 
     def close(self):
         import rclpy
@@ -50,5 +80,5 @@ def ros_graph():
 @pytest.fixture
 def processes():
     """Processes a test starts through this are stopped even if the test fails."""
-    with procutil.ProcessGroup() as group:
+    with Processes() as group:
         yield group

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 import rclpy
@@ -39,6 +39,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from theodolite_common import diagnostics
+from theodolite_common.processes import wait_until as wait_for
 
 
 @contextmanager
@@ -116,16 +117,6 @@ class Spinner:
 
     def __exit__(self, *exc):
         self.stop()
-
-
-def wait_for(predicate: Callable[[], object], timeout: float, period: float = 0.002) -> bool:
-    """Poll ``predicate`` until it is true or ``timeout`` (s, wall) has passed; return it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(period)
-    return bool(predicate())
 
 
 def result(future, timeout: float):
@@ -247,3 +238,36 @@ class Probe(Node):
             name: Parameter.from_parameter_msg(ParameterMsg(name=name, value=value)).value
             for name, value in zip(names, values, strict=True)
         }
+
+
+def tune_online(context: Context, bag, *, particles: int, seed: int, timeout: float = 240.0):
+    """The live graph in one executor on ``context``: plant (lockstep), controller and a
+    tuner running an online PSO of 2 iterations x ``particles`` episodes of 0.5 s on
+    S4, recorded to ``bag``. Returns the tuner once it has its result and has closed
+    the bag (its shutdown hook, as on Ctrl-C); TimeoutError if it has none in time."""
+    from adrc_controller.controller_node import ControllerNode
+    from pso_tuner.tuner_node import Tuner
+    from theodolite_plant.plant_node import PlantNode
+
+    sim = Parameter("use_sim_time", value=True)
+    plant = PlantNode(
+        context=context, parameter_overrides=[sim, Parameter("clock_mode", value="lockstep")]
+    )
+    controller = ControllerNode(context=context, parameter_overrides=[sim])
+    settings = {
+        "mode": "online",
+        "iterations": 2,
+        "particles": particles,
+        "episode_duration": 0.5,
+        "bag": str(bag),
+        "seed": seed,
+    }
+    tuner = Tuner(
+        context=context,
+        parameter_overrides=[sim, *(Parameter(k, value=v) for k, v in settings.items())],
+    )
+    with Spinner(executor(context, plant, controller, tuner)):
+        if not wait_for(lambda: tuner.result is not None, timeout, period=0.05):
+            raise TimeoutError(f"the tuner has no result within {timeout:g} s")
+        tuner.shutdown()
+    return tuner

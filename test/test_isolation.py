@@ -1,13 +1,14 @@
-"""Two runs started at the same time on one machine do not see each other (issue 9).
+"""Two runs started at the same time on one machine do not see each other.
 
 Each "run" is a child process that calls ``theodolite_common.isolation.claim_domain``
-(as the root conftest.py does for every pytest run), then starts a node that publishes
-its name on ``iso_chatter`` and listens there, and reports after a few seconds which
-nodes it saw and whom it heard. The children claim at the same instant (a file
-barrier) and in the same order of domain ids (their shuffle is patched to one seed),
-so they contend for the same id and only the lock keeps them apart.
+(as the root conftest.py does for every pytest run, and test/conftest.py for every
+test), then starts a node that publishes its name on ``iso_chatter`` and listens
+there, and reports after a few seconds which nodes it saw and whom it heard. The
+children claim at the same instant (a file barrier) and in the same order of domain
+ids (their shuffle is patched to one seed), so they contend for the same id and only
+the lock keeps them apart.
 
-The control: two children put in one domain (this run's own, held by this process)
+The control: two children put in one domain (this test's own, held by this process)
 see and hear each other, so the probe would notice if isolation failed.
 """
 
@@ -38,7 +39,7 @@ if mode in ("claim", "hold"):
     random.Random = lambda seed=None: _Random(12345)  # every child: the same order
     from theodolite_common.isolation import claim_domain
     domain = claim_domain()
-else:  # the control: the domain it is given, held by the parent run
+else:  # the control: the domain it is given, held by the parent test
     domain = int(os.environ["ROS_DOMAIN_ID"])
 if mode == "hold":
     print(json.dumps({"tag": tag, "domain": domain}), flush=True)
@@ -99,7 +100,7 @@ def _run_children(processes, tmp_path: Path, specs, spin: float = SPIN):
 
 @pytest.mark.timeout(120)
 def test_two_runs_at_once_get_different_domains_and_do_not_see_each_other(processes, tmp_path):
-    DOMAIN = int(os.environ["ROS_DOMAIN_ID"])  # this run's own (the root conftest.py)
+    DOMAIN = int(os.environ["ROS_DOMAIN_ID"])  # this test's own (test/conftest.py)
     specs = [("run_a", "claim"), ("run_b", "claim"), ("ctl_a", "fixed"), ("ctl_b", "fixed")]
     procs, _ = _run_children(processes, tmp_path, specs)
     for proc in procs:

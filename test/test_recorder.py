@@ -43,6 +43,7 @@ from validators import converted_counts, doctor_errors
 
 from theodolite_bag.recorder import EPISODE_TOPIC, SNAPSHOT_TOPIC, Recorder
 from theodolite_bag.schemas import msg_definition, type_hash
+from theodolite_common.processes import Processes, wait_until
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 TOPICS = {
@@ -60,15 +61,6 @@ PUB_QOS = QoSProfile(
 )
 RATE_HZ = 2000  # per topic
 N_MSGS = 3000  # per topic
-
-
-def wait_for(predicate, timeout: float, period: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(period)
-    return bool(predicate())
 
 
 # -- what is published, and how to check it ------------------------------------------
@@ -278,17 +270,17 @@ def test_recorder_records_a_real_graph_exactly(tmp_path, contexts):
     bag = tmp_path / "graph"
     recorder = Recorder(node, bag, list(TOPICS))
     with spun((pubs, pub_ctx), (node, rec_ctx)):
-        assert wait_for(pubs.matched, 20), "recorder never subscribed"
-        assert wait_for(lambda: len(recorder.stats) >= 4, 10)  # + /parameter_events
+        assert wait_until(pubs.matched, 20), "recorder never subscribed"
+        assert wait_until(lambda: len(recorder.stats) >= 4, 10)  # + /parameter_events
         recorder.start_episode(candidate="c7", gains={"b0": 1.7, "alpha1": 0.75})
         pubs.declare_parameter("gain", 2.5)  # a /parameter_events message to record
         t0 = time.perf_counter()
         pubs.run(N_MSGS, RATE_HZ)
-        assert wait_for(lambda: all(recorder.stats[t].count >= N_MSGS for t in TOPICS), 20)
+        assert wait_until(lambda: all(recorder.stats[t].count >= N_MSGS for t in TOPICS), 20)
         elapsed = time.perf_counter() - t0
         recorder.end_episode(candidate="c7", itae=0.125, samples=N_MSGS)
         recorder.snapshot_parameters()
-        assert wait_for(
+        assert wait_until(
             lambda: SNAPSHOT_TOPIC in recorder.stats and recorder.stats[SNAPSHOT_TOPIC].count >= 1,
             10,
         )
@@ -340,22 +332,13 @@ def test_recorder_records_a_real_graph_exactly(tmp_path, contexts):
 def record_process(tmp_path):
     """Start ``theodolite-record`` in a session (process group) of its own; teardown
     always ends it, by its own PID/group, never by name."""
-    procs = []
+    with Processes(tmp_path) as procs:
 
-    def start(bag: Path, *args):
-        cmd = [sys.executable, "-m", "theodolite_bag.record_tool", "-o", str(bag), *args]
-        proc = subprocess.Popen(
-            cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-        )
-        procs.append(proc)
-        return proc
+        def start(bag: Path, *args):
+            cmd = [sys.executable, "-m", "theodolite_bag.record_tool", "-o", str(bag), *args]
+            return procs.start(cmd, name="theodolite-record")
 
-    yield start
-    for proc in procs:
-        if proc.poll() is None:
-            with suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)  # its group id is its PID
-            proc.wait(10)
+        yield start
 
 
 @pytest.mark.parametrize(
@@ -370,15 +353,16 @@ def test_record_command_closes_the_bag_on_signal(tmp_path, contexts, record_proc
     proc = record_process(bag, *topics)  # no topics: everything that appears
     n = 1500
     with spun((pubs, ctx)):
-        assert wait_for(pubs.matched, 30), "theodolite-record never subscribed"
+        assert wait_until(pubs.matched, 30), "theodolite-record never subscribed"
         pubs.run(n, RATE_HZ)
         # everything is on disk once the recorder flushed it (at least every 0.5 s)
-        assert wait_for(
+        assert wait_until(
             lambda: all(streamed_counts(bag / "sig_0.mcap").get(t, 0) >= n for t in TOPICS), 20
         )
         os.kill(proc.pid, sig)
-        out, _ = proc.communicate(timeout=30)
+        proc.wait(30)
     pubs.destroy_node()
+    out = proc.output(None)
     assert proc.returncode == 0, out
     assert "closed" in out
     check_metadata(bag, n)
@@ -394,10 +378,10 @@ def test_sigkill_then_recover_keeps_all_but_the_last_second(tmp_path, contexts, 
     proc = record_process(bag, "/t_float")
     stop = threading.Event()
     with spun((pubs, ctx)):
-        assert wait_for(lambda: pubs.pubs["/t_float"].get_subscription_count() >= 1, 30)
+        assert wait_until(lambda: pubs.pubs["/t_float"].get_subscription_count() >= 1, 30)
         runner = threading.Thread(target=pubs.run, args=(100_000, 1000, stop), daemon=True)
         runner.start()
-        assert wait_for(
+        assert wait_until(
             lambda: streamed_counts(bag / "killed_0.mcap").get("/t_float", 0) >= 1500, 30
         )
         kill_ns = time.time_ns()

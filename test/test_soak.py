@@ -1,5 +1,5 @@
-"""A 20 s version of the soak (benchmarks/soak.py, issue 9): plant, controller and
-``theodolite-record`` as processes at 1 kHz realtime, in this run's ROS domain.
+"""A 20 s version of the soak (benchmarks/soak.py): plant, controller and
+``theodolite-record`` as processes at 1 kHz realtime, in this test's ROS domain.
 
 Asserted: each process's RSS grows by less than 20 MB over the measured 20 s (after a
 5 s warm-up), and every loop topic is complete: no gap in the DDS publication sequence

@@ -16,41 +16,17 @@ import rosutil
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rclpy.parameter import Parameter
 
 from adrc_controller.controller_node import ControllerNode
 from pso_tuner import scenario
-from pso_tuner.tuner_node import Tuner
 from theodolite_common import diagnostics, metrics
-from theodolite_plant.plant_node import PlantNode
-
-SIM_TIME = Parameter("use_sim_time", value=True)
 
 
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory):
     bag = tmp_path_factory.mktemp("tune") / "online"
     with rosutil.ros_context() as ctx:
-        plant = PlantNode(
-            context=ctx, parameter_overrides=[SIM_TIME, Parameter("clock_mode", value="lockstep")]
-        )
-        controller = ControllerNode(context=ctx, parameter_overrides=[SIM_TIME])
-        tuner = Tuner(
-            context=ctx,
-            parameter_overrides=[
-                SIM_TIME,
-                Parameter("mode", value="online"),
-                Parameter("iterations", value=2),
-                Parameter("particles", value=3),
-                Parameter("episode_duration", value=0.5),
-                Parameter("bag", value=str(bag)),
-                Parameter("seed", value=3),
-            ],
-        )
-        with rosutil.Spinner(rosutil.executor(ctx, plant, controller, tuner)):
-            assert rosutil.wait_for(lambda: tuner.result is not None, timeout=240)
-            # the bag is closed by the node's shutdown hook, as on Ctrl-C
-            tuner.shutdown()
+        tuner = rosutil.tune_online(ctx, bag, particles=3, seed=3)
     assert "error" not in tuner.result, tuner.result
     return bag, tuner.result
 
