@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adrc_controller.config import SCHEMA as CONTROLLER_SCHEMA
 from adrc_controller.config import ControllerConfig
 from adrc_controller.reference import reference_at
 from theodolite_plant.config import PlantConfig
@@ -225,11 +226,69 @@ def _check_keys(table: dict, allowed, where: str):
         raise ScenarioError(f"{where}: unknown entries {sorted(unknown)}")
 
 
-def _controller(values: dict, where: str) -> ControllerConfig:
+def _make(cls, values: dict, where: str):
+    """``cls(**values)``, its refusal a ScenarioError naming ``where``."""
     try:
-        return ControllerConfig(**values)
+        return cls(**values)
     except (TypeError, ValueError) as err:
         raise ScenarioError(f"{where}: {err}") from None
+
+
+def _reference(table: dict, source: str) -> Reference:
+    where = f"{source} [reference]"
+    ref = to_si(table, where)
+    _check_keys(ref, {"mode", "target", "rate", "initial"}, where)
+    return Reference(**ref)
+
+
+def _plant(table: dict, units: str, limit: float, source: str) -> PlantConfig:
+    """The [plant] table in the scenario's units; the driver limit is the scenario's
+    voltage_limit unless the table gives U0."""
+    values = to_si(table, f"{source} [plant]")
+    values["model_units"] = units
+    values.setdefault("U0", limit if math.isfinite(limit) else NO_LIMIT_U0)
+    return _make(PlantConfig, values, f"{source} [plant]")
+
+
+def _candidates(data: dict, base: dict, source: str) -> tuple[Candidate, ...]:
+    """[[candidates]], then one per [sweep] value, else the [controller] table alone."""
+    cands = []
+    for j, entry in enumerate(data.get("candidates", [])):
+        where = f"{source} [[candidates]] #{j + 1}"
+        entry = to_si(entry, where)
+        key = entry.pop("key", f"c{j + 1}")
+        label = entry.pop("label", key)
+        cands.append(Candidate(key, label, _make(ControllerConfig, {**base, **entry}, where)))
+    if "sweep" in data:
+        sw = data["sweep"]
+        _check_keys(sw, {"parameter", "values", "label"}, f"{source} [sweep]")
+        name = sw["parameter"]
+        fmt = sw.get("label", name + " = {value:g}")
+        for value in sw["values"]:
+            where = f"{source} [sweep] {name}={value}"
+            cfg = _make(ControllerConfig, {**base, name: value}, where)
+            cands.append(Candidate(f"{name}={value:g}", fmt.format(value=value), cfg))
+    if not cands:
+        cfg = _make(ControllerConfig, base, f"{source} [controller]")
+        cands.append(Candidate("base", "controller", cfg))
+    keys = [c.key for c in cands]
+    if len(set(keys)) != len(keys):
+        raise ScenarioError(f"{source}: candidate keys repeat: {keys}")
+    return tuple(cands)
+
+
+def _pso(table: dict | None, cands: tuple[Candidate, ...], source: str):
+    """(PSOSettings or None, the scenario's own [pso] entries: tune, durations)."""
+    if table is None:
+        return None, {}
+    table = dict(table)
+    extra = {k: table.pop(k) for k in _PSO_EXTRA if k in table}
+    _check_keys(table, {f.name for f in dataclasses.fields(PSOSettings)}, f"{source} [pso]")
+    pso = _make(PSOSettings, table, f"{source} [pso]")
+    extra.setdefault("tune", cands[-1].key)
+    if extra["tune"] not in [c.key for c in cands]:
+        raise ScenarioError(f"{source} [pso]: tune = {extra['tune']!r} is no candidate")
+    return pso, extra
 
 
 def from_dict(data: dict, source: str = "<dict>") -> Scenario:
@@ -238,62 +297,17 @@ def from_dict(data: dict, source: str = "<dict>") -> Scenario:
     for key in ("id", "duration", "reference"):
         if key not in data:
             raise ScenarioError(f"{source}: missing {key!r}")
-    units = data.get("model_units", "paper")
-    limit = float(data.get("voltage_limit", 9.0))
-
-    ref = to_si(data["reference"], f"{source} [reference]")
-    _check_keys(ref, {"mode", "target", "rate", "initial"}, f"{source} [reference]")
-    reference = Reference(**ref)
-
-    plant_values = to_si(data.get("plant", {}), f"{source} [plant]")
-    plant_values["model_units"] = units
-    plant_values.setdefault("U0", limit if math.isfinite(limit) else NO_LIMIT_U0)
-    try:
-        plant = PlantConfig(**plant_values)
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(f"{source} [plant]: {err}") from None
-
+    # a scenario that names neither runs in the controller's default units and limit
+    units = data.get("model_units", CONTROLLER_SCHEMA.specs["model_units"].default)
+    limit = float(data.get("voltage_limit", CONTROLLER_SCHEMA.specs["voltage_limit"].default))
+    reference = _reference(data["reference"], source)
+    plant = _plant(data.get("plant", {}), units, limit, source)
     base = to_si(data.get("controller", {}), f"{source} [controller]")
     base.update(model_units=units, voltage_limit=limit, sample_time=plant.sample_time)
-
-    cands = []
-    for j, entry in enumerate(data.get("candidates", [])):
-        where = f"{source} [[candidates]] #{j + 1}"
-        entry = to_si(entry, where)
-        key = entry.pop("key", f"c{j + 1}")
-        label = entry.pop("label", key)
-        cands.append(Candidate(key, label, _controller({**base, **entry}, where)))
-    if "sweep" in data:
-        sw = data["sweep"]
-        _check_keys(sw, {"parameter", "values", "label"}, f"{source} [sweep]")
-        name = sw["parameter"]
-        fmt = sw.get("label", name + " = {value:g}")
-        for value in sw["values"]:
-            cfg = _controller({**base, name: value}, f"{source} [sweep] {name}={value}")
-            cands.append(Candidate(f"{name}={value:g}", fmt.format(value=value), cfg))
-    if not cands:
-        cands.append(Candidate("base", "controller", _controller(base, f"{source} [controller]")))
-    keys = [c.key for c in cands]
-    if len(set(keys)) != len(keys):
-        raise ScenarioError(f"{source}: candidate keys repeat: {keys}")
-
-    pso, extra = None, {}
-    if "pso" in data:
-        table = dict(data["pso"])
-        extra = {k: table.pop(k) for k in _PSO_EXTRA if k in table}
-        fields = {f.name for f in dataclasses.fields(PSOSettings)}
-        _check_keys(table, fields, f"{source} [pso]")
-        try:
-            pso = PSOSettings(**table)
-        except (TypeError, ValueError) as err:
-            raise ScenarioError(f"{source} [pso]: {err}") from None
-        extra.setdefault("tune", cands[-1].key)
-        if extra["tune"] not in keys:
-            raise ScenarioError(f"{source} [pso]: tune = {extra['tune']!r} is no candidate")
-
+    cands = _candidates(data, base, source)
+    pso, extra = _pso(data.get("pso"), cands, source)
     variants = {k: tuple(v) for k, v in data.get("variants", {}).items()}
     _check_keys(variants, VARIANT_KEYS, f"{source} [variants]")
-
     duration = float(data["duration"])
     if not duration > 0:
         raise ScenarioError(f"{source}: duration must be > 0")
@@ -303,7 +317,7 @@ def from_dict(data: dict, source: str = "<dict>") -> Scenario:
         duration=duration,
         reference=reference,
         plant=plant,
-        candidates=tuple(cands),
+        candidates=cands,
         figure=data.get("figure", ""),
         description=data.get("description", ""),
         variants=variants,

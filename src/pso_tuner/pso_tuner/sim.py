@@ -133,6 +133,11 @@ def _itae_kernel(G, C, R, V, NOISE, X0, S0, n_samples, active, bound, W, used):
         W[i] = acc * T if math.isfinite(acc) else math.inf
 
 
+#: The per-sample signals of :class:`Traces`, in the order :func:`_traces_kernel`
+#: writes them (its ``Y, VR, UCMD, UA, TH, OM, PR``).
+TRACE_FIELDS = ("y", "v", "u_cmd", "u", "theta", "omega", "profile")
+
+
 @dataclass
 class Traces:
     """Signals of a batch of episodes, SI; arrays are (n_candidates, n_samples).
@@ -163,10 +168,7 @@ class Traces:
 
     def candidate(self, i: int) -> dict[str, np.ndarray]:
         """One candidate's signals as a dict of 1-D arrays (``t`` included)."""
-        out = {"t": self.t}
-        for name in ("y", "v", "u_cmd", "u", "theta", "omega", "profile"):
-            out[name] = getattr(self, name)[i]
-        return out
+        return {"t": self.t, **{name: getattr(self, name)[i] for name in TRACE_FIELDS}}
 
     def metrics(self, i: int) -> dict[str, float]:
         """:func:`metrics.episode_metrics` of candidate ``i`` on the true angle (SI)."""
@@ -197,6 +199,10 @@ class Batch:
     n: int
     n_samples: int
     sample_time: float
+
+    def kernel_inputs(self) -> tuple[np.ndarray, ...]:
+        """The per-candidate arrays both kernels take first: G, C, R, V, NOISE, X0, S0."""
+        return self.G, self.C, self.R, self.V, self.NOISE, self.X0, self.S0
 
 
 def _as_rows(a) -> np.ndarray:
@@ -267,36 +273,12 @@ def make_batch(
 def run_traces(batch: Batch, record_state: bool = False, labels=()) -> Traces:
     """Simulate ``batch`` and return every signal (:class:`Traces`)."""
     n, N = batch.n, batch.n_samples
-    out = [np.empty((n, N)) for _ in range(7)]
+    out = {name: np.empty((n, N)) for name in TRACE_FIELDS}
     ST = np.empty((n, N, N_STATE) if record_state else (1, 1, N_STATE))
-    _traces_kernel(
-        batch.G,
-        batch.C,
-        batch.R,
-        batch.V,
-        batch.NOISE,
-        batch.X0,
-        batch.S0,
-        N,
-        record_state,
-        *out,
-        ST,
-    )
-    Y, VR, UCMD, UA, TH, OM, PR = out
+    _traces_kernel(*batch.kernel_inputs(), N, record_state, *out.values(), ST)
     # k * T exactly as the kernel (and the node's clock) forms it
     t = np.arange(N) * batch.sample_time
-    return Traces(
-        t=t,
-        y=Y,
-        v=VR,
-        u_cmd=UCMD,
-        u=UA,
-        theta=TH,
-        omega=OM,
-        profile=PR,
-        state=ST if record_state else None,
-        labels=tuple(labels),
-    )
+    return Traces(t=t, **out, state=ST if record_state else None, labels=tuple(labels))
 
 
 def run_itae(
@@ -318,13 +300,7 @@ def run_itae(
     W = np.empty(n)
     used = np.empty(n, dtype=np.int64)
     _itae_kernel(
-        batch.G,
-        batch.C,
-        batch.R,
-        batch.V,
-        batch.NOISE,
-        batch.X0,
-        batch.S0,
+        *batch.kernel_inputs(),
         batch.n_samples,
         np.ascontiguousarray(active, dtype=np.bool_),
         np.ascontiguousarray(bound),
