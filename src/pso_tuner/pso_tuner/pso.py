@@ -25,39 +25,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from adrc_controller.config import (
-    G_B0,
     G_B1,
     G_B2,
     G_B3,
     G_DELTA,
-    G_ETA,
-    G_K,
-    G_KD,
-    G_KP,
-    G_LG,
     G_LINEAR,
-    G_NB,
-    G_R,
+    GAIN_FIELDS,
     ControllerConfig,
 )
 from adrc_controller.eso import hurwitz_stable
 
 from . import sim
 
-#: Gains a particle dimension can write straight into the kernel's gain row.
-GAIN_INDEX = {
-    "beta1": G_B1,
-    "beta2": G_B2,
-    "beta3": G_B3,
-    "kp": G_KP,
-    "kd": G_KD,
-    "r": G_R,
-    "b0": G_B0,
-    "ntsm_beta": G_NB,
-    "ntsm_k": G_K,
-    "ntsm_lg": G_LG,
-    "ntsm_eta": G_ETA,
-}
+#: Settings that enter the kernel's gain row unchanged: a particle dimension writes
+#: them straight into it.
+DIRECT_GAINS = ("beta1", "beta2", "beta3", "kp", "kd", "r", "b0",
+                "ntsm_beta", "ntsm_k", "ntsm_lg", "ntsm_eta")  # fmt: skip
+#: Index in the gain row of each of DIRECT_GAINS.
+GAIN_INDEX = {name: GAIN_FIELDS.index(name) for name in DIRECT_GAINS}
 
 
 @dataclass(frozen=True)
