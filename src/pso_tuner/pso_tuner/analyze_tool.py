@@ -12,12 +12,13 @@ batch simulator's on the frictionless plant.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from theodolite_common.cli import doc_parser
 
 from . import analysis, scenario
 
@@ -85,11 +86,7 @@ def plot(rows, plant, out: Path, delay: int) -> None:
 def main(argv=None) -> int:
     from theodolite_common.outputs import OutputError, check_file
 
-    ap = argparse.ArgumentParser(
-        prog="theodolite-analyze",
-        description=__doc__.split("\n\n")[0].replace("``", ""),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    ap = doc_parser("theodolite-analyze", __doc__, epilog=False)
     ap.add_argument("--scenario", default="S1", help="scenario name or TOML (default S1)")
     ap.add_argument("--delay", type=int, choices=(0, 1), default=0, help="computation delay")
     ap.add_argument("-p", action="append", default=[], metavar="NAME=VALUE", help="controller")
@@ -127,13 +124,9 @@ def main(argv=None) -> int:
 
 
 def _main_safe(argv=None) -> int:
-    import os
+    from theodolite_common.cli import one_line
 
-    try:
-        return main(argv)
-    except BrokenPipeError:  # `theodolite-analyze | head`: not an error
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+    return one_line("theodolite-analyze", lambda: main(argv), ())
 
 
 if __name__ == "__main__":

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from theodolite_common.cli import doc_parser
+
 from .identify import FITTED, Fit, Recording, experiment_reference, fit
 
 UNITS = {
@@ -286,12 +288,7 @@ def _wait_until(predicate, timeout: float) -> bool:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="theodolite-identify",
-        description=__doc__.split("\n\n")[0].replace("``", ""),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=__doc__.split("\n\n", 1)[1],
-    )
+    p = doc_parser("theodolite-identify", __doc__)
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run the identification experiment live and record it")
     r.add_argument("-o", "--output", type=Path, required=True, help="bag folder to create")
@@ -324,6 +321,7 @@ def main(argv=None) -> int:
     from rclpy.utilities import remove_ros_args
 
     from theodolite_bag.reader import BagError
+    from theodolite_common.cli import one_line
     from theodolite_common.outputs import OutputError
 
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -332,11 +330,8 @@ def main(argv=None) -> int:
     if args.command == "run" and not 0.1 <= args.scale <= 10:
         print("theodolite-identify: --scale must be within 0.1..10", file=sys.stderr)
         return 2
-    try:
-        return args.func(args)
-    except (BagError, OutputError, ValueError) as err:
-        print(f"theodolite-identify: {err}", file=sys.stderr)
-        return 1
+    errors = (BagError, OutputError, ValueError)
+    return one_line("theodolite-identify", lambda: args.func(args), errors)
 
 
 if __name__ == "__main__":

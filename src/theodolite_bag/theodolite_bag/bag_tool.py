@@ -16,9 +16,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from pathlib import Path
+
+from theodolite_common.cli import doc_parser
 
 
 def _episodes(args, require_samples: bool = True):
@@ -250,12 +251,7 @@ def recover_cmd(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="theodolite-bag",
-        description=__doc__.split("\n\n")[0].replace("``", ""),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=__doc__.split("\n\n", 1)[1],
-    )
+    p = doc_parser("theodolite-bag", __doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
     def cmd(name, func, help_):
@@ -306,23 +302,13 @@ def _episode_key(text: str):
 
 
 def main(argv=None) -> int:
+    from theodolite_common.cli import one_line
     from theodolite_common.outputs import OutputError
 
     from .reader import BagError
 
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        rc = args.func(args)
-    except (BagError, OutputError, ValueError) as err:
-        print(f"theodolite-bag: {err}", file=sys.stderr)
-        return 1
-    except OSError as err:
-        if isinstance(err, BrokenPipeError):  # `theodolite-bag info B | head`: not an error
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-            return 0
-        print(f"theodolite-bag: {err.filename or args.bag}: {err.strerror or err}", file=sys.stderr)
-        return 1
-    return rc if isinstance(rc, int) else 0
+    return one_line("theodolite-bag", lambda: args.func(args), (BagError, OutputError, ValueError))
 
 
 if __name__ == "__main__":
