@@ -46,6 +46,7 @@ def test_quick_report_lists_every_claim_with_a_verdict(quick_report):
     assert sorted(rows) == sorted(CLAIM_IDS)
     for cid, line in rows.items():
         assert VERDICT.search(line), f"{cid} has no verdict: {line}"
+        assert "{" not in line and "}" not in line, f"{cid} has an unfilled field: {line}"
 
 
 def test_quick_report_figures_exist_and_cover_every_variant(quick_report):
