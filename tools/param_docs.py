@@ -7,6 +7,7 @@ of every parameter), so the reference cannot drift from the code.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -14,18 +15,35 @@ OUT = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
 
 def _schemas():
+    """(section, its parameters, the config dataclass made from part of them or None)."""
     from adrc_controller.config import SCHEMA as CONTROLLER
+    from adrc_controller.config import ControllerConfig
     from adrc_controller.controller_node import NODE_SCHEMA as CONTROLLER_NODE
     from pso_tuner.tuner_node import SCHEMA as TUNER
     from theodolite_foxglove.live_node import SCHEMA as LIVE
+    from theodolite_plant.config import PlantConfig
     from theodolite_plant.plant_node import FULL_SCHEMA as PLANT
 
     return (
-        ("plant", PLANT),
-        ("controller", [*CONTROLLER, *CONTROLLER_NODE]),
-        ("tuner", TUNER),
-        ("live (theodolite_foxglove)", LIVE),
+        ("plant", PLANT, PlantConfig),
+        ("controller", [*CONTROLLER, *CONTROLLER_NODE], ControllerConfig),
+        ("tuner", TUNER, None),
+        ("live (theodolite_foxglove)", LIVE, None),
     )
+
+
+def _config_note(specs, config) -> list[str]:
+    """Which of a section's parameters are fields of its config dataclass."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    own = [f"`{s.name}`" for s in specs if s.name not in fields]
+    extra = [f for f in fields.values() if "spec" not in f.metadata]
+    text = f"`{config.__module__}.{config.__name__}` has a field per row, with its default"
+    if own:
+        text += f", except {', '.join(own)} (node settings)"
+    if extra:
+        text += "; " + ", ".join(f"`{f.name}` (default `{f.default}`)" for f in extra)
+        text += " is a field but no parameter"
+    return [text + ".", ""]
 
 
 def render() -> str:
@@ -53,7 +71,7 @@ def render() -> str:
         "node's name (a misspelt node name) gets a warning naming the entries it has.",
         "",
     ]
-    for node, schema in _schemas():
+    for node, schema, config in _schemas():
         lines += [
             f"## {node}",
             "",
@@ -68,6 +86,8 @@ def render() -> str:
                 f"| `{s.name}` | {default} | {s.unit or '-'} | {s.range_text()} | {desc}{ro} |"
             )
         lines.append("")
+        if config is not None:
+            lines += _config_note(schema, config)
     return "\n".join(lines)
 
 
