@@ -27,17 +27,17 @@ plant_truth, the plant's parameters and b0 (theodolite_plant.model.total_disturb
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from theodolite_common.units import model_per_rad
 
 from .streams import Recording, Stream, node_parameters
 
 PLANT_KEYS = {"kT", "ra", "J"}
 CONTROLLER_KEYS = {"b0"}
 STAMP_TOLERANCE_NS = 1000
-DEFAULT_SAMPLE_TIME = 0.001
 # controller_state fields in model angle units or their rates (docs/graph.md; y and
 # ref are already rad); u0 and s stay in model units
 _ANGLE_FIELDS = frozenset({"v1", "v2", "fh", "z1", "z2", "z3"})
@@ -220,20 +220,14 @@ def _by_log(stream: Stream | None, log: np.ndarray, how: str) -> np.ndarray | No
     return v[_nearest(stream.log, log)]
 
 
-# -- units and parameters ----------------------------------------------------------
-
-
-def _model_per_rad(units: str) -> float:
-    return 180.0 / math.pi if units == "paper" else 1.0
+# -- parameters ------------------------------------------------------------------
 
 
 def _controller_defaults() -> dict:
-    try:
-        from adrc_controller.config import ControllerConfig
-    except ImportError:
-        return {"model_units": "paper", "b0": 1.7}
-    cfg = ControllerConfig()
-    return {"model_units": cfg.model_units, "b0": cfg.b0}
+    """The controller's own defaults of the parameters a bag may not have recorded."""
+    from adrc_controller.config import SCHEMA
+
+    return {name: SCHEMA.specs[name].default for name in ("model_units", "b0")}
 
 
 def plant_config(params: dict):
@@ -256,88 +250,112 @@ def _true_disturbance(ep: Episode, truth_cols: dict, ctrl: dict) -> np.ndarray |
         ep.notes.append(f"no true disturbance: {err}")
         return None
     # b0 acts in the controller's units; total_disturbance works in the plant's
-    b0 = float(ctrl["b0"]) * cfg.model_per_rad / _model_per_rad(ctrl["model_units"])
+    b0 = float(ctrl["b0"]) * cfg.model_per_rad / model_per_rad(ctrl["model_units"])
     f = total_disturbance(truth_cols, cfg, b0)
     return np.asarray(f, dtype=float) / cfg.model_per_rad
+
+
+def sample_time(ep: Episode) -> float:
+    """The plant's sample time, or the plant's default where its parameters are unusable."""
+    from theodolite_plant.config import SAMPLE_TIME
+
+    try:
+        return float(plant_config(ep.plant_params).sample_time)
+    except Exception:  # noqa: BLE001
+        return SAMPLE_TIME
 
 
 # -- one episode's data ------------------------------------------------------------
 
 
-def sample_time(ep: Episode) -> float:
-    try:
-        return float(plant_config(ep.plant_params).sample_time)
-    except Exception:  # noqa: BLE001
-        return DEFAULT_SAMPLE_TIME
+@dataclass
+class _Samples:
+    """An episode's samples: ``d`` the signals so far, ``log`` each sample's receive
+    time, ``stamp_ns`` its integer stamp where the encoder gives it, ``cs_rows`` its
+    controller_state row (-1 where none)."""
+
+    d: dict[str, np.ndarray]
+    log: np.ndarray
+    stamp_ns: np.ndarray | None
+    cs_rows: np.ndarray
 
 
-def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
-    """Compute ``ep.data`` (see the module docstring)."""
-    ep.plant_params = node_parameters(rec, PLANT_KEYS, ep.start_ns, prefix)
-    ep.controller_params = node_parameters(rec, CONTROLLER_KEYS, ep.start_ns, prefix)
-    ctrl = {**_controller_defaults(), **ep.controller_params}
-    mpr = _model_per_rad(ctrl["model_units"])
-    h = sample_time(ep)
-    enc = rec.streams.get("encoder")
-    cs = rec.streams.get("controller_state")
-    limit = None
-    if ep.end_marker:
-        limit = ep.end_marker.get("samples", ep.end_marker.get("n_samples"))
-    d: dict[str, np.ndarray] = {}
-    stamp_ns = None  # the samples' integer stamps, when the encoder gives them
+def _sample_limit(ep: Episode) -> int | None:
+    """The sample count the tuner's end marker gives the episode, if any."""
+    if not ep.end_marker:
+        return None
+    limit = ep.end_marker.get("samples", ep.end_marker.get("n_samples"))
+    return None if limit is None else int(limit)
 
-    if enc is not None and len(enc):
-        mask = (enc.log >= ep.start_ns) & (enc.log <= ep.end_ns)
-        if ep.plant_episode is not None:
-            mask &= enc.cols["episode"] == ep.plant_episode
-        stamps, rows = _first_unique(enc.cols["stamp_ns"], np.flatnonzero(mask))
-        if limit is not None:
-            stamps, rows = stamps[: int(limit)], rows[: int(limit)]
-        if not len(rows):
-            return ep
-        log = enc.log[rows]
-        stamp_ns = stamps
-        d["stamp"] = stamps * 1e-9
-        d["t"] = (stamps - stamps[0]) * 1e-9
-        d["y"] = enc.cols["position"][rows]
-        d["omega"] = enc.cols["velocity"][rows]
-        d["effort"] = enc.cols["effort"][rows]
-        cs_rows = np.full(len(rows), -1)
-        if cs is not None and "stamp" in cs.cols:
-            # the controller answers after the sample arrives: look a little past it
-            in_window = np.flatnonzero(
-                (cs.log >= log[0] - 50_000_000) & (cs.log <= log[-1] + 500_000_000)
-            )
-            if in_window.size:
-                cs_rows = _join_by_stamp(cs.cols["stamp"], in_window, stamps)
-    elif cs is not None and len(cs):
-        in_window = np.flatnonzero((cs.log >= ep.start_ns) & (cs.log <= ep.end_ns))
-        key = cs.cols.get("stamp", cs.cols.get("t"))
-        if key is not None:
-            _, cs_rows = _first_unique(key, in_window)
-        else:
-            cs_rows = in_window
-        if limit is not None:
-            cs_rows = cs_rows[: int(limit)]
-        if not len(cs_rows):
-            return ep
-        log = cs.log[cs_rows]
-        tt = cs.cols.get("t")
-        d["t"] = tt[cs_rows] - tt[cs_rows][0] if tt is not None else (log - log[0]) * 1e-9
-        d["y"] = cs.cols["y"][cs_rows] if "y" in cs.cols else np.full(len(log), np.nan)
-        if "stamp" in cs.cols:
-            d["stamp"] = cs.cols["stamp"][cs_rows]
+
+def _encoder_samples(enc: Stream, cs: Stream | None, ep: Episode, limit) -> _Samples | None:
+    """The episode's encoder samples, de-duplicated by stamp, joined to
+    controller_state by stamp; None if the window has none."""
+    mask = (enc.log >= ep.start_ns) & (enc.log <= ep.end_ns)
+    if ep.plant_episode is not None:
+        mask &= enc.cols["episode"] == ep.plant_episode
+    stamps, rows = _first_unique(enc.cols["stamp_ns"], np.flatnonzero(mask))
+    if limit is not None:
+        stamps, rows = stamps[:limit], rows[:limit]
+    if not len(rows):
+        return None
+    log = enc.log[rows]
+    d = {
+        "stamp": stamps * 1e-9,
+        "t": (stamps - stamps[0]) * 1e-9,
+        "y": enc.cols["position"][rows],
+        "omega": enc.cols["velocity"][rows],
+        "effort": enc.cols["effort"][rows],
+    }
+    cs_rows = np.full(len(rows), -1)
+    if cs is not None and "stamp" in cs.cols:
+        # the controller answers after the sample arrives: look a little past it
+        in_window = np.flatnonzero(
+            (cs.log >= log[0] - 50_000_000) & (cs.log <= log[-1] + 500_000_000)
+        )
+        if in_window.size:
+            cs_rows = _join_by_stamp(cs.cols["stamp"], in_window, stamps)
+    return _Samples(d, log, stamps, cs_rows)
+
+
+def _state_samples(cs: Stream, ep: Episode, limit) -> _Samples | None:
+    """Without an encoder: the episode's controller_state rows are its samples."""
+    in_window = np.flatnonzero((cs.log >= ep.start_ns) & (cs.log <= ep.end_ns))
+    key = cs.cols.get("stamp", cs.cols.get("t"))
+    if key is not None:
+        _, cs_rows = _first_unique(key, in_window)
     else:
-        ep.notes.append("no encoder or controller_state samples")
-        return ep
+        cs_rows = in_window
+    if limit is not None:
+        cs_rows = cs_rows[:limit]
+    if not len(cs_rows):
+        return None
+    log = cs.log[cs_rows]
+    tt = cs.cols.get("t")
+    d = {
+        "t": tt[cs_rows] - tt[cs_rows][0] if tt is not None else (log - log[0]) * 1e-9,
+        "y": cs.cols["y"][cs_rows] if "y" in cs.cols else np.full(len(log), np.nan),
+    }
+    if "stamp" in cs.cols:
+        d["stamp"] = cs.cols["stamp"][cs_rows]
+    return _Samples(d, log, None, cs_rows)
 
-    if cs is not None and (cs_rows >= 0).any():
-        for name, col in cs.cols.items():
-            value = _take(col, cs_rows)
-            if name in _ANGLE_FIELDS:
-                value = value / mpr
-            d[name if name not in ("y", "t", "stamp") else f"controller_{name}"] = value
-    # where controller_state is missing, the streams that carry the same values fill in
+
+def _add_controller_state(d: dict, cs: Stream | None, cs_rows: np.ndarray, mpr: float):
+    """controller_state's fields per sample, TD and ESO states in SI; its y, t and
+    stamp as ``controller_*``."""
+    if cs is None or not (cs_rows >= 0).any():
+        return
+    for name, col in cs.cols.items():
+        value = _take(col, cs_rows)
+        if name in _ANGLE_FIELDS:
+            value = value / mpr
+        d[name if name not in ("y", "t", "stamp") else f"controller_{name}"] = value
+
+
+def _add_commands(d: dict, rec: Recording, log: np.ndarray):
+    """Reference and voltages by receive time; where controller_state is missing, the
+    streams that carry the same values fill in."""
     _fill_gaps(d, "ref", _by_log(rec.streams.get("reference"), log, "last"))
     mv = _by_log(rec.streams.get("motor_voltage"), log, "next")
     _fill_gaps(d, "u_cmd", mv)
@@ -346,20 +364,49 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
     if applied is not None:
         d["applied_voltage"] = applied
 
+
+def _add_truth(d: dict, truth: Stream, ep: Episode, s: _Samples, h: float, ctrl: dict):
+    """plant_truth per sample as ``true_*``, and the true disturbance ``f_true``."""
+    stamp_ns = s.stamp_ns
+    if stamp_ns is None:
+        stamp_ns = np.rint(d["stamp"] * 1e9).astype(np.int64)
+    t_rows = _join_truth(truth, s.log, stamp_ns, h)
+    if not (t_rows >= 0).any():
+        return
+    tc = {name: _take(col, t_rows) for name, col in truth.cols.items()}
+    for name, value in tc.items():
+        d[f"true_{name}"] = value
+    needed = {"omega", "u_applied", "T_friction", "T_ripple", "T_load"}
+    if needed <= tc.keys():
+        f = _true_disturbance(ep, tc, ctrl)
+        if f is not None:
+            d["f_true"] = f
+
+
+def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
+    """Compute ``ep.data`` (see the module docstring)."""
+    ep.plant_params = node_parameters(rec, PLANT_KEYS, ep.start_ns, prefix)
+    ep.controller_params = node_parameters(rec, CONTROLLER_KEYS, ep.start_ns, prefix)
+    ctrl = {**_controller_defaults(), **ep.controller_params}
+    h = sample_time(ep)
+    enc = rec.streams.get("encoder")
+    cs = rec.streams.get("controller_state")
+    limit = _sample_limit(ep)
+    if enc is not None and len(enc):
+        samples = _encoder_samples(enc, cs, ep, limit)
+    elif cs is not None and len(cs):
+        samples = _state_samples(cs, ep, limit)
+    else:
+        ep.notes.append("no encoder or controller_state samples")
+        return ep
+    if samples is None:
+        return ep
+    d = samples.d
+    _add_controller_state(d, cs, samples.cs_rows, model_per_rad(ctrl["model_units"]))
+    _add_commands(d, rec, samples.log)
     truth = rec.streams.get("plant_truth")
     if truth is not None and "stamp" in d:
-        if stamp_ns is None:
-            stamp_ns = np.rint(d["stamp"] * 1e9).astype(np.int64)
-        t_rows = _join_truth(truth, log, stamp_ns, h)
-        if (t_rows >= 0).any():
-            tc = {name: _take(col, t_rows) for name, col in truth.cols.items()}
-            for name, value in tc.items():
-                d[f"true_{name}"] = value
-            needed = {"omega", "u_applied", "T_friction", "T_ripple", "T_load"}
-            if needed <= tc.keys():
-                f = _true_disturbance(ep, tc, ctrl)
-                if f is not None:
-                    d["f_true"] = f
+        _add_truth(d, truth, ep, samples, h, ctrl)
     ep.data = d
     ep.notes.extend(_missing(d, h, cs is not None, truth is not None))
     return ep
