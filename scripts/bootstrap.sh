@@ -10,7 +10,8 @@ python="${PYTHON:-python3.11}"
 command -v "$python" >/dev/null 2>&1 || python=python3
 
 stamp="$venv/.bootstrap-stamp"
-want="$(cat "$root/requirements.txt" "$root"/src/*/setup.py "$root/tools/ament_setup.py" | sha256sum | cut -d' ' -f1)"
+# Editable installs copy data_files (package.xml, ros2_run/ wrappers) at install time.
+want="$(cat "$root/requirements.txt" "$root"/src/*/setup.py "$root"/src/*/package.xml "$root"/src/*/ros2_run/* | sha256sum | cut -d' ' -f1)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
   exit 0
 fi

@@ -3,12 +3,14 @@
 ros2cli cannot be installed here, so this checks what `ros2 run` uses: the package is
 found by ament_index_python under AMENT_PREFIX_PATH, `<prefix>/lib/<pkg>` holds one
 executable per node (ros2pkg's get_executable_paths), and running one starts the node
-(it appears in the ROS graph). Both `pip install` and `pip install -e`.
+(it appears in the ROS graph). Both `pip install` and `pip install -e`, each package
+from a copy of its folder outside the workspace: a package builds on its own.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -30,6 +32,10 @@ PACKAGES = {
 
 
 def _pip_install(prefix: Path, pkg: str, editable: bool):
+    # build leftovers stay behind: the copy holds what a checkout of the package has
+    source = prefix.parent / f"{prefix.name}-src" / pkg
+    junk = shutil.ignore_patterns("build", "*.egg-info", "__pycache__")
+    shutil.copytree(ROOT / "src" / pkg, source, ignore=junk, symlinks=True)
     cmd = [
         sys.executable,
         "-m",
@@ -42,7 +48,7 @@ def _pip_install(prefix: Path, pkg: str, editable: bool):
         "--prefix",
         str(prefix),
     ]
-    cmd += ["-e", str(ROOT / "src" / pkg)] if editable else [str(ROOT / "src" / pkg)]
+    cmd += ["-e", str(source)] if editable else [str(source)]
     subprocess.run(cmd, check=True, cwd=prefix, capture_output=True)
 
 

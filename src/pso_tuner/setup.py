@@ -1,23 +1,65 @@
-"""ament_python package pso_tuner; tools/ament_setup.py explains the install layout."""
+"""ament_python package pso_tuner: `pip install [-e] .` or colcon build it on its own.
 
-import sys
-from pathlib import Path
+Besides modules and console scripts it installs what upstream `ros2 run` and
+ament_index_python look for: share/ament_index/resource_index/packages/<pkg>,
+share/<pkg>/package.xml and, per node, lib/<pkg>/<exe> (from ros2_run/; it runs the
+console script of the same prefix, as a wheel puts console scripts in bin/ only).
+`ros2 run pso_tuner tuner` runs `theodolite-tuner`.
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parents[1] / "tools"))
-import ament_setup  # noqa: E402
+Every package's setup.py has these same lines (``EditableWheel`` and the data_files):
+each package builds from its own folder, so nothing is imported from outside it, and
+paths are relative to the current directory, where pip and colcon run this file
+(colcon --symlink-install runs it in a build folder of symlinks to the sources).
+"""
 
-ament_setup.package(
-    "pso_tuner",
-    "Batch closed-loop simulator, scenarios, PSO tuning, plant identification, loop "
-    "analysis and the tuner node for the theodolite servo.",
-    HERE,
-    # `ros2 run pso_tuner <key>` runs console script <value>
-    nodes={"tuner": "theodolite-tuner"},
-    scripts={
-        "theodolite-tuner": "pso_tuner.tuner_node:main",
-        "theodolite-demo": "pso_tuner.demo:main",
-        "theodolite-identify": "pso_tuner.identify_tool:main",
-        "theodolite-analyze": "pso_tuner.analyze_tool:_main_safe",
+from setuptools import find_packages, setup
+from setuptools.command.editable_wheel import editable_wheel
+
+PKG = "pso_tuner"
+
+
+class EditableWheel(editable_wheel):
+    """`pip install -e` with data_files too (https://github.com/pypa/setuptools/issues/3399).
+
+    editable_wheel installs a category only if the distribution has ``has_<category>``;
+    distutils names it ``has_data_files``, so the data would be skipped. The alias puts
+    the files in the wheel's ``.data`` directory, where pip installs (and uninstalls)
+    them like any other file.
+    """
+
+    def run(self):
+        self.distribution.has_data = self.distribution.has_data_files
+        super().run()
+
+
+setup(
+    name=PKG,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PKG: ["scenarios/*.toml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PKG}"]),
+        (f"share/{PKG}", ["package.xml"]),
+        (f"lib/{PKG}", ["ros2_run/tuner"]),
+    ],
+    install_requires=["setuptools"],
+    # `colcon test` runs pytest only for a package that declares it as a test extra
+    extras_require={"test": ["pytest"]},
+    zip_safe=False,
+    maintainer="theodolite-servo maintainers",
+    maintainer_email="maintainers@theodolite-servo.invalid",
+    description=(
+        "Batch closed-loop simulator, scenarios, PSO tuning, plant identification, loop "
+        "analysis and the tuner node for the theodolite servo."
+    ),
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "theodolite-tuner = pso_tuner.tuner_node:main",
+            "theodolite-demo = pso_tuner.demo:main",
+            "theodolite-identify = pso_tuner.identify_tool:main",
+            "theodolite-analyze = pso_tuner.analyze_tool:_main_safe",
+        ]
     },
+    cmdclass={"editable_wheel": EditableWheel},
 )

@@ -13,12 +13,13 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>  <!-- rosdep key: pip install rosbags -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <!-- mcap and rosbags are on PyPI only (pip install mcap rosbags) -->
+  <!-- mcap (Python module mcap) has no rosdep key: it is on PyPI only, pip install mcap -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -15,11 +15,11 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <!-- foxglove-sdk is on PyPI only (pip install foxglove-sdk) -->
+  <exec_depend>python3-websockets</exec_depend>  <!-- theodolite_foxglove.probe, the protocol test client -->
+  <!-- foxglove-sdk (Python module foxglove) has no rosdep key: it is on PyPI only, pip install foxglove-sdk -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-websockets</test_depend>
-  <test_depend>rosbags</test_depend>
+  <test_depend>python3-numpy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
