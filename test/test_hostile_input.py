@@ -107,9 +107,13 @@ def test_huge_reference_and_encoder_angles_are_ignored_and_control_goes_on(ctx):
                 break
         assert hand.state.last.data[COL["ref"]] == target
         # finite, but far beyond any angle: ignored, the previous reference kept
+        # (the reference is read as a sample is answered: drive samples until it is)
         for i, huge in enumerate((1e306, -1e306, ANGLE_LIMIT * 1.5, math.inf)):
             reference.publish(Float64(data=huge))  # one at a time: the topic keeps the last
-            assert rosutil.wait_for(lambda i=i: controller.bad_references.count > i, WAIT)
+            assert rosutil.wait_for(
+                lambda i=i: hand.sample(y0) is not None and controller.bad_references.count > i,
+                WAIT,
+            )
         n_rows = len(hand.state)
         # one spoofed encoder sample of that size: 0 V, the state untouched
         assert hand.sample(1e306) == 0.0

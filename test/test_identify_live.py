@@ -45,7 +45,7 @@ def test_identify_a_random_plant_live_and_start_a_plant_from_the_fit(processes, 
         timeout=300,
     )
     assert run.returncode == 0, run.stderr
-    for proc in list(processes.procs):
+    for proc in processes:
         procutil.stop(proc)  # the drawn plant goes; the fitted one comes below
     out = tmp_path / "plant.yaml"
     res = subprocess.run(

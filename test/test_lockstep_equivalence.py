@@ -96,6 +96,6 @@ def test_separate_processes(s4, processes):
     with rosutil.ros_context() as ctx:
         episodes = _episodes(ctx, sc)
     _check(sc, sim, episodes)
-    for proc in processes.procs:
+    for proc in processes:
         assert proc.poll() is None, procutil.output(proc)
-    assert all(procutil.stop(p) == 0 for p in processes.procs)
+    assert all(procutil.stop(p) == 0 for p in processes)

@@ -24,7 +24,6 @@ from theodolite_common import qos
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import TRUTH_FIELDS, Plant
 from theodolite_plant.plant_node import (
-    COMMANDS_PER_TICK,
     GIVE_UP_DISCARD,
     LOCKSTEP_EPOCH_NS,
     PlantNode,
@@ -320,10 +319,10 @@ def test_realtime_watchdog_trips_once_and_resumes(ctx):
         assert plant.watchdog_trips == trips + 1  # one trip, one warning
 
 
-def test_realtime_ticks_work_off_a_command_backlog(ctx):
-    """Commands that queued up while the plant did not spin (a stall) are worked off by
-    its ticks, COMMANDS_PER_TICK at a time, up to the newest; one per executor wake would
-    keep the backlog (and every command taken as old as it) while the node is busy."""
+def test_realtime_tick_after_a_stall_applies_the_newest_queued_command(ctx):
+    """Commands that queued up while the plant did not spin (a stall): the next tick
+    applies the newest at once, whatever came before it. Working off a backlog, one
+    per executor wake or a few per tick, would apply commands as old as the stall."""
     plant = make_plant(ctx, command_timeout=2.0)
     probe = rosutil.Probe("probe", ctx)
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
@@ -334,13 +333,8 @@ def test_realtime_ticks_work_off_a_command_backlog(ctx):
         for u in volts:
             pub.publish(Float64(data=u))
         assert pub.wait_for_all_acked(Duration(seconds=10.0)), "not all in the plant's queue"
-        ticks = 0
-        while plant._u_hold != volts[-1] and ticks < 100:
-            plant._on_tick()  # what the plant's timer runs
-            ticks += 1
+        plant._on_tick()  # what the plant's timer runs
         assert plant._u_hold == volts[-1]
-        need = -(-len(volts) // COMMANDS_PER_TICK)
-        assert ticks <= need + 1, f"{ticks} ticks to take {len(volts)} queued commands"
         assert plant.watchdog_trips == 0
     finally:
         probe.destroy_node()

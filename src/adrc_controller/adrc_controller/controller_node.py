@@ -66,11 +66,12 @@ from std_srvs.srv import Trigger
 
 from theodolite_common import qos
 from theodolite_common.diagnostics import RowBatcher, batch_spec
-from theodolite_common.intake import take_pending
+from theodolite_common.intake import Intake, take_pending
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import Schema
 from theodolite_common.units import ANGLE_LIMIT
+from theodolite_common.watch import SourceWatch, Throttle
 
 from .config import G_MPR, LAW_CODE, SCHEMA, ControllerConfig
 from .controller import (
@@ -97,27 +98,6 @@ _F_LAW, _F_STAMP = _F_S0 + N_STATE, _F_S0 + N_STATE + 1
 NODE_SCHEMA = Schema([batch_spec("controller_state")])
 BACKLOG_LIMIT = 64  # queued samples one encoder callback answers at most: bounded work per wake
 FLUSH_PERIOD = 0.02  # s wall: a batch of controller_state rows left unfilled this long goes out
-LOG_PERIOD = 1.0  # s wall: at most one line this often per kind of bad input
-
-
-class _Throttle:
-    """Counts events and lets a log line through at most once a LOG_PERIOD. rclpy's
-    own throttle inspects the call stack first (~0.1 ms a call), which a flood of bad
-    messages would turn into a stalled loop."""
-
-    __slots__ = ("count", "_next")
-
-    def __init__(self):
-        self.count = 0
-        self._next = 0.0
-
-    def __call__(self) -> bool:
-        self.count += 1
-        now = time.monotonic()
-        if now < self._next:
-            return False
-        self._next = now + LOG_PERIOD
-        return True
 
 
 def _stamp_ns(stamp) -> int:
@@ -156,9 +136,10 @@ class ControllerNode(Node):
         self._outage = False
         self._outage_since = 0
         self.outages = 0  # how many times the feedback timed out (for tests and status)
-        self.bad_samples = _Throttle()  # encoder samples without a usable angle
-        self.bad_references = _Throttle()  # reference messages ignored
-        self.reseeds = _Throttle()  # times the state went non-finite and was re-seeded
+        self.bad_samples = Throttle()  # encoder samples without a usable angle
+        self.bad_references = Throttle()  # reference messages ignored
+        self.reseeds = Throttle()  # times the state went non-finite and was re-seeded
+        self.backward_stamps = Throttle()  # samples stamped before the one before them
 
         self._u_msg = Float64()
         self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
@@ -169,7 +150,16 @@ class ControllerNode(Node):
         # rows committed, now and when the idle flush last looked
         self._rows_seen = self._last_rows_seen = 0
         self._enc_sub = self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
-        self.create_subscription(Float64, "reference", self._on_reference, qos.LATCHED)
+        # read when a sample is answered, the newest only (depth 1): a flood of references
+        # costs the loop one take per sample, not an executor wake per message
+        self._ref_in = Intake(self, Float64, "reference", qos.LATCHED)
+        self.sources = SourceWatch(
+            self,
+            {
+                self._enc_sub.topic_name: self._enc_sub.get_publisher_count,
+                self._pub_u.topic_name: lambda: self.count_publishers(self._pub_u.topic_name),
+            },
+        )
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._period_ns = round(self._config.sample_time * 1e9)
         self._timer = self.create_timer(self._config.sample_time, self._on_tick)
@@ -199,8 +189,11 @@ class ControllerNode(Node):
 
     # ---------------------------------------------------------------- inputs
 
-    def _on_reference(self, msg: Float64):
-        ref = msg.data
+    def _take_reference(self):
+        for msg, _info in self._ref_in.take(1):
+            self._on_reference(msg.data)
+
+    def _on_reference(self, ref: float):
         if -ANGLE_LIMIT <= ref <= ANGLE_LIMIT:  # (NaN compares false)
             self._ref_topic = ref
         elif self.bad_references():
@@ -250,6 +243,12 @@ class ControllerNode(Node):
             # on: _answer sends 0 V and leaves the state alone
             self._y = math.nan
         first = episode != self._episode
+        if not first and stamp < self._stamp and self.backward_stamps():
+            self.get_logger().warning(
+                f"encoder sample stamped {(self._stamp - stamp) * 1e-6:.3f} ms before the one "
+                f"before it in episode {episode}: more than one plant on encoder? "
+                f"{self.backward_stamps.count} so far"
+            )
         self._stamp, self._episode = stamp, episode
         if self._tick_open or first or realtime:
             self._answer()
@@ -300,6 +299,7 @@ class ControllerNode(Node):
         t = round((self._stamp - self._t0) / self._period_ns) * cfg.sample_time
         y = self._y
         if cfg.reference_mode == "topic":
+            self._take_reference()
             ref = self._y0 if self._ref_topic is None else self._ref_topic
         else:
             ref = reference_at(
@@ -373,6 +373,10 @@ class ControllerNode(Node):
             f"encoder samples back after {gap:.3f} s: control resumes (outage {self.outages})",
             throttle_duration_sec=1.0,
         )
+
+    def destroy_node(self):
+        self._ref_in.destroy()
+        super().destroy_node()
 
     def shutdown(self):
         """0 V on the way out, so that the motor does not keep the last command. After

@@ -26,6 +26,9 @@ def _keep_last(
 LOOP = _keep_last(1000)
 #: plant_truth, controller_state: diagnostics at 1 kHz
 DIAGNOSTIC = _keep_last(1000)
+#: the plant's realtime command reader: a zero-order hold applies the newest command
+#: only, and a reader that keeps no other costs nothing more under a flood
+NEWEST = _keep_last(1)
 #: reference: latched, so a controller started later still gets the current target
 LATCHED = _keep_last(1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: a viewer of the loop (theodolite-live): best effort, newest only, so the loop's

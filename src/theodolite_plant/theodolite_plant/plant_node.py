@@ -53,6 +53,7 @@ from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParamSpec, Schema
 from theodolite_common.units import ANGLE_LIMIT
+from theodolite_common.watch import SourceWatch, Throttle
 
 from .config import SCHEMA, PlantConfig
 from .model import TRUTH_FIELDS, Plant
@@ -109,7 +110,6 @@ JOINT = "vertical_axis"
 RESEND_PERIOD = 0.1  # s wall: a lockstep sample nobody answered goes out again
 GIVE_UP_DISCARD = 1.0  # s wall: a command discarded after a reset was the real answer
 MAX_CATCH_UP = 50  # samples one realtime tick may produce before it skips ahead
-COMMANDS_PER_TICK = 16  # queued commands a realtime tick takes: a full queue (1000) in 63 ticks
 LOCKSTEP_EPOCH_NS = 1_000_000_000  # sim time of sample 0: time 0 reads as "no clock yet"
 _I_MOTOR = TRUTH_FIELDS.index("T_motor")
 #: a plant_truth row: the model's truth, then the sample's stamp (s, as controller_state
@@ -160,12 +160,11 @@ class PlantNode(Node):
 
         self.episode = 0
         self.samples = 0  # index g of the sample published last, over all episodes
-        self.dropped_commands = 0
         self.clamped_commands = 0
         self.watchdog_trips = 0
         self.skipped_samples = 0  # realtime samples never produced: the node fell behind
         self.discarded_commands = 0
-        self._next_drop_log = 0.0  # monotonic time the next dropped-command line may be logged
+        self._dropped = Throttle()  # non-finite commands, counted and logged
         self._u_hold = 0.0
         self._published_wall = time.monotonic()
         self._build_messages()
@@ -181,9 +180,18 @@ class PlantNode(Node):
                 Float64, "motor_voltage", self._on_lockstep_command, qos.LOOP
             )
         else:
-            # realtime reads the commands once per sample, at its tick: an Intake costs
-            # no executor wake per command (half the wakes of the node)
-            self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.LOOP)
+            # realtime reads the command once per sample, at its tick: an Intake costs
+            # no executor wake per command (half the wakes of the node), and its depth
+            # of one keeps only the newest, the one a zero-order hold applies: a flood
+            # of commands costs the tick one take
+            self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.NEWEST)
+        self.sources = SourceWatch(
+            self,
+            {
+                self._cmd_sub.topic: self._cmd_sub.get_publisher_count,
+                self._enc_pub.topic_name: lambda: self.count_publishers(self._enc_pub.topic_name),
+            },
+        )
         self.create_service(Trigger, "~/reset", self._on_reset)
 
         if self.lockstep:
@@ -282,12 +290,7 @@ class PlantNode(Node):
     def _hold(self, u: float) -> bool:
         """Take ``u`` as the held command; False (and the old one kept) if it is not finite."""
         if not math.isfinite(u):
-            self.dropped_commands += 1
-            now = time.monotonic()
-            # throttled here: rclpy's own throttle inspects the call stack first, ~0.1 ms
-            # a call, which a flood of bad commands turns into a stalled plant
-            if now >= self._next_drop_log:
-                self._next_drop_log = now + 1.0
+            if self._dropped():
                 self.get_logger().warning(
                     f"dropped motor_voltage {u}: holding {self._u_hold:g} V "
                     f"({self.dropped_commands} dropped so far)"
@@ -306,10 +309,8 @@ class PlantNode(Node):
         now = self.get_clock().now().nanoseconds
         if now == 0:
             return  # use_sim_time and no /clock yet
-        # the newest command is the one to apply: take what is queued now rather than one
-        # per executor wake, so a backlog left by a stall does not outlive it; bounded,
-        # so a flood of commands cannot stop the sampling (taking all: 6 samples/s)
-        for msg, info in self._cmd_sub.take(COMMANDS_PER_TICK):
+        # the newest command is the one to apply (the intake keeps no other)
+        for msg, info in self._cmd_sub.take(1):
             self._on_command(msg, info, now)
         if self._t0 is None:
             self._t0 = self._scheduled_call(now)
@@ -434,6 +435,11 @@ class PlantNode(Node):
         )
         self.get_logger().info(response.message)
         return response
+
+    @property
+    def dropped_commands(self) -> int:
+        """Commands that were not finite (the one before them held)."""
+        return self._dropped.count
 
     def destroy_node(self):
         if not self.lockstep:
