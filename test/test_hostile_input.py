@@ -59,13 +59,13 @@ class HandEncoder:
         self.state = probe.rows("controller_state", qos.DIAGNOSTIC)
         self.ns = 10**9
 
-    def sample(self, y: float, frame_id: str = "0") -> float:
+    def sample(self, y: float, frame_id: str = "0", stamp_offset_ns: int = 0) -> float:
         self.ns += 10**6
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = divmod(self.ns, 10**9)
         self.clock.publish(clock)
         msg = JointState(name=["vertical_axis"], position=[y], velocity=[0.0])
-        msg.header.stamp = clock.clock
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self.ns + stamp_offset_ns, 10**9)
         msg.header.frame_id = frame_id
         n = len(self.voltage)
         self.encoder.publish(msg)
@@ -124,6 +124,26 @@ def test_huge_reference_and_encoder_angles_are_ignored_and_control_goes_on(ctx):
     assert np.isfinite(rows).all(), "a huge input reached the controller state"
     assert (rows[-50:, COL["ref"]] == target).all()
     assert all(u > 0.0 for u in volts), "control did not go on towards the target"
+
+
+def test_encoder_stamps_going_backwards_are_reported(ctx, capfd):
+    """Two plants on one encoder topic interleave their samples; within an episode a
+    stamp before the one before it says so (the source count says how many)."""
+    controller = _controller(ctx)
+    probe = rosutil.Probe("probe", ctx)
+    hand = HandEncoder(probe)
+    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
+        _wait_connected(controller, probe)
+        for _ in range(10):
+            hand.sample(0.0)
+        assert controller.backward_stamps.count == 0
+        # the clock goes on; the sample is stamped 4 ms before the one before it
+        hand.sample(0.0, stamp_offset_ns=-5 * 10**6)
+        assert controller.backward_stamps.count == 1
+        hand.sample(0.0, frame_id="1")  # a new episode may start anywhere
+        hand.sample(0.0, frame_id="2", stamp_offset_ns=-5 * 10**6)
+        assert controller.backward_stamps.count == 1
+    assert "4.000 ms before the one before it in episode 0" in capfd.readouterr().err
 
 
 def test_a_non_finite_state_is_logged_and_reseeded_from_the_measurement(ctx, capfd):

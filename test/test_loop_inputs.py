@@ -1,0 +1,164 @@
+"""Side inputs cannot take the loop down, and a second source on a loop topic is
+reported: plant and controller as processes on the wall clock, a flood or a second
+publisher from another process or from this one.
+
+A flood is bounded in count and time (FLOOD_SECONDS, FLOOD_LIMIT messages), from a
+Python publisher at full speed (tens of thousands of messages a second on this
+machine). The loop's health during it is compared with the same loop just before it,
+on the same clock, so a busy machine moves both figures alike.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rosutil
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from theodolite_common import qos
+from theodolite_common.processes import wait_until
+
+BIN = Path(sys.executable).parent
+FLOOD_SECONDS = 4.0
+FLOOD_LIMIT = 400_000
+WINDOW = 2.0  # s: the stretch of the loop measured before and during the flood
+START = 60.0  # s: nodes up and the loop running, on a loaded machine
+
+FLOOD = """
+import sys, time
+import rclpy
+from std_msgs.msg import Float64
+from theodolite_common import qos
+topic, seconds, limit = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+rclpy.init()
+node = rclpy.create_node("flood")
+pub = node.create_publisher(Float64, topic, qos.LATCHED if topic == "reference" else qos.LOOP)
+end = time.monotonic() + 30.0
+while pub.get_subscription_count() == 0 and time.monotonic() < end:
+    time.sleep(0.01)
+msg, n = Float64(data=0.25), 0
+print("flooding", flush=True)
+end = time.monotonic() + seconds
+while n < limit and time.monotonic() < end:
+    pub.publish(msg)
+    n += 1
+print(f"sent {n} messages in {seconds:g} s", flush=True)
+"""
+
+pytestmark = [pytest.mark.realtime, pytest.mark.timeout(240)]
+
+
+def _flood(processes, topic: str):
+    proc = processes.start(
+        [sys.executable, "-c", FLOOD, topic, str(FLOOD_SECONDS), str(FLOOD_LIMIT)]
+    )
+    assert wait_until(lambda: "flooding" in proc.output(), START), proc.output()
+    return proc, time.monotonic()
+
+
+def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
+    return [m for t, m in zip(list(log.times), list(log.messages), strict=False) if t0 <= t < t1]
+
+
+def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
+    """The controller in ramp mode does not even use ``reference``; a flood on it used
+    to starve the encoder callbacks until most commands were feedback-outage zeros."""
+    processes.start([str(BIN / "theodolite-plant")])
+    controller = processes.start(
+        [str(BIN / "theodolite-controller"), "--ros-args", "-p", "reference_mode:=ramp"]
+        + ["-p", "reference_rate:=0.05", "-p", "reference_target:=3.0"]
+    )
+    with rosutil.ros_context() as ctx:
+        probe = rosutil.Probe("probe", ctx)
+        commands = probe.log(Float64, "motor_voltage", qos.LOOP)
+        with rosutil.Spinner(rosutil.executor(ctx, probe)):
+            assert wait_until(lambda: len(commands) > 2000, START), controller.output()
+            t0 = time.monotonic()
+            time.sleep(WINDOW)
+            before = _between(commands, t0, t0 + WINDOW)
+            flood, t_flood = _flood(processes, "reference")
+            time.sleep(0.5 + WINDOW)
+            during = _between(commands, t_flood + 0.5, t_flood + 0.5 + WINDOW)
+            processes.check_alive()
+            flood.wait(FLOOD_SECONDS + 30.0)
+    zeros_before = sum(m.data == 0.0 for m in before) / max(len(before), 1)
+    zeros = sum(m.data == 0.0 for m in during) / max(len(during), 1)
+    print(
+        f"reference flood ({flood.output().strip().splitlines()[-1]}): commands "
+        f"{len(before)} -> {len(during)} in {WINDOW:g} s, 0 V outage share "
+        f"{zeros_before:.1%} -> {zeros:.1%}"
+    )
+    assert len(during) >= 0.5 * len(before), "the controller answered far fewer samples"
+    assert zeros <= zeros_before + 0.2, "the flood turned commands into feedback outages"
+
+
+def test_a_command_flood_leaves_the_plant_sampling(processes):
+    """A flood on ``motor_voltage``: the plant applies the newest command at each tick
+    and keeps its sample rate; taking the queue used to halve it."""
+    plant = processes.start([str(BIN / "theodolite-plant")])
+    with rosutil.ros_context() as ctx:
+        probe = rosutil.Probe("probe", ctx)
+        encoder = probe.log(JointState, "encoder", qos.LOOP)
+        with rosutil.Spinner(rosutil.executor(ctx, probe)):
+            assert wait_until(lambda: len(encoder) > 2000, START), plant.output()
+            t0 = time.monotonic()
+            time.sleep(WINDOW)
+            before = _between(encoder, t0, t0 + WINDOW)
+            flood, t_flood = _flood(processes, "motor_voltage")
+            time.sleep(0.5 + WINDOW)
+            during = _between(encoder, t_flood + 0.5, t_flood + 0.5 + WINDOW)
+            processes.check_alive()
+            flood.wait(FLOOD_SECONDS + 30.0)
+
+    def samples(msgs) -> int:
+        # by the plant's own stamps: samples it produced, whether or not this probe
+        # kept up with each one as it came
+        ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs]
+        return len(set(ns))
+
+    n_before, n_during = samples(before), samples(during)
+    print(
+        f"command flood ({flood.output().strip().splitlines()[-1]}): plant samples "
+        f"{n_before} -> {n_during} in {WINDOW:g} s"
+    )
+    assert n_during >= 0.8 * n_before, "the flood slowed the plant's sampling"
+
+
+def test_a_second_source_on_a_loop_topic_is_reported(processes):
+    """A second publisher on ``motor_voltage`` and a second plant on ``encoder``: both
+    nodes say how many publishers they see, and say so again when it is over."""
+    plant = processes.start([str(BIN / "theodolite-plant")])
+    controller = processes.start([str(BIN / "theodolite-controller")])
+
+    def logged(proc, text: str) -> bool:
+        return text in proc.output(None)
+
+    with rosutil.ros_context() as ctx:
+        probe = rosutil.Probe("probe", ctx)
+        commands = probe.log(Float64, "motor_voltage", qos.LOOP)
+        with rosutil.Spinner(rosutil.executor(ctx, probe)):
+            assert wait_until(lambda: len(commands) > 500, START), controller.output()
+            rogue = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
+            rogue.publish(Float64(data=0.0))
+            assert wait_until(lambda: logged(plant, "2 publishers on /motor_voltage"), 30.0), (
+                plant.output()
+            )
+            assert wait_until(lambda: logged(controller, "2 publishers on /motor_voltage"), 30.0), (
+                controller.output()
+            )
+            probe.destroy_publisher(rogue)
+            assert wait_until(
+                lambda: logged(plant, "/motor_voltage has 1 publisher(s) again"), 30.0
+            ), plant.output()
+
+            second = processes.start([str(BIN / "theodolite-plant")], name="second-plant")
+            assert wait_until(lambda: logged(controller, "2 publishers on /encoder"), START), (
+                controller.output() + second.output()
+            )
+            assert wait_until(lambda: logged(plant, "2 publishers on /encoder"), 30.0), (
+                plant.output()
+            )
