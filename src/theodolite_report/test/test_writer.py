@@ -19,7 +19,7 @@ def test_the_summary_groups_the_claims_by_their_verdicts():
             _claim("S4-3", "not reproduced: both tests fail"),
         ]
     )
-    assert text.startswith("In short, of 4 claims: reproduced (1): S1-4 (claim S1-4).")
+    assert text.startswith("In short, of 4 claims: reproduced (1): S1-4 claim S1-4.")
     assert "reproduced with one friction model only (1): S4-6" in text
     assert "partly (1): S1-1" in text
     assert "not reproduced (1): S4-3" in text

@@ -286,7 +286,8 @@ _S4_3 = (
 _S4_9 = (
     "The NTSM law feeds the TD's acceleration fh forward and breaks the shaft loose at "
     "once; the NLSEF waits for the error to build the {breakaway} breakaway voltage "
-    "(fs·Ra/kT), so the conventional response starts {delay} later and then rises faster."
+    "(fs·Ra/kT), so the conventional response starts (moves {started} of the step) "
+    "{delay} later and then rises faster."
 )
 
 # fmt: off

@@ -141,7 +141,7 @@ def load_error(ctx: Ctx) -> str:
         if not errs:
             continue
         ctx.values[f] = errs[ctx.row.measure.pick] / ctx.step
-        parts[f] = ", ".join(f"{k} {fnum(e)}°" for k, e in errs.items())
+        parts[f] = ", ".join(f"{SHORT[k]} {fnum(e)}°" for k, e in errs.items())
     return per_friction(lambda p: f"max error after the step {p}", parts)
 
 
@@ -233,6 +233,7 @@ def s4_start(ctx: Ctx) -> dict:
     return {
         "breakaway": f"{fnum(plant.fs * plant.ra / plant.kT, 2)} V",
         "delay": per_friction(lambda d: f"{fnum(d, 2)} s", delay),
+        "started": f"{STARTED:.0%}",
     }
 
 

@@ -16,17 +16,21 @@ def _paper_voltages() -> str:
 
 
 def write_limit_section(md: list[str], sweeps: dict):
-    limit = 9.0
+    limits = {k[2] for runs in sweeps.values() for k in runs if math.isfinite(k[2])}
+    if not limits:
+        return
+    limit = max(limits)
     md += [
-        "## What the ±9 V limit changes",
+        f"## What the ±{limit:g} V limit changes",
         "",
         f"The paper ran its sweeps without a limit (it reports {_paper_voltages()}). With "
         "the motor's rating enforced the commanded voltage (before the limit) can grow "
         f"far beyond {limit:g} V, because the error the law sees grows while the driver "
         f"saturates; the applied voltage stays at ±{limit:g} V.",
         "",
-        "| scenario | candidate | friction | max u cmd, no limit (V) | max u cmd, ±9 V (V) "
-        "| conv. no limit (s) | conv. ±9 V (s) | overshoot no limit (%) | ±9 V (%) |",
+        "| scenario | candidate | friction | max u cmd, no limit (V) | "
+        f"max u cmd, ±{limit:g} V (V) | conv. no limit (s) | conv. ±{limit:g} V (s) | "
+        f"overshoot no limit (%) | ±{limit:g} V (%) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, runs in sweeps.items():

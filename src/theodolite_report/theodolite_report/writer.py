@@ -4,6 +4,7 @@ then the sections; and ``results.json`` beside it."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 from pso_tuner import scenario
@@ -82,17 +83,21 @@ def claim_table(claims: list[Claim]) -> list[str]:
     ]
     for c in claims:
         cause = "" if c.verdict == "reproduced" else c.cause
-        md.append(
-            f"| {c.id} | {c.text} | {c.paper} | {c.ours} | {c.test} | **{c.verdict}** | {cause} |"
-        )
+        cells = [c.id, c.text, c.paper, c.ours, c.test, f"**{c.verdict}**", cause]
+        md.append("| " + " | ".join(map(cell, cells)) + " |")
     return md
+
+
+def cell(text: str) -> str:
+    """``text`` for a table cell: a bar that is not yet escaped would end the cell."""
+    return re.sub(r"(?<!\\)\|", r"\\|", text)
 
 
 def summary(claims: list[Claim]) -> str:
     """'In short': the claims grouped by verdict, and how far the missed times are off."""
     groups = {g: [] for g in GROUPS}
     for c in claims:
-        groups[GROUPS[rank(c.verdict)]].append(f"{c.id} ({c.text})")
+        groups[GROUPS[rank(c.verdict)]].append(f"{c.id} {c.text}")
     parts = [f"{g} ({len(ids)}): {'; '.join(ids)}" for g, ids in groups.items() if ids]
     text = f"In short, of {len(claims)} claims: " + ". ".join(parts) + "."
     rows = {r.id: r for r in CLAIMS}
