@@ -13,7 +13,11 @@ whole step.
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,3 +60,43 @@ def test_realtime_trajectory_close_to_offline(processes):
     live = metrics.itae(ep.state["t"], ep.state["ref"], ep.y, h=1e-3)
     offline = metrics.itae(sim["t"][k], sim["v"][k], sim["y"][k])
     assert live / offline == pytest.approx(1.0, abs=0.25)
+
+
+@pytest.mark.realtime
+@pytest.mark.timeout(240)
+def test_an_episode_with_samples_lost_to_a_stall_is_returned_at_its_end(processes):
+    """A plant that stalls (SIGSTOP, as a loaded machine does) skips the samples it
+    could not produce in time; with ``min_fraction`` the client returns the episode
+    as soon as its last sample time has come, without the lost ones, and says how
+    many came; it does not wait for samples that will never come."""
+    sc = scenario.load("S4")
+    cand = sc.candidate("conventional")
+    n = sc.n_samples(3.0)
+    plant = processes.start([str(BIN / "theodolite-plant")])
+    processes.start([str(BIN / "theodolite-controller")])
+    with rosutil.ros_context() as ctx:
+        node = rosutil.Probe("realtime_client", ctx)
+        client = EpisodeClient(node, timeout=60.0)
+        with rosutil.Spinner(rosutil.executor(ctx, node)):
+            ok, reason = client.set_gains(controller_values(cand.controller, sc.reference))
+            assert ok, reason
+
+            def stall():
+                time.sleep(1.0)
+                os.killpg(plant.pid, signal.SIGSTOP)
+                time.sleep(0.12)  # beyond what the plant catches up on: it skips ahead
+                os.killpg(plant.pid, signal.SIGCONT)
+
+            staller = threading.Thread(target=stall)
+            t0 = time.monotonic()
+            staller.start()
+            try:
+                ep = client.run(n, timeout=120.0, min_fraction=0.5, sample_time=sc.sample_time)
+            finally:
+                staller.join()
+            elapsed = time.monotonic() - t0
+    k = np.round(ep.state["t"] / sc.sample_time).astype(int)
+    print(f"{len(k)} of {n} samples in {elapsed:.2f} s; last index {k[-1]}")
+    assert len(k) < n, "no sample was lost: the stall did not make the plant skip"
+    assert len(k) >= 0.5 * n and k[-1] <= n - 1 and np.all(np.diff(k) > 0)
+    assert elapsed < 60.0, "the client waited for samples that were never produced"

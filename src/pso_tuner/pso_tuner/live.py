@@ -9,6 +9,7 @@ from a thread other than the one spinning the node's executor.
 from __future__ import annotations
 
 import copy
+import math
 import threading
 from dataclasses import dataclass
 
@@ -74,12 +75,21 @@ class _Collector:
         self.lock = threading.Lock()
         self.reset(-1, 0)
 
-    def reset(self, episode: int, n: int):
+    def reset(self, episode: int, n: int, min_pairs: int | None = None, end: float = math.inf):
         self.episode, self.n = episode, n
         self.encoder: dict[int, tuple[float, float]] = {}
         self.state: dict[int, tuple[float, ...]] = {}
         self.pairs = 0  # samples with both their encoder message and controller state
+        # with samples missing, the episode is over once a sample at or past its last
+        # sample time ``end`` (episode time, s) has come and ``min_pairs`` are complete
+        self.min_pairs = n if min_pairs is None else min_pairs
+        self.end = end
+        self.past_end = False
         self.done = threading.Event()
+
+    def check_done(self):
+        if self.pairs >= self.n or (self.past_end and self.pairs >= self.min_pairs):
+            self.done.set()
 
 
 class EpisodeClient:
@@ -107,6 +117,7 @@ class EpisodeClient:
         }
         self._c = _Collector()
         self.state_fields: tuple[str, ...] = ()
+        self._i_t = 0  # of "t" in state_fields
         self.last_episode = -1
         self.bad_frame_ids = 0  # encoder messages whose episode number was no number
         self._aborted = threading.Event()
@@ -139,7 +150,9 @@ class EpisodeClient:
         with c.lock:
             if len(c.encoder) < c.n and key not in c.encoder:
                 c.encoder[key] = (msg.position[0], msg.velocity[0])
-                self._matched(key in c.state)
+                state = c.state.get(key)
+                if state is not None:
+                    self._matched(True, state[self._i_t])
 
     def _on_state(self, msg: Float64MultiArray):
         fields, table = diagnostics.rows(msg)
@@ -147,24 +160,28 @@ class EpisodeClient:
             return  # not a controller_state this client can match to samples
         if not self.state_fields:
             self.state_fields = fields
+            self._i_t = fields.index("t")
         c = self._c
         if c.episode < 0 or fields != self.state_fields:
             return
-        i_stamp = fields.index("stamp")
+        i_stamp, i_t = fields.index("stamp"), self._i_t
         with c.lock:
             # the two topics arrive in either order: keep states until their sample shows
             for row in table.tolist():
                 key = row[i_stamp]
                 if key not in c.state:
                     c.state[key] = tuple(row)
-                    self._matched(key in c.encoder)
+                    self._matched(key in c.encoder, row[i_t])
 
-    def _matched(self, pair: bool):
+    def _matched(self, pair: bool, t: float):
+        """A sample's encoder message or state came; ``pair``: now both have. Only a
+        pair belongs to this episode for sure (late rows of the last one have no
+        encoder sample in it), so only a pair can mark the episode's end."""
         c = self._c
         if pair:
             c.pairs += 1
-            if c.pairs >= c.n:
-                c.done.set()
+            c.past_end |= t >= c.end
+            c.check_done()
 
     # --- blocking calls (worker thread) ------------------------------------------
     def abort(self):
@@ -230,20 +247,27 @@ class EpisodeClient:
         return self.set_values("controller", values)
 
     def run(
-        self, n_samples: int, timeout: float | None = None, min_fraction: float = 1.0
+        self,
+        n_samples: int,
+        timeout: float | None = None,
+        min_fraction: float = 1.0,
+        sample_time: float | None = None,
     ) -> Episode:
         """Reset the plant and collect the first ``n_samples`` of the new episode.
 
         In lockstep every sample arrives. On the wall clock a loaded machine can make
         the plant skip a sample or the controller sit one out (stale feedback); with
-        ``min_fraction`` < 1 the episode is returned at the timeout if at least that
-        share of its samples came, and ``state["t"]`` tells each one's episode time.
+        ``min_fraction`` < 1 the episode is returned if at least that share of its
+        samples came: as soon as one at or past its last sample time has come (given
+        ``sample_time``), else at the timeout. ``state["t"]`` tells each one's episode
+        time; samples past the episode's end are left out.
         """
         c = self._c
         self.wait_ready()
+        end = math.inf if sample_time is None else (n_samples - 1.5) * sample_time
         with c.lock:
             # the plant numbers its episodes; a reset starts number last + 1
-            c.reset(self.last_episode + 1, n_samples)
+            c.reset(self.last_episode + 1, n_samples, math.ceil(min_fraction * n_samples), end)
             if self._aborted.is_set():
                 c.done.set()
         res = self._call(self._reset, Trigger.Request())
@@ -259,7 +283,10 @@ class EpisodeClient:
         with c.lock:
             episode = c.episode
             c.episode = -1  # collect nothing until the next run
-            stamps = sorted(s for s in c.encoder if s in c.state)[:n_samples]
+            i_t = self._i_t
+            last = end + sample_time if sample_time is not None else math.inf
+            stamps = sorted(s for s in c.encoder if s in c.state and c.state[s][i_t] <= last)
+            stamps = stamps[:n_samples]
             enc = np.array([c.encoder[s] for s in stamps])
             st = np.array([c.state[s] for s in stamps])
         return Episode(

@@ -80,6 +80,15 @@ SCHEMA = Schema(
             hi=100,
             integer=True,
         ),
+        ParamSpec(
+            "min_fraction",
+            0.98,
+            "share of an episode's samples that must arrive for it to count (on the wall "
+            "clock a loaded machine loses a few; lockstep loses none)",
+            "",
+            lo=0.5,
+            hi=1.0,
+        ),
         ParamSpec("bag", "", "bag folder to record to ('' = bags/tune-DATE)", ""),
         ParamSpec("record", True, "record every episode to the bag", ""),
         ParamSpec("controller", "controller", "name of the controller node", ""),
@@ -173,7 +182,9 @@ class Tuner(Node):
             self._worker.start()
 
     # --- one live episode ------------------------------------------------------------
-    def episode(self, label: str, values: dict, n: int) -> tuple[Episode | None, dict]:
+    def episode(
+        self, label: str, values: dict, n: int, sample_time: float
+    ) -> tuple[Episode | None, dict]:
         with self._changes:
             if self._stopping.is_set():
                 raise EpisodeError("stopped")
@@ -184,11 +195,25 @@ class Tuner(Node):
             return None, {"itae": math.inf, "refused": reason}
         if self.recorder:
             self.recorder.start_episode(candidate=label, gains=values)
-        ep = self.client.run(n)
-        m = metrics.episode_metrics(ep.t, ep.state["ref"], ep.y, ep.state["u_cmd"], ep.omega)
+        ep = self.client.run(
+            n, min_fraction=self.guard.values["min_fraction"], sample_time=sample_time
+        )
+        missing = n - len(ep.stamp)
+        if missing:
+            self.get_logger().warning(
+                f"{label}: {missing} of {n} samples missing (skipped by a plant that fell "
+                "behind, or not answered in time); scored on the rest"
+            )
+        m = metrics.episode_metrics(
+            ep.t, ep.state["ref"], ep.y, ep.state["u_cmd"], ep.omega, h=sample_time
+        )
         if self.recorder:
             self.recorder.end_episode(
-                candidate=label, itae=m["itae"], plant_episode=ep.episode, samples=n
+                candidate=label,
+                itae=m["itae"],
+                plant_episode=ep.episode,
+                samples=n,
+                missing=missing,
             )
         return ep, m
 
@@ -277,12 +302,14 @@ class Tuner(Node):
         def values_of(position) -> dict:
             return controller_values(config_of(position), sc.reference)
 
-        before_ep, before = self.episode("before", controller_values(base, sc.reference), n)
+        before_ep, before = self.episode(
+            "before", controller_values(base, sc.reference), n, sc.sample_time
+        )
         log.info(f"before: ITAE {before['itae']:.6g} rad*s^2")
         search = self._offline if p["mode"] == "offline" else self._online
         best_x, history = search(sc, base, settings, values_of, n)
         after_values = values_of(best_x)
-        after_ep, after = self.episode("after", after_values, n)
+        after_ep, after = self.episode("after", after_values, n, sc.sample_time)
         tuned = {k: after_values[k] for k in names}
         log.info(f"after: ITAE {after['itae']:.6g} rad*s^2 with {tuned}")
         settings_after = tuned_settings(config_of(best_x))
@@ -317,7 +344,7 @@ class Tuner(Node):
         )
         trials = []
         for i, (x, simulated) in enumerate(distinct_best(res, self.guard.values["confirm"])):
-            _, m = self.episode(f"confirm {i}", values_of(x), n)
+            _, m = self.episode(f"confirm {i}", values_of(x), n, sc.sample_time)
             gains = ", ".join(f"{k}={v:.4f}" for k, v in zip(settings.parameters, x, strict=True))
             self.get_logger().info(
                 f"confirm {i}: {gains}: live ITAE {m['itae']:.6g}, simulated {simulated:.6g}"
@@ -333,7 +360,7 @@ class Tuner(Node):
             nonlocal count
             out = np.empty(pos.shape[0])
             for i, x in enumerate(pos):
-                _, m = self.episode(f"online {count}", values_of(x), n)
+                _, m = self.episode(f"online {count}", values_of(x), n, sc.sample_time)
                 count += 1
                 out[i] = m["itae"]
             return out
