@@ -118,4 +118,4 @@ def test_bag_values_match_the_episode(tuned):
         y = np.array([samples[s] for s in stamps])
         ref = np.array([state[s]["ref"] for s in stamps])
         assert np.array_equal(y, [state[s]["y"] for s in stamps])
-        assert metrics.itae(t, ref, y) == end["itae"]
+        assert metrics.itae(t, ref, y, h=1e-3) == end["itae"]  # at the nominal T, as scored
