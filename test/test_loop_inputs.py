@@ -65,8 +65,9 @@ def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
 
 
 def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
-    """The controller in ramp mode does not even use ``reference``; a flood on it used
-    to starve the encoder callbacks until most commands were feedback-outage zeros."""
+    """The controller in ramp mode does not even use ``reference``; were each message
+    an executor wake, a flood on it would starve the encoder callbacks until most
+    commands were feedback-outage zeros."""
     processes.start([str(BIN / "theodolite-plant")])
     controller = processes.start(
         [str(BIN / "theodolite-controller"), "--ros-args", "-p", "reference_mode:=ramp"]
@@ -98,7 +99,7 @@ def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
 
 def test_a_command_flood_leaves_the_plant_sampling(processes):
     """A flood on ``motor_voltage``: the plant applies the newest command at each tick
-    and keeps its sample rate; taking the queue used to halve it."""
+    and keeps its sample rate (working through a queue of commands would halve it)."""
     plant = processes.start([str(BIN / "theodolite-plant")])
     with rosutil.ros_context() as ctx:
         probe = rosutil.Probe("probe", ctx)
