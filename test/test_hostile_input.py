@@ -11,6 +11,7 @@ scripts as processes, each in a session of its own, stopped by its process group
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import sys
@@ -90,6 +91,19 @@ def _wait_connected(controller, probe):
 # --- absurd angles, a non-finite state --------------------------------------------------------
 
 
+@contextlib.contextmanager
+def _hand_driven(ctx, **values):
+    """A controller (``values`` set) driven by hand, ten samples at rest answered."""
+    controller = _controller(ctx, **values)
+    probe = rosutil.Probe("probe", ctx)
+    hand = HandEncoder(probe)
+    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
+        _wait_connected(controller, probe)
+        for _ in range(10):
+            hand.sample(0.0)
+        yield controller, hand
+
+
 def test_huge_reference_and_encoder_angles_are_ignored_and_control_goes_on(ctx):
     controller = _controller(ctx)
     probe = rosutil.Probe("probe", ctx)
@@ -129,13 +143,7 @@ def test_huge_reference_and_encoder_angles_are_ignored_and_control_goes_on(ctx):
 def test_encoder_stamps_going_backwards_are_reported(ctx, capfd):
     """Two plants on one encoder topic interleave their samples; within an episode a
     stamp before the one before it says so (the source count says how many)."""
-    controller = _controller(ctx)
-    probe = rosutil.Probe("probe", ctx)
-    hand = HandEncoder(probe)
-    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
-        _wait_connected(controller, probe)
-        for _ in range(10):
-            hand.sample(0.0)
+    with _hand_driven(ctx) as (controller, hand):
         assert controller.backward_stamps.count == 0
         # the clock goes on; the sample is stamped 4 ms before the one before it
         hand.sample(0.0, stamp_offset_ns=-5 * 10**6)
@@ -148,13 +156,7 @@ def test_encoder_stamps_going_backwards_are_reported(ctx, capfd):
 
 def test_a_non_finite_state_is_logged_and_reseeded_from_the_measurement(ctx, capfd):
     # every value in range: beta3 * fal(e) overflows as soon as the angle moves
-    controller = _controller(ctx, beta3=1e300)
-    probe = rosutil.Probe("probe", ctx)
-    hand = HandEncoder(probe)
-    with rosutil.Spinner(rosutil.executor(ctx, controller, probe)):
-        _wait_connected(controller, probe)
-        for _ in range(10):
-            hand.sample(0.0)
+    with _hand_driven(ctx, beta3=1e300) as (controller, hand):
         volts = [hand.sample(0.01) for _ in range(100)]
         rows = hand.rows()
     assert controller.reseeds.count >= 1

@@ -64,6 +64,20 @@ def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
     return [m for t, m in zip(list(log.times), list(log.messages), strict=False) if t0 <= t < t1]
 
 
+def _before_and_during_a_flood(processes, log: rosutil.MessageLog, topic: str):
+    """What ``log`` got in WINDOW s just before a flood on ``topic`` and in WINDOW s of
+    it (from 0.5 s in); and the flood's process, finished."""
+    t0 = time.monotonic()
+    time.sleep(WINDOW)
+    before = _between(log, t0, t0 + WINDOW)
+    flood, t_flood = _flood(processes, topic)
+    time.sleep(0.5 + WINDOW)
+    during = _between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW)
+    processes.check_alive()
+    flood.wait(FLOOD_SECONDS + 30.0)
+    return before, during, flood
+
+
 def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
     """The controller in ramp mode does not even use ``reference``; were each message
     an executor wake, a flood on it would starve the encoder callbacks until most
@@ -78,14 +92,7 @@ def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
         commands = probe.log(Float64, "motor_voltage", qos.LOOP)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             assert wait_until(lambda: len(commands) > 2000, START), controller.output()
-            t0 = time.monotonic()
-            time.sleep(WINDOW)
-            before = _between(commands, t0, t0 + WINDOW)
-            flood, t_flood = _flood(processes, "reference")
-            time.sleep(0.5 + WINDOW)
-            during = _between(commands, t_flood + 0.5, t_flood + 0.5 + WINDOW)
-            processes.check_alive()
-            flood.wait(FLOOD_SECONDS + 30.0)
+            before, during, flood = _before_and_during_a_flood(processes, commands, "reference")
     zeros_before = sum(m.data == 0.0 for m in before) / max(len(before), 1)
     zeros = sum(m.data == 0.0 for m in during) / max(len(during), 1)
     print(
@@ -106,14 +113,7 @@ def test_a_command_flood_leaves_the_plant_sampling(processes):
         encoder = probe.log(JointState, "encoder", qos.LOOP)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             assert wait_until(lambda: len(encoder) > 2000, START), plant.output()
-            t0 = time.monotonic()
-            time.sleep(WINDOW)
-            before = _between(encoder, t0, t0 + WINDOW)
-            flood, t_flood = _flood(processes, "motor_voltage")
-            time.sleep(0.5 + WINDOW)
-            during = _between(encoder, t_flood + 0.5, t_flood + 0.5 + WINDOW)
-            processes.check_alive()
-            flood.wait(FLOOD_SECONDS + 30.0)
+            before, during, flood = _before_and_during_a_flood(processes, encoder, "motor_voltage")
 
     def samples(msgs) -> int:
         # by the plant's own stamps: samples it produced, whether or not this probe

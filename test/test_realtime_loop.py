@@ -13,6 +13,7 @@ whole step.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -34,6 +35,21 @@ DURATION = 2.0
 TOLERANCE_DEG = 0.02
 
 
+@contextlib.contextmanager
+def _loop(processes, sc, cand):
+    """Plant and controller as processes on the wall clock, the controller set to
+    ``cand``; yields an episode client spinning in this process, and the plant."""
+    plant = processes.start([str(BIN / "theodolite-plant")])
+    processes.start([str(BIN / "theodolite-controller")])
+    with rosutil.ros_context() as ctx:
+        node = rosutil.Probe("realtime_client", ctx)
+        client = EpisodeClient(node, timeout=60.0)
+        with rosutil.Spinner(rosutil.executor(ctx, node)):
+            ok, reason = client.set_gains(controller_values(cand.controller, sc.reference))
+            assert ok, reason
+            yield client, plant
+
+
 @pytest.mark.realtime
 @pytest.mark.timeout(240)
 def test_realtime_trajectory_close_to_offline(processes):
@@ -42,16 +58,9 @@ def test_realtime_trajectory_close_to_offline(processes):
     # longer than the episode: after a skipped sample the client's n samples reach
     # past index n (the plant skips ahead after a stall, the stamps tell by how much)
     sim = sc.simulate(duration=DURATION + 1.0, candidates=[cand]).candidate(0)
-    processes.start([str(BIN / "theodolite-plant")])
-    processes.start([str(BIN / "theodolite-controller")])
-    with rosutil.ros_context() as ctx:
-        node = rosutil.Probe("realtime_client", ctx)
-        client = EpisodeClient(node, timeout=60.0)
-        with rosutil.Spinner(rosutil.executor(ctx, node)):
-            ok, reason = client.set_gains(controller_values(cand.controller, sc.reference))
-            assert ok, reason
-            # a busy machine may cost a sample or two (skipped, or sat out): 98 % must come
-            ep = client.run(sc.n_samples(DURATION), timeout=30.0, min_fraction=0.98)
+    with _loop(processes, sc, cand) as (client, _plant):
+        # a busy machine may cost a sample or two (skipped, or sat out): 98 % must come
+        ep = client.run(sc.n_samples(DURATION), timeout=30.0, min_fraction=0.98)
     # stamps are the plant's deadlines, whole milliseconds apart
     k = np.round(ep.state["t"] / 1e-3).astype(int)
     assert np.allclose(ep.state["t"], k * 1e-3, atol=1e-6) and np.all(np.diff(k) > 0)
@@ -72,29 +81,22 @@ def test_an_episode_with_samples_lost_to_a_stall_is_returned_at_its_end(processe
     sc = scenario.load("S4")
     cand = sc.candidate("conventional")
     n = sc.n_samples(3.0)
-    plant = processes.start([str(BIN / "theodolite-plant")])
-    processes.start([str(BIN / "theodolite-controller")])
-    with rosutil.ros_context() as ctx:
-        node = rosutil.Probe("realtime_client", ctx)
-        client = EpisodeClient(node, timeout=60.0)
-        with rosutil.Spinner(rosutil.executor(ctx, node)):
-            ok, reason = client.set_gains(controller_values(cand.controller, sc.reference))
-            assert ok, reason
+    with _loop(processes, sc, cand) as (client, plant):
 
-            def stall():
-                time.sleep(1.0)
-                os.killpg(plant.pid, signal.SIGSTOP)
-                time.sleep(0.12)  # beyond what the plant catches up on: it skips ahead
-                os.killpg(plant.pid, signal.SIGCONT)
+        def stall():
+            time.sleep(1.0)
+            os.killpg(plant.pid, signal.SIGSTOP)
+            time.sleep(0.12)  # beyond what the plant catches up on: it skips ahead
+            os.killpg(plant.pid, signal.SIGCONT)
 
-            staller = threading.Thread(target=stall)
-            t0 = time.monotonic()
-            staller.start()
-            try:
-                ep = client.run(n, timeout=120.0, min_fraction=0.5, sample_time=sc.sample_time)
-            finally:
-                staller.join()
-            elapsed = time.monotonic() - t0
+        staller = threading.Thread(target=stall)
+        t0 = time.monotonic()
+        staller.start()
+        try:
+            ep = client.run(n, timeout=120.0, min_fraction=0.5, sample_time=sc.sample_time)
+        finally:
+            staller.join()
+        elapsed = time.monotonic() - t0
     k = np.round(ep.state["t"] / sc.sample_time).astype(int)
     print(f"{len(k)} of {n} samples in {elapsed:.2f} s; last index {k[-1]}")
     assert len(k) < n, "no sample was lost: the stall did not make the plant skip"
