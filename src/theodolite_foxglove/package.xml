@@ -11,7 +11,6 @@
   <exec_depend>theodolite_plant</exec_depend>
   <exec_depend>adrc_controller</exec_depend>
   <exec_depend>theodolite_bag</exec_depend>
-  <exec_depend>pso_tuner</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from datetime import datetime
@@ -20,6 +21,13 @@ from theodolite_common.outputs import OutputError, check_new_dir
 from theodolite_common.processes import Process, Processes, interrupt_on_sigterm
 
 BIN = Path(sys.executable).parent
+
+
+def script(name: str) -> str:
+    """A console script: beside this Python (a venv), else on PATH (a colcon install
+    puts each package's scripts in its own install/<pkg>/bin)."""
+    here = BIN / name
+    return str(here) if here.exists() else (shutil.which(name) or str(here))
 
 
 def table(summary: dict) -> str:
@@ -66,10 +74,10 @@ def start_graph(procs: Processes, args) -> Process:
         "bag": args.out,
         "exit_when_done": "true",
     }
-    procs.start([BIN / "theodolite-plant", *ros, "-p", f"clock_mode:={mode}"], name="plant")
-    procs.start([BIN / "theodolite-controller", *ros], name="controller")
+    procs.start([script("theodolite-plant"), *ros, "-p", f"clock_mode:={mode}"], name="plant")
+    procs.start([script("theodolite-controller"), *ros], name="controller")
     tuner_args = [x for k, v in tuner_params.items() for x in ("-p", f"{k}:={v}")]
-    tuner = procs.start([BIN / "theodolite-tuner", *ros, *tuner_args], name="tuner")
+    tuner = procs.start([script("theodolite-tuner"), *ros, *tuner_args], name="tuner")
     print(f"plant, controller and tuner running ({mode}); logs in {procs.logdir}/")
     return tuner
 
