@@ -51,6 +51,7 @@ setup(
     entry_points={
         "console_scripts": [
             "theodolite-reproduce = theodolite_report.reproduce:main",
+            "theodolite-paper-plant = theodolite_report.paper_plant_page:main",
         ]
     },
     cmdclass={"editable_wheel": EditableWheel},

@@ -112,7 +112,10 @@ def summary(claims: list[Claim]) -> str:
             f" The paper's times that are not reproduced ({and_list(missed)}) are "
             f"{span(ratios)}× ours."
         )
-    return text + " How the simulator is made fast: [SPEED.md](SPEED.md)."
+    return text + (
+        " Which plant of the family the paper simulated, fitted to its numbers: "
+        "[PAPER_PLANT.md](PAPER_PLANT.md). How the simulator is made fast: [SPEED.md](SPEED.md)."
+    )
 
 
 def write_report(

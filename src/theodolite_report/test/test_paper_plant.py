@@ -1,0 +1,57 @@
+"""The fit of the plant family to the paper's numbers: targets taken from the claim
+rows, the misfit, a fit never worse than Table 1's plant, and a page whose verdicts
+follow from the numbers."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from theodolite_report import paper_plant as pp
+from theodolite_report import paper_plant_page as page
+from theodolite_report.claims import CLAIMS
+
+
+def test_targets_are_the_claim_rows_numbers():
+    tg = pp.targets()
+    rows = {r.id: r for r in CLAIMS}
+    assert len(tg) == 24
+    for t in tg:
+        paper = rows[t.row].paper
+        assert t.paper in (paper if isinstance(paper, tuple) else (paper,))
+    # Table 2 (S3-1, S3-2, S3-4) in full, the tracking errors (S3-3) left out
+    assert [t.paper for t in tg if t.row == "S3-1"] == list(rows["S3-1"].paper)
+    assert not any(t.row == "S3-3" for t in tg)
+
+
+def test_misfit_is_the_log_ratio_capped_for_a_target_never_reached():
+    t = pp.targets()[0]
+    assert t.misfit(t.paper) == 0.0
+    assert t.misfit(2 * t.paper) == pytest.approx(math.log(2.0))
+    assert t.misfit(t.paper / 2) == pytest.approx(math.log(2.0))
+    assert t.misfit(math.nan) == pp.MISS and t.misfit(0.0) == pp.MISS
+    assert t.misfit(1e6 * t.paper) == pp.MISS
+
+
+def test_table1_point_is_the_default_plant():
+    ev = pp.Evaluator(pp.targets(), "paper", "stick", quick=True)
+    a, b = ev.measure(pp.plant_values(pp.table1_point())), ev.measure({})
+    assert [x for x in a if x == x] == [x for x in b if x == x]  # NaN: never converged
+    assert [x != x for x in a] == [x != x for x in b]
+
+
+def test_a_fit_is_never_worse_than_table1_and_its_page_follows_its_numbers():
+    fit = pp.fit("paper", "stick", popsize=2, maxiter=1, quick=True)
+    assert fit.misfit <= fit.table1_misfit + 1e-12
+    assert len(fit.ours) == len(fit.table1) == len(pp.targets())
+    # a plant that hits every number: every claim reproduced, and the page says so
+    perfect = dataclasses.replace(fit, ours=[t.paper for t in pp.targets()], misfit=0.0)
+    assert all(page.hits(perfect))
+    assert page.claims_reproduced(perfect) == list(dict.fromkeys(t.row for t in pp.targets()))
+    text = page.page([fit, perfect], {"seed": 1, "popsize": 2, "maxiter": 1})
+    assert "Every target is reproduced." in text
+    assert "## The best fit: paper units, stick friction" in text
+    off = dataclasses.replace(perfect, ours=[1.2 * t.paper for t in pp.targets()])
+    assert not page.hits(off)[0]  # 20 % off a 15 % claim

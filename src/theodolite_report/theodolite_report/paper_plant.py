@@ -1,0 +1,238 @@
+"""Which plant did the paper simulate? Table 1's model family fitted to the paper's own
+numbers.
+
+The targets are the claim rows that state a number a plant decides: S1's and S2's
+convergence times, S2's peak voltage and overshoot, Table 2's velocities, convergence
+times and voltages (S3), and S4's times and steady errors with the paper's own gains.
+Their paper values, metrics and candidates come from the rows in :mod:`.claims`; only
+which S4 candidate carries the paper's number is said here (the paper's PSO gains are
+candidate ``proposed``). Table 2's tracking errors are left out: no error definition
+we can form gives them (S3-3).
+
+The free parameters are the plant's inertia J, viscous coefficient kv, Coulomb
+friction fc, the ratio fs/fc and the Stribeck velocity (the motor constants stay
+Table 1's: the paper gives them and nothing it reports separates them from J). The
+misfit of a plant is the mean of |ln(ours / paper)| over the targets, a target never
+reached (no convergence) counting as a factor of 10; it is minimised by differential
+evolution (scipy), seeded, for each model-units reading and friction model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pso_tuner import scenario as scenarios
+
+from .claims import CLAIMS
+
+#: the S4 candidate that carries each S4 row's paper value(s), in the row's order
+S4_CANDIDATES = {
+    "S4-4": ("proposed",),
+    "S4-6": ("conventional",),
+    "S4-7": ("conventional",),
+    "S4-8": ("proposed", "conventional"),
+}
+SWEEP_ROWS = ("S1-2", "S2-3", "S2-4", "S2-5", "S3-1", "S3-2", "S3-4")
+#: free parameters: name, lower, upper, log scale (J, kv, fc: Table 1 units; ws: model units/s)
+PARAMETERS = (
+    ("J", 0.02, 20.0, True),
+    ("kv", 0.0, 20.0, False),
+    ("fc", 0.0, 6.0, False),
+    ("fs_over_fc", 1.0, 3.0, False),
+    ("omega_s", 0.005, 5.0, True),
+)
+MISS = math.log(10.0)  # the misfit of a target never reached
+
+
+@dataclass(frozen=True)
+class Target:
+    row: str
+    scenario: str
+    candidate: int | str  # sweep: index; S4: key
+    metric: str
+    scale: float  # SI -> the paper's unit
+    paper: float
+    label: str
+
+    def misfit(self, ours: float) -> float:
+        if not math.isfinite(ours) or ours <= 0.0:
+            return MISS
+        return min(abs(math.log(ours / self.paper)), MISS)
+
+
+def targets(rows=CLAIMS) -> list[Target]:
+    """Every number of the paper a plant decides, from the claim rows."""
+    by_id = {r.id: r for r in rows}
+    out = []
+    for rid in SWEEP_ROWS:
+        r = by_id[rid]
+        sc = scenarios.load(r.scenario)
+        labels = sc.labels
+        if isinstance(r.measure.pick, int):
+            picks = [(r.measure.pick, r.paper)]
+        else:
+            picks = list(enumerate(r.paper))
+        for i, value in picks:
+            out.append(
+                Target(rid, r.scenario, i, r.measure.metric, r.measure.scale, value, labels[i])
+            )
+    for rid, keys in S4_CANDIDATES.items():
+        r = by_id[rid]
+        values = r.paper if isinstance(r.paper, tuple) else (r.paper,)
+        for key, value in zip(keys, values, strict=True):
+            out.append(Target(rid, "S4", key, r.measure.metric, r.measure.scale, value, key))
+    return out
+
+
+def plant_values(x) -> dict:
+    """Plant parameters of a point of the search space."""
+    p = dict(zip((name for name, *_ in PARAMETERS), x, strict=True))
+    return {
+        "J": p["J"],
+        "kv": p["kv"],
+        "fc": p["fc"],
+        "fs": p["fc"] * p["fs_over_fc"],
+        "omega_s": p["omega_s"],
+    }
+
+
+class Evaluator:
+    """Simulates every target's scenario on a plant and measures the targets.
+
+    Sweeps run as the claims judge them (no voltage limit), S4 with its ±9 V; each
+    scenario simulates only the candidates some target needs."""
+
+    def __init__(self, tgts: list[Target], model_units: str, friction: str, quick=False):
+        self.targets = tgts
+        self.runs = {}
+        for name in dict.fromkeys(t.scenario for t in tgts):
+            sc = scenarios.load(name)
+            limit = None if name == "S4" else math.inf
+            v = sc.variant(model_units=model_units, friction=friction, voltage_limit=limit)
+            wanted = [t.candidate for t in tgts if t.scenario == name]
+            keys = [c.key for c in v.candidates]
+            idx = sorted({keys.index(w) if isinstance(w, str) else w % len(keys) for w in wanted})
+            cands = [v.candidates[i] for i in idx]
+            duration = min(3.0, v.duration) if quick else v.duration
+            self.runs[name] = (v, cands, {i: j for j, i in enumerate(idx)}, keys, duration)
+
+    def measure(self, values: dict) -> list[float]:
+        """Every target's value (the paper's unit) on the plant Table 1 + ``values``."""
+        metrics = {}
+        for name, (v, cands, _where, _keys, duration) in self.runs.items():
+            plant = v.replace(plant=v.plant.replace(**values))
+            tr = plant.simulate(duration=duration, candidates=cands)
+            metrics[name] = [tr.metrics(j) for j in range(tr.n)]
+        out = []
+        for t in self.targets:
+            _v, _c, where, keys, _d = self.runs[t.scenario]
+            i = keys.index(t.candidate) if isinstance(t.candidate, str) else t.candidate
+            out.append(metrics[t.scenario][where[i % len(keys)]][t.metric] * t.scale)
+        return out
+
+    def misfit(self, values: dict) -> float:
+        ours = self.measure(values)
+        return float(np.mean([t.misfit(o) for t, o in zip(self.targets, ours, strict=True)]))
+
+
+def table1_point(model_units: str = "paper") -> np.ndarray:
+    """Table 1's plant as a point of the search space."""
+    from theodolite_plant.config import PlantConfig
+
+    p = PlantConfig(model_units=model_units)
+    return np.array([p.J, p.kv, p.fc, p.fs / p.fc, p.omega_s])
+
+
+def _to_search(x) -> np.ndarray:
+    return np.array(
+        [math.log10(v) if log else v for v, (*_, log) in zip(x, PARAMETERS, strict=True)]
+    )
+
+
+def _from_search(z) -> np.ndarray:
+    return np.array([10.0**v if log else v for v, (*_, log) in zip(z, PARAMETERS, strict=True)])
+
+
+class _Objective:
+    """The misfit of a point of the (log-scaled) search space; picklable for workers."""
+
+    def __init__(self, evaluator: Evaluator):
+        self.evaluator = evaluator
+
+    def __call__(self, z) -> float:
+        return self.evaluator.misfit(plant_values(_from_search(z)))
+
+
+@dataclass
+class Fit:
+    model_units: str
+    friction: str
+    values: dict  # the fitted plant's parameters
+    misfit: float
+    table1_misfit: float
+    ours: list[float]  # per target, fitted plant
+    table1: list[float]  # per target, Table 1's plant
+    evaluations: int
+    wall_time: float
+
+
+def fit(
+    model_units: str,
+    friction: str,
+    *,
+    seed: int = 1,
+    popsize: int = 8,
+    maxiter: int = 25,
+    workers: int = 1,
+    quick: bool = False,
+    progress=None,
+) -> Fit:
+    """Differential evolution from a population that holds Table 1's plant, so the fit
+    is never worse than it; ``progress(generation, best misfit)`` after each generation."""
+    import time
+
+    from scipy.optimize import differential_evolution
+
+    tgts = targets()
+    ev = Evaluator(tgts, model_units, friction, quick=quick)
+    x1 = table1_point(model_units)
+    bounds = [
+        (math.log10(lo), math.log10(hi)) if log else (lo, hi) for _, lo, hi, log in PARAMETERS
+    ]
+    generation = [0]
+
+    def callback(intermediate_result):
+        generation[0] += 1
+        if progress:
+            progress(generation[0], float(intermediate_result.fun))
+
+    t0 = time.perf_counter()
+    res = differential_evolution(
+        _Objective(ev),
+        bounds,
+        x0=np.clip(_to_search(x1), [b[0] for b in bounds], [b[1] for b in bounds]),
+        seed=seed,
+        popsize=popsize,
+        maxiter=maxiter,
+        tol=0.0,
+        polish=False,
+        workers=workers,
+        updating="deferred" if workers != 1 else "immediate",
+        callback=callback,
+    )
+    values = plant_values(_from_search(res.x))
+    table1 = ev.measure(plant_values(x1))
+    return Fit(
+        model_units,
+        friction,
+        values,
+        float(res.fun),
+        ev.misfit(plant_values(x1)),
+        ev.measure(values),
+        table1,
+        int(res.nfev),
+        time.perf_counter() - t0,
+    )
