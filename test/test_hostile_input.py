@@ -54,6 +54,7 @@ class HandEncoder:
     waits for the controller's answer (one motor_voltage per sample)."""
 
     def __init__(self, probe):
+        self.probe = probe
         self.clock = probe.create_publisher(Clock, "/clock", qos.CLOCK)
         self.encoder = probe.create_publisher(JointState, "encoder", qos.LOOP)
         self.voltage = probe.log(Float64, "motor_voltage", qos.LOOP)
@@ -138,6 +139,23 @@ def test_huge_reference_and_encoder_angles_are_ignored_and_control_goes_on(ctx):
     assert np.isfinite(rows).all(), "a huge input reached the controller state"
     assert (rows[-50:, COL["ref"]] == target).all()
     assert all(u > 0.0 for u in volts), "control did not go on towards the target"
+
+
+def test_reference_topic_is_followed_after_a_switch_from_another_mode(ctx):
+    """Outside reference_mode topic the controller does not subscribe ``reference``;
+    switched to topic at run time it subscribes and takes the latched target."""
+    target = 3e-3
+    with _hand_driven(ctx, reference_mode="step", reference_target=0.0) as (controller, hand):
+        assert controller._ref_in is None
+        reference = hand.probe.create_publisher(Float64, "reference", qos.LATCHED)
+        reference.publish(Float64(data=target))
+        hand.sample(0.0)
+        assert hand.state.last.data[COL["ref"]] != target
+        assert hand.probe.set_parameters("controller", {"reference_mode": "topic"})[0].successful
+        assert rosutil.wait_for(
+            lambda: hand.sample(0.0) is not None and hand.state.last.data[COL["ref"]] == target,
+            WAIT,
+        )
 
 
 def test_encoder_stamps_going_backwards_are_reported(ctx, capfd):

@@ -4,8 +4,8 @@ publisher from another process or from this one.
 
 A flood is bounded in count and time (FLOOD_SECONDS, FLOOD_LIMIT messages), from a
 Python publisher at full speed (tens of thousands of messages a second on this
-machine). The loop's health during it is compared with the same loop just before it,
-on the same clock, so a busy machine moves both figures alike.
+machine, a core of its own). The loop's health during it is compared with the same
+loop just before it, on the same clock, so a busy machine moves both figures alike.
 """
 
 from __future__ import annotations
@@ -34,10 +34,11 @@ import rclpy
 from std_msgs.msg import Float64
 from theodolite_common import qos
 topic, seconds, limit = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+wait = float(sys.argv[4])
 rclpy.init()
 node = rclpy.create_node("flood")
 pub = node.create_publisher(Float64, topic, qos.LATCHED if topic == "reference" else qos.LOOP)
-end = time.monotonic() + 30.0
+end = time.monotonic() + wait
 while pub.get_subscription_count() == 0 and time.monotonic() < end:
     time.sleep(0.01)
 msg, n = Float64(data=0.25), 0
@@ -52,9 +53,11 @@ print(f"sent {n} messages in {seconds:g} s", flush=True)
 pytestmark = [pytest.mark.realtime, pytest.mark.timeout(240)]
 
 
-def _flood(processes, topic: str):
+def _flood(processes, topic: str, wait: float):
+    """Flood ``topic`` from a process of its own, once it has a reader (waiting up to
+    ``wait`` s for one)."""
     proc = processes.start(
-        [sys.executable, "-c", FLOOD, topic, str(FLOOD_SECONDS), str(FLOOD_LIMIT)]
+        [sys.executable, "-c", FLOOD, topic, str(FLOOD_SECONDS), str(FLOOD_LIMIT), str(wait)]
     )
     assert wait_until(lambda: "flooding" in proc.output(), START), proc.output()
     return proc, time.monotonic()
@@ -64,13 +67,13 @@ def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
     return [m for t, m in zip(list(log.times), list(log.messages), strict=False) if t0 <= t < t1]
 
 
-def _before_and_during_a_flood(processes, log: rosutil.MessageLog, topic: str):
+def _before_and_during_a_flood(processes, log: rosutil.MessageLog, topic: str, wait: float):
     """What ``log`` got in WINDOW s just before a flood on ``topic`` and in WINDOW s of
     it (from 0.5 s in); and the flood's process, finished."""
     t0 = time.monotonic()
     time.sleep(WINDOW)
     before = _between(log, t0, t0 + WINDOW)
-    flood, t_flood = _flood(processes, topic)
+    flood, t_flood = _flood(processes, topic, wait)
     time.sleep(0.5 + WINDOW)
     during = _between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW)
     processes.check_alive()
@@ -79,9 +82,10 @@ def _before_and_during_a_flood(processes, log: rosutil.MessageLog, topic: str):
 
 
 def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
-    """The controller in ramp mode does not even use ``reference``; were each message
-    an executor wake, a flood on it would starve the encoder callbacks until most
-    commands were feedback-outage zeros."""
+    """The controller in ramp mode does not use ``reference`` and does not subscribe
+    it: a flood on it is only another process's load. Subscribed, and each message an
+    executor wake, it would starve the encoder callbacks until most commands were
+    feedback-outage zeros."""
     processes.start([str(BIN / "theodolite-plant")])
     controller = processes.start(
         [str(BIN / "theodolite-controller"), "--ros-args", "-p", "reference_mode:=ramp"]
@@ -92,7 +96,9 @@ def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
         commands = probe.log(Float64, "motor_voltage", qos.LOOP)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             assert wait_until(lambda: len(commands) > 2000, START), controller.output()
-            before, during, flood = _before_and_during_a_flood(processes, commands, "reference")
+            before, during, flood = _before_and_during_a_flood(
+                processes, commands, "reference", wait=1.0
+            )
     zeros_before = sum(m.data == 0.0 for m in before) / max(len(before), 1)
     zeros = sum(m.data == 0.0 for m in during) / max(len(during), 1)
     print(
@@ -113,7 +119,9 @@ def test_a_command_flood_leaves_the_plant_sampling(processes):
         encoder = probe.log(JointState, "encoder", qos.LOOP)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             assert wait_until(lambda: len(encoder) > 2000, START), plant.output()
-            before, during, flood = _before_and_during_a_flood(processes, encoder, "motor_voltage")
+            before, during, flood = _before_and_during_a_flood(
+                processes, encoder, "motor_voltage", wait=30.0
+            )
 
     def samples(msgs) -> int:
         # by the plant's own stamps: samples it produced, whether or not this probe

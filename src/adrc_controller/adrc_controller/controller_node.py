@@ -151,8 +151,11 @@ class ControllerNode(Node):
         self._rows_seen = self._last_rows_seen = 0
         self._enc_sub = self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
         # read when a sample is answered, the newest only (depth 1): a flood of references
-        # costs the loop one take per sample, not an executor wake per message
-        self._ref_in = Intake(self, Float64, "reference", qos.LATCHED)
+        # costs the loop one take per sample, not an executor wake per message; and only
+        # subscribed in reference_mode topic, so that in the other modes a flood on it
+        # costs this process nothing at all (DDS would still receive every message)
+        self._ref_in: Intake | None = None
+        self._follow_reference_mode()
         self.sources = SourceWatch(
             self,
             {
@@ -188,6 +191,14 @@ class ControllerNode(Node):
         return self._config
 
     # ---------------------------------------------------------------- inputs
+
+    def _follow_reference_mode(self):
+        topic = self._config.reference_mode == "topic"
+        if topic and self._ref_in is None:
+            self._ref_in = Intake(self, Float64, "reference", qos.LATCHED)
+        elif not topic and self._ref_in is not None:
+            self._ref_in.destroy()
+            self._ref_in = None
 
     def _take_reference(self):
         for msg, _info in self._ref_in.take(1):
@@ -278,6 +289,7 @@ class ControllerNode(Node):
             self._ctl.configure(built)
             self._config = built
             self._gains = self._ctl.G[0]
+            self._follow_reference_mode()
         if self._stale():
             self._enter_outage()
             return
@@ -375,7 +387,8 @@ class ControllerNode(Node):
         )
 
     def destroy_node(self):
-        self._ref_in.destroy()
+        if self._ref_in is not None:
+            self._ref_in.destroy()
         super().destroy_node()
 
     def shutdown(self):
