@@ -3,7 +3,6 @@ of its own; here every test gets one of its own on top (``own_ros_domain``)."""
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -27,17 +26,14 @@ def own_ros_domain(monkeypatch):
     processes then lost up to half its samples; no test can meet another's now, in
     whatever order they run."""
     scratch: dict = {}
-    domain = isolation.claim_domain(scratch)
-    # claim_domain keeps the lock (an open file) for the life of the process; this
-    # one is taken back to close it at the end of the test
-    lock = isolation._held.pop()
+    domain = isolation.claim_domain(scratch)  # not one an earlier test of this run had
     for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
         monkeypatch.setenv(key, scratch[key])
     monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
     try:
         yield domain
     finally:
-        os.close(lock)
+        isolation.release_domain(domain)
 
 
 class Graph:
