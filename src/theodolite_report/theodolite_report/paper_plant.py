@@ -186,12 +186,16 @@ def fit(
     seed: int = 1,
     popsize: int = 8,
     maxiter: int = 25,
-    workers: int = 1,
+    map_fn=None,
     quick: bool = False,
     progress=None,
 ) -> Fit:
     """Differential evolution from a population that holds Table 1's plant, so the fit
-    is never worse than it; ``progress(generation, best misfit)`` after each generation."""
+    is never worse than it; ``progress(generation, best misfit)`` after each generation.
+
+    ``map_fn`` (e.g. a pool's ``map``) evaluates plants elsewhere, the final ones too:
+    give it a pool of *spawned* processes, since a process that has run the compiled
+    kernels (OpenMP) cannot safely fork."""
     import time
 
     from scipy.optimize import differential_evolution
@@ -219,20 +223,21 @@ def fit(
         maxiter=maxiter,
         tol=0.0,
         polish=False,
-        workers=workers,
-        updating="deferred" if workers != 1 else "immediate",
+        workers=map_fn or 1,
+        updating="deferred" if map_fn else "immediate",
         callback=callback,
     )
     values = plant_values(_from_search(res.x))
-    table1 = ev.measure(plant_values(x1))
+    ours, table1 = (map_fn or map)(ev.measure, [values, plant_values(x1)])
+    misfit1 = float(np.mean([t.misfit(o) for t, o in zip(tgts, table1, strict=True)]))
     return Fit(
         model_units,
         friction,
         values,
         float(res.fun),
-        ev.misfit(plant_values(x1)),
-        ev.measure(values),
-        table1,
+        misfit1,
+        list(ours),
+        list(table1),
         int(res.nfev),
         time.perf_counter() - t0,
     )

@@ -9,8 +9,10 @@ its claim row's tolerance of the paper's number, and a claim when all its target
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import multiprocessing
 import sys
 from pathlib import Path
 
@@ -182,6 +184,33 @@ def main(argv=None) -> int:
 def run(args) -> int:
     out = check_dir(args.out)
     settings = {k: getattr(args, k) for k in ("seed", "popsize", "maxiter", "quick")}
+    with _pool(args.workers) as map_fn:
+        fits = _fits(args, map_fn)
+    best = min(fits, key=lambda f: f.misfit)
+    figure(best, out / "paper_plant.png")
+    with replacing(out / "paper_plant.json") as tmp:
+        tmp.write_text(
+            json.dumps(
+                {"settings": settings, "fits": [vars(f) for f in fits]}, indent=1, default=float
+            )
+        )
+    with replacing(out / "PAPER_PLANT.md") as tmp:
+        tmp.write_text(page(fits, settings))
+    print(f"wrote {out}/PAPER_PLANT.md, paper_plant.json, paper_plant.png")
+    return 0
+
+
+@contextlib.contextmanager
+def _pool(workers: int):
+    """A map over ``workers`` spawned processes (None: this one)."""
+    if workers <= 1:
+        yield None
+        return
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        yield pool.map
+
+
+def _fits(args, map_fn) -> list:
     fits = []
     for units in UNITS:
         for friction in FRICTIONS:
@@ -196,20 +225,9 @@ def run(args) -> int:
                     seed=args.seed,
                     popsize=args.popsize,
                     maxiter=args.maxiter,
-                    workers=args.workers,
+                    map_fn=map_fn,
                     quick=args.quick,
                     progress=progress,
                 )
             )
-    best = min(fits, key=lambda f: f.misfit)
-    figure(best, out / "paper_plant.png")
-    with replacing(out / "paper_plant.json") as tmp:
-        tmp.write_text(
-            json.dumps(
-                {"settings": settings, "fits": [vars(f) for f in fits]}, indent=1, default=float
-            )
-        )
-    with replacing(out / "PAPER_PLANT.md") as tmp:
-        tmp.write_text(page(fits, settings))
-    print(f"wrote {out}/PAPER_PLANT.md, paper_plant.json, paper_plant.png")
-    return 0
+    return fits
