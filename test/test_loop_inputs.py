@@ -67,9 +67,19 @@ def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
     return [m for t, m in zip(list(log.times), list(log.messages), strict=False) if t0 <= t < t1]
 
 
+def _flood_the_loop(processes, node, watched: tuple, topic: str, wait: float):
+    """What a probe got on ``watched`` (type, topic) in WINDOW s just before a flood on
+    ``topic`` and in WINDOW s of it (from 0.5 s in), once the loop runs (``node``'s
+    output if it does not); and the flood's process, finished."""
+    with rosutil.ros_context() as ctx:
+        probe = rosutil.Probe("probe", ctx)
+        log = probe.log(*watched, qos.LOOP)
+        with rosutil.Spinner(rosutil.executor(ctx, probe)):
+            assert wait_until(lambda: len(log) > 2000, START), node.output()
+            return _before_and_during_a_flood(processes, log, topic, wait)
+
+
 def _before_and_during_a_flood(processes, log: rosutil.MessageLog, topic: str, wait: float):
-    """What ``log`` got in WINDOW s just before a flood on ``topic`` and in WINDOW s of
-    it (from 0.5 s in); and the flood's process, finished."""
     t0 = time.monotonic()
     time.sleep(WINDOW)
     before = _between(log, t0, t0 + WINDOW)
@@ -91,14 +101,9 @@ def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
         [str(BIN / "theodolite-controller"), "--ros-args", "-p", "reference_mode:=ramp"]
         + ["-p", "reference_rate:=0.05", "-p", "reference_target:=3.0"]
     )
-    with rosutil.ros_context() as ctx:
-        probe = rosutil.Probe("probe", ctx)
-        commands = probe.log(Float64, "motor_voltage", qos.LOOP)
-        with rosutil.Spinner(rosutil.executor(ctx, probe)):
-            assert wait_until(lambda: len(commands) > 2000, START), controller.output()
-            before, during, flood = _before_and_during_a_flood(
-                processes, commands, "reference", wait=1.0
-            )
+    before, during, flood = _flood_the_loop(
+        processes, controller, (Float64, "motor_voltage"), "reference", wait=1.0
+    )
     zeros_before = sum(m.data == 0.0 for m in before) / max(len(before), 1)
     zeros = sum(m.data == 0.0 for m in during) / max(len(during), 1)
     print(
@@ -114,14 +119,9 @@ def test_a_command_flood_leaves_the_plant_sampling(processes):
     """A flood on ``motor_voltage``: the plant applies the newest command at each tick
     and keeps its sample rate (working through a queue of commands would halve it)."""
     plant = processes.start([str(BIN / "theodolite-plant")])
-    with rosutil.ros_context() as ctx:
-        probe = rosutil.Probe("probe", ctx)
-        encoder = probe.log(JointState, "encoder", qos.LOOP)
-        with rosutil.Spinner(rosutil.executor(ctx, probe)):
-            assert wait_until(lambda: len(encoder) > 2000, START), plant.output()
-            before, during, flood = _before_and_during_a_flood(
-                processes, encoder, "motor_voltage", wait=30.0
-            )
+    before, during, flood = _flood_the_loop(
+        processes, plant, (JointState, "encoder"), "motor_voltage", wait=30.0
+    )
 
     def samples(msgs) -> int:
         # by the plant's own stamps: samples it produced, whether or not this probe
