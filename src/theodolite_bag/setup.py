@@ -1,15 +1,9 @@
 """ament_python package theodolite_bag: `pip install [-e] .` or colcon build it on its own.
 
-Besides modules and console scripts it installs what upstream `ros2 run` and
-ament_index_python look for: share/ament_index/resource_index/packages/<pkg>,
-share/<pkg>/package.xml and, per node, lib/<pkg>/<exe> (from ros2_run/; it runs the
-console script of the same prefix, as a wheel puts console scripts in bin/ only).
-`ros2 run theodolite_bag record` runs `theodolite-record`.
-
-Every package's setup.py has these same lines (``EditableWheel`` and the data_files):
-each package builds from its own folder, so nothing is imported from outside it, and
-paths are relative to the current directory, where pip and colcon run this file
-(colcon --symlink-install runs it in a build folder of symlinks to the sources).
+It installs what `ros2 run` and ament_index_python look for (README "Running the nodes
+by hand"). The same lines stand in every package's setup.py: each package builds from
+its own folder and imports nothing from outside it; paths are relative to the current
+directory, where pip and colcon (also --symlink-install, in a build folder) run it.
 """
 
 from setuptools import find_packages, setup
@@ -19,13 +13,9 @@ PKG = "theodolite_bag"
 
 
 class EditableWheel(editable_wheel):
-    """`pip install -e` with data_files too (https://github.com/pypa/setuptools/issues/3399).
-
-    editable_wheel installs a category only if the distribution has ``has_<category>``;
-    distutils names it ``has_data_files``, so the data would be skipped. The alias puts
-    the files in the wheel's ``.data`` directory, where pip installs (and uninstalls)
-    them like any other file.
-    """
+    """`pip install -e` with data_files too (https://github.com/pypa/setuptools/issues/3399):
+    editable_wheel installs a category only if the distribution has ``has_<category>``,
+    and distutils names it ``has_data_files``."""
 
     def run(self):
         self.distribution.has_data = self.distribution.has_data_files
