@@ -187,7 +187,14 @@ def colcon_venv() -> Path:
     return venv
 
 
+def _in_this_tests_domain(env: dict) -> dict:
+    """``env`` (kept by a module fixture) with the ROS domain of the test running now:
+    each test has a domain of its own (conftest.py)."""
+    return {**env, "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"]}
+
+
 def _run(cmd, env, cwd, timeout=900):
+    env = _in_this_tests_domain(env)
     done = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
     assert done.returncode == 0, f"{cmd}:\n{done.stdout[-6000:]}\n{done.stderr[-3000:]}"
     return done
@@ -297,7 +304,9 @@ def test_every_node_starts_from_the_colcon_install(workspace, ros_graph, tmp_pat
                 name = f"colcon_probe_{exe}_{os.getpid()}"
                 cmd = [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"]
                 names[name] = group.start(
-                    cmd + NODE_ARGS.get(exe, []), env=ws.sourced, cwd=tmp_path
+                    cmd + NODE_ARGS.get(exe, []),
+                    env=_in_this_tests_domain(ws.sourced),
+                    cwd=tmp_path,
                 )
 
         def all_up():

@@ -31,6 +31,13 @@ def _params(values: dict) -> list[str]:
     return [x for k, v in values.items() for x in ("-p", f"{k}:={v!r}")]
 
 
+# Not exact although the loop runs in lockstep: theodolite-identify publishes the profile
+# from its own process, one reference per encoder sample it sees, and whether a
+# reference reaches the controller before or after the sample it is meant for is a race
+# between processes. The recorded experiment then differs from run to run, and for this
+# draw (fs/fc 1.09: a Stribeck bump of 9 % of fc) the fitted fs lands 0.1-9 % off, over
+# 5 % in about one run of three, with the nodes of this tree and those before it alike.
+@pytest.mark.realtime
 @pytest.mark.timeout(400)
 def test_identify_a_random_plant_live_and_start_a_plant_from_the_fit(processes, tmp_path):
     truth = _drawn(seed=11)
