@@ -1,7 +1,8 @@
 """Identification end to end on the graph: a plant with parameters drawn at random
 (seeded, within +-50 % of Table 1) and the controller as processes in lockstep,
-``theodolite-identify run`` drives the experiment (a shortened profile) and records
-it, ``theodolite-identify fit`` fits the bag, and the plant node starts from the
+``theodolite-identify run`` has the controller play the experiment (a shortened
+profile; exactly repeatable: no message crosses processes in time with the samples)
+and records it, ``theodolite-identify fit`` fits the bag, and the plant node starts from the
 parameter file it writes."""
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ import pytest
 import rosutil
 import yaml
 
+from adrc_controller.reference import identification_profile
 from pso_tuner.identify import random_plant
+from pso_tuner.identify_tool import recording_from_bag
 from theodolite_plant.config import PlantConfig
 
 BIN = Path(sys.executable).parent
@@ -31,13 +34,6 @@ def _params(values: dict) -> list[str]:
     return [x for k, v in values.items() for x in ("-p", f"{k}:={v!r}")]
 
 
-# Not exact although the loop runs in lockstep: theodolite-identify publishes the profile
-# from its own process, one reference per encoder sample it sees, and whether a
-# reference reaches the controller before or after the sample it is meant for is a race
-# between processes. The recorded experiment then differs from run to run, and for this
-# draw (fs/fc 1.09: a Stribeck bump of 9 % of fc) the fitted fs lands 0.1-9 % off, over
-# 5 % in about one run of three, with the nodes of this tree and those before it alike.
-@pytest.mark.realtime
 @pytest.mark.timeout(400)
 def test_identify_a_random_plant_live_and_start_a_plant_from_the_fit(processes, tmp_path):
     truth = _drawn(seed=11)
@@ -52,6 +48,16 @@ def test_identify_a_random_plant_live_and_start_a_plant_from_the_fit(processes, 
         timeout=300,
     )
     assert run.returncode == 0, run.stderr
+    with rosutil.ros_context() as ctx:
+        probe = rosutil.Probe("identify_probe", ctx)
+        with rosutil.Spinner(rosutil.executor(ctx, probe)):
+            mode = probe.get_parameters("controller", ["reference_mode"], timeout=30.0)
+    assert mode == {"reference_mode": "topic"}  # the experiment put it back
+    # every sample got the profile's own value: nothing raced
+    _, _, episode = recording_from_bag(bag)
+    profile = identification_profile(scale=0.3)
+    assert np.array_equal(episode.data["ref"], profile[: len(episode.data["ref"])])
+    assert len(episode.data["ref"]) == len(profile)
     for proc in processes:
         procutil.stop(proc)  # the drawn plant goes; the fitted one comes below
     out = tmp_path / "plant.yaml"

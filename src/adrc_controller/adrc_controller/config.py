@@ -22,7 +22,7 @@ from theodolite_common.units import ANGLE_LIMIT, MODEL_UNITS, model_per_rad
 from . import eso, nlsef, ntsm
 
 LAWS = ("nlsef", "ntsm")
-REFERENCE_MODES = ("topic", "step", "ramp")
+REFERENCE_MODES = ("topic", "step", "ramp", "identify")
 
 _A = "model angle unit (deg in paper units, rad in si)"
 
@@ -118,8 +118,9 @@ SCHEMA = Schema(
         ParamSpec(
             "reference_mode",
             "topic",
-            "reference source: topic, or a step/ramp profile evaluated on the controller "
-            "clock from the episode start (~/reset or a new encoder episode number)",
+            "reference source: topic, or a step/ramp/identify profile evaluated on the "
+            "controller clock from the episode start (~/reset or a new encoder episode "
+            "number); identify is the plant identification experiment (theodolite-identify)",
             "",
             choices=REFERENCE_MODES,
         ),
@@ -133,6 +134,15 @@ SCHEMA = Schema(
         ),
         ParamSpec(
             "reference_rate", 0.0, "ramp rate towards the target (ramp mode)", "rad/s", lo=0.0
+        ),
+        ParamSpec(
+            "reference_scale",
+            1.0,
+            "time scale of the identification experiment (identify mode): its segments "
+            "last this many times their nominal durations (32.5 s at 1)",
+            "",
+            lo=0.1,
+            hi=10.0,
         ),
     ]
 )

@@ -26,8 +26,11 @@ is evaluated at t = k*T, k = (stamp - stamp of the episode's first sample)/T rou
 the sample index on the time base of the encoder stamps (the controller's /clock in
 lockstep, the shared system clock in realtime), so the profile is exactly reproducible
 and equals the offline simulator's. ``ramp`` starts from the angle
-measured at that first sample. ``topic`` uses the latest ``reference`` message, and
-holds the start angle until one has arrived.
+measured at that first sample, and ``identify`` (the plant identification experiment,
+``reference_scale`` times its nominal length) is laid on it: no message crosses
+processes in time with the samples, so in lockstep the experiment is exactly
+repeatable. ``topic`` uses the latest ``reference`` message, and holds the start angle
+until one has arrived.
 
 Reconfiguration. Parameters come from :data:`config.SCHEMA` through ParameterGuard:
 a change (one or an atomic set) is checked as a whole and refused with the reason,
@@ -58,6 +61,7 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -87,7 +91,7 @@ from .controller import (
     Controller,
     controller_step,
 )
-from .reference import reference_at
+from .reference import identification_profile, reference_at
 
 JOINT = "vertical_axis"
 #: controller_state row layout (docs/graph.md, theodolite_common.diagnostics): row[i] is FIELDS[i]
@@ -132,6 +136,8 @@ class ControllerNode(Node):
         self._t0 = 0
         self._y0 = 0.0
         self._ref_topic: float | None = None
+        self._profile: np.ndarray | None = None  # identify mode, built when first used
+        self._profile_key: tuple[float, float] | None = None
 
         self._outage = False
         self._outage_since = 0
@@ -308,11 +314,15 @@ class ControllerNode(Node):
         cfg = self._config
         # episode time k*T, k the sample index from the stamps: formed exactly as the
         # offline batch simulator forms it, so a profile matches it bit for bit
-        t = round((self._stamp - self._t0) / self._period_ns) * cfg.sample_time
+        k = round((self._stamp - self._t0) / self._period_ns)
+        t = k * cfg.sample_time
         y = self._y
         if cfg.reference_mode == "topic":
             self._take_reference()
             ref = self._y0 if self._ref_topic is None else self._ref_topic
+        elif cfg.reference_mode == "identify":
+            p = self._identification()
+            ref = self._y0 + float(p[min(max(k, 0), len(p) - 1)])
         else:
             ref = reference_at(
                 cfg.reference_mode, t, cfg.reference_target, cfg.reference_rate, self._y0
@@ -346,6 +356,15 @@ class ControllerNode(Node):
         self._t0 = self._stamp
         self._y0 = self._y
         self._ctl.reset(self._y)
+
+    def _identification(self) -> np.ndarray:
+        """The experiment's samples for the current period and scale (built once each)."""
+        cfg = self._config
+        key = (cfg.sample_time, cfg.reference_scale)
+        if self._profile is None or self._profile_key != key:
+            self._profile = identification_profile(*key)
+            self._profile_key = key
+        return self._profile
 
     def _reseed(self, y: float):
         if self.reseeds():

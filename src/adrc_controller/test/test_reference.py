@@ -2,9 +2,10 @@
 
 import math
 
+import numpy as np
 import pytest
 
-from adrc_controller.reference import reference_at
+from adrc_controller.reference import identification_profile, reference_at
 
 
 def test_step_is_the_target_from_the_start():
@@ -30,3 +31,17 @@ def test_ramp_needs_a_rate_and_modes_are_known():
         reference_at("ramp", 1.0, 1.0, 0.0)
     with pytest.raises(ValueError):
         reference_at("topic", 1.0, 1.0, 1.0)
+
+
+def test_identification_profile_scales_its_durations_not_its_rates():
+    full, short = identification_profile(), identification_profile(scale=0.3)
+    assert len(full) == pytest.approx(32_500, abs=12) and len(short) == pytest.approx(
+        0.3 * len(full), abs=12
+    )
+    for ref in (full, short):
+        rate = np.degrees(np.diff(ref)) / 1e-3
+        assert ref[0] == 0.0 and np.isfinite(ref).all()
+        assert np.isclose(rate, 5.0).sum() >= 0.999 * 4000 * len(ref) / len(full)  # fast run
+        assert np.isclose(rate, 0.2).any() and np.isclose(rate, -0.5).any()  # slow ramps
+    with pytest.raises(ValueError):
+        identification_profile(scale=0.0)

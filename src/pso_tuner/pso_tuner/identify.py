@@ -36,12 +36,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from adrc_controller.reference import identification_profile
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import plant_sample
 
 #: the parameters the fit estimates, in PlantConfig's names
 FITTED = ("J", "kv", "fc", "fs", "omega_s", "ripple_amplitude", "ripple_phase", "load_torque")
-DEG = math.pi / 180.0
 
 
 def random_plant(rng: np.random.Generator, base: PlantConfig, spread: float = 0.5) -> dict:
@@ -65,37 +65,10 @@ def random_plant(rng: np.random.Generator, base: PlantConfig, spread: float = 0.
 
 
 def experiment_reference(sample_time: float = 0.001, scale: float = 1.0) -> np.ndarray:
-    """The identification profile as a reference (rad per sample), ``scale`` x its length.
-
-    Segments (degrees, seconds): rest; steps of +-0.5 and +-2 deg; slow ramps through
-    zero at 0.2 and 0.5 deg/s; a 5 deg/s constant-speed run over 20 deg and back.
-    """
-    pieces: list[tuple[str, float, float]] = [  # (kind, value deg or deg/s, duration s)
-        ("hold", 0.0, 0.5),
-        ("hold", 0.5, 1.5),
-        ("hold", -0.5, 1.5),
-        ("hold", 2.0, 2.0),
-        ("hold", -2.0, 2.0),
-        ("hold", -1.0, 1.0),
-        ("ramp", 0.2, 10.0),
-        ("ramp", -0.5, 4.0),
-        ("ramp", 5.0, 4.0),
-        ("hold", None, 1.0),
-        ("ramp", -5.0, 4.0),
-        ("hold", None, 1.0),
-    ]
-    out: list[np.ndarray] = []
-    level = 0.0
-    for kind, value, duration in pieces:
-        n = max(1, int(round(duration * scale / sample_time)))
-        if kind == "hold":
-            level = level if value is None else value
-            out.append(np.full(n, level))
-        else:
-            seg = level + value * sample_time * np.arange(1, n + 1)
-            level = float(seg[-1])
-            out.append(seg)
-    return np.concatenate(out) * DEG
+    """The identification profile (rad per sample, from 0), ``scale`` x its length: the
+    controller's ``identify`` reference mode
+    (:func:`adrc_controller.reference.identification_profile`)."""
+    return identification_profile(sample_time, scale)
 
 
 @dataclass
@@ -215,28 +188,17 @@ def fit(
             f"only {len(groups[0])} windows of {window} sliding samples: the recording does "
             "not move the axis enough (run the identification experiment)"
         )
-    lo, hi = ws_range or (base.omega_s / 20.0, base.omega_s * 20.0)
+    lo, hi = ws_range or speed_range(rec, base)
 
-    def cost(ws):
+    def sliding(ws):  # the torque balance's least squares at Stribeck speed ws
         A, b = _system(groups, lhs, cols, strib_h, w_mean, ws)
         scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
-        return _solve(A, b, scale)[1]
+        return (*_solve(A, b, scale), A, b, scale)
 
     grid = np.geomspace(lo, hi, 41)
-    costs = [cost(ws) for ws in grid]
-    i = int(np.argmin(costs))
-    a, c = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    for _ in range(40):  # golden-section on log ws between the grid neighbours
-        la, lc = math.log(a), math.log(c)
-        m1, m2 = math.exp(lc - 0.618 * (lc - la)), math.exp(la + 0.618 * (lc - la))
-        if cost(m1) < cost(m2):
-            c = m2
-        else:
-            a = m1
-    ws = math.sqrt(a * c)
-    A, b = _system(groups, lhs, cols, strib_h, w_mean, ws)
-    scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
-    p, sse = _solve(A, b, scale)
+    costs = [sliding(ws)[1] for ws in grid]
+    ws = _golden(lambda w: sliding(w)[1], grid, steps=40, log=True, costs=costs)
+    p, sse, A, b, scale = sliding(ws)
     values = _values(p, ws)
     fs_max, _ = breakaway_torque(rec, base, values)
     try:
@@ -253,9 +215,14 @@ def fit(
     # withstood is at most a little above fs (it creeps unseen after breakaway). The
     # sliding fit's fs is no bound: with a small Stribeck bump (fs near fc) it is
     # ill-determined and can come out at any size
-    hi = 1.5 * (fs_max if fs_max is not None else max(values["fs"], values["fc"]))
-    fs, _events = shoot_stiction(rec, fitted, max(hi, 1.01 * values["fc"]))
-    if fs is not None:
+    fs_hi = 1.5 * (fs_max if fs_max is not None else max(values["fs"], values["fc"]))
+    shot = shoot_stiction(rec, fitted, max(fs_hi, 1.01 * values["fc"]), (lo, hi))
+    if shot is not None:
+        # the sliding data hardly see ws (their cost can be flat over decades of it when
+        # the Stribeck bump is small); the breakaways do: solve again at their ws
+        fs, ws = shot
+        p, sse, A, b, scale = sliding(ws)
+        values = _values(p, ws)
         values["fs"] = fs
     rng = np.random.default_rng(seed)
     draws = []
@@ -336,38 +303,58 @@ def breakaway_segments(rec: Recording, after: int = 40, before: int = 200):
     return np.array(starts, dtype=np.int64), np.array(ends, dtype=np.int64)
 
 
-def _golden(cost, a: float, c: float, grid: np.ndarray, steps: int = 30) -> float:
-    """Minimum of ``cost`` on [a, c]: the best of ``grid``, then golden-section between
-    its neighbours (a global look first, so a local dip is not taken for the answer)."""
-    costs = [cost(g) for g in grid]
+def _golden(cost, grid: np.ndarray, steps: int = 30, log: bool = False, costs=None) -> float:
+    """Minimum of ``cost`` over the span of ``grid``: the best grid point, then
+    golden-section between its neighbours (a global look first, so a local dip is not
+    taken for the answer); on log x with ``log``. ``costs``: the grid's, if known."""
+    costs = [cost(g) for g in grid] if costs is None else costs
     i = int(np.argmin(costs))
-    a, c = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    fwd, back = (math.log, math.exp) if log else (float, float)
+    a, c = fwd(grid[max(i - 1, 0)]), fwd(grid[min(i + 1, len(grid) - 1)])
     for _ in range(steps):
         m1, m2 = c - 0.618 * (c - a), a + 0.618 * (c - a)
-        if cost(m1) < cost(m2):
+        if cost(back(m1)) < cost(back(m2)):
             c = m2
         else:
             a = m1
-    return 0.5 * (a + c)
+    return back(0.5 * (a + c))
 
 
-def shoot_stiction(rec: Recording, config: PlantConfig, fs_hi: float):
-    """fs by multiple shooting over the breakaway segments: the value whose simulated
-    breakaways, from the measured rest state and with the recorded voltage, follow the
-    encoder best (a grid over [fc, fs_hi], then golden-section). The sliding fit's fs
-    rests on the few, coarsely quantised samples below the Stribeck speed; the moment
-    of breakaway pins it down. None if the recording never sticks."""
+def speed_range(rec: Recording, base: PlantConfig) -> tuple[float, float]:
+    """Where a Stribeck speed can be seen in ``rec`` (model units): from one encoder
+    count per sample to the fastest speed recorded. From the data, not from ``base``:
+    a guess of ws must not steer its estimate."""
+    q = base.encoder_resolution * base.model_per_rad / base.sample_time
+    fastest = float(np.max(np.abs(rec.omega))) * base.model_per_rad
+    return q, max(fastest, 10.0 * q)
+
+
+def shoot_stiction(rec: Recording, config: PlantConfig, fs_hi: float, ws_range):
+    """(fs, ws) by multiple shooting over the breakaway segments: the pair whose
+    simulated breakaways, from the measured rest state and with the recorded voltage,
+    follow the encoder best. For each ws (a log grid over ``ws_range``, then
+    golden-section) the best fs in [fc, fs_hi] (a grid, then golden-section). The
+    sliding fit rests on the few, coarsely quantised samples below the Stribeck speed;
+    the moment of breakaway, and how fast the friction then falls to fc, pin both
+    down. None if the recording never sticks."""
     starts, ends = breakaway_segments(rec)
     if starts.size < 3:
-        return None, 0
+        return None
     theta = rec.theta * config.model_per_rad
     u, t = np.asarray(rec.u, dtype=float), np.asarray(rec.t, dtype=float)
+    fs_grid = np.linspace(config.fc, fs_hi, 25)
 
-    def cost(fs):
-        return _shooting_sse(starts, ends, theta, u, t, config.replace(fs=fs).coeffs())
+    def sse(fs, ws):
+        return _shooting_sse(starts, ends, theta, u, t, config.replace(fs=fs, omega_s=ws).coeffs())
 
-    fs = _golden(cost, config.fc, fs_hi, np.linspace(config.fc, fs_hi, 25))
-    return fs, int(starts.size)
+    def best_fs(ws):
+        return _golden(lambda fs: sse(fs, ws), fs_grid)
+
+    def cost(ws):
+        return sse(best_fs(ws), ws)
+
+    ws = _golden(cost, np.geomspace(*ws_range, 25), steps=12, log=True)
+    return best_fs(ws), ws
 
 
 def _values(p, ws) -> dict[str, float]:

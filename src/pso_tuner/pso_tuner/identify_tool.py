@@ -4,10 +4,13 @@
     theodolite-identify fit bags/ident               # estimates, plant params file, plot
 
 ``run`` drives the running graph (or a real axis with the same topics) through the
-identification profile of :func:`pso_tuner.identify.experiment_reference`: it resets
-the plant, publishes the profile on ``reference`` sample by sample (the controller's
-``reference_mode`` must be ``topic``, its default) and records encoder, voltages and
-diagnostics to a bag. ``fit`` estimates J, kv, fc, fs, the Stribeck speed, the ripple
+identification profile of :func:`pso_tuner.identify.experiment_reference`: it switches
+the controller to its ``identify`` reference mode (the controller plays the profile on
+its own clock, so in lockstep the experiment is exactly repeatable; the mode is
+restored afterwards), resets the plant and records encoder, voltages and diagnostics
+to a bag. With ``--reference topic`` it publishes the profile on ``reference`` sample
+by sample instead, for a controller (a real axis's own) in ``reference_mode`` topic.
+``fit`` estimates J, kv, fc, fs, the Stribeck speed, the ripple
 amplitude and phase and a constant load from such a bag (pso_tuner.identify says
 how), prints each with its bootstrap uncertainty, writes a parameter file the plant
 node takes (``--ros-args --params-file``) and plots the encoder against the fitted
@@ -196,17 +199,14 @@ def fit_cmd(args) -> int:
 def run_cmd(args) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
 
     from theodolite_bag.recorder import SNAPSHOT_TOPIC, Recorder
-    from theodolite_common import qos
     from theodolite_common.outputs import check_new_dir
 
     from .live import EpisodeClient, EpisodeError
 
     out = check_new_dir(args.output)
-    ref = experiment_reference(scale=args.scale)
+    ref = experiment_reference(sample_time=args.sample_time, scale=args.scale)
     rclpy.init(args=args.ros_args)
     node = rclpy.create_node("identify")
     executor = SingleThreadedExecutor()
@@ -221,38 +221,27 @@ def run_cmd(args) -> int:
 
     spin = threading.Thread(target=spin_until_halted, daemon=True)
     client = EpisodeClient(node, args.controller, args.plant, timeout=30.0)
-    pub = node.create_publisher(Float64, "reference", qos.LATCHED)
-    state = {"episode": None, "stamp0": None, "published": 0}
-    h = args.sample_time
-
-    def on_encoder(msg):
-        if state["episode"] is None or msg.header.frame_id != str(state["episode"]):
-            return
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if state["stamp0"] is None:
-            state["stamp0"] = stamp
-        k = int(round((stamp - state["stamp0"]) * 1e-9 / h)) + 1  # the next sample's
-        pub.publish(Float64(data=float(ref[min(k, len(ref) - 1)])))
-        state["published"] += 1
-
-    node.create_subscription(JointState, "encoder", on_encoder, qos.LOOP)
-    recorder = Recorder(
-        node, out, ["encoder", "motor_voltage", "controller_state", "plant_truth", "reference"]
-    )
+    feed = _TopicFeed(node, ref, args.sample_time) if args.reference == "topic" else None
+    topics = ["encoder", "motor_voltage", "controller_state", "plant_truth", "reference"]
+    recorder = Recorder(node, out, topics)
     spin.start()
     rc = 0
+    restore: dict = {}
     try:
         client.wait_ready(60.0)
-        mode = client.get_values("controller", ["reference_mode"])["reference_mode"]
-        if mode != "topic":
-            raise EpisodeError(
-                f"the controller's reference_mode is {mode!r}; the experiment needs 'topic'"
-            )
+        if feed is None:
+            restore = _play_on_controller(client, args.scale)
+        else:
+            mode = client.get_values("controller", ["reference_mode"])["reference_mode"]
+            if mode != "topic":
+                raise EpisodeError(
+                    f"the controller's reference_mode is {mode!r}; --reference topic needs 'topic'"
+                )
         recorder.snapshot_parameters()
         # the plant's parameters (motor constants, model units) must precede the episode
         _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, 10.0)
-        pub.publish(Float64(data=float(ref[0])))
-        state["episode"] = client.last_episode + 1
+        if feed is not None:
+            feed.start(client.last_episode + 1)
         recorder.start_episode(candidate="identification", gains={})
         ep = client.run(len(ref), timeout=args.timeout, min_fraction=0.9)
         recorder.end_episode(candidate="identification", samples=len(ep.y))
@@ -261,7 +250,14 @@ def run_cmd(args) -> int:
         print(f"theodolite-identify: {err or 'interrupted'}", file=sys.stderr)
         rc = 1
     finally:
-        state["episode"] = None
+        if feed is not None:
+            feed.stop()
+        if restore:
+            try:
+                client.set_values("controller", restore, timeout=5.0)
+            except EpisodeError as err:
+                print(f"theodolite-identify: could not restore {restore}: {err}", file=sys.stderr)
+                rc = 1
         halt.set()
         spin.join(10.0)
         recorder.close()
@@ -269,6 +265,62 @@ def run_cmd(args) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return rc
+
+
+def _play_on_controller(client, scale: float) -> dict:
+    """Switch the controller to its ``identify`` reference; the settings to restore."""
+    from .live import EpisodeError
+
+    names = ["reference_mode", "reference_scale"]
+    saved = client.get_values("controller", names)
+    if saved["reference_scale"] is None:
+        raise EpisodeError(
+            "the controller has no reference_scale parameter (not this project's "
+            "controller?); run with --reference topic and its reference_mode on the topic"
+        )
+    ok, why = client.set_values(
+        "controller", {"reference_mode": "identify", "reference_scale": float(scale)}
+    )
+    if not ok:
+        raise EpisodeError(f"the controller refused the identify reference: {why}")
+    return saved
+
+
+class _TopicFeed:
+    """The profile on ``reference``, one value per encoder sample of the episode, for a
+    controller that takes its reference on the topic. Not exactly repeatable: whether a
+    reference reaches the controller before the sample it is meant for is a race
+    between processes."""
+
+    def __init__(self, node, ref: np.ndarray, sample_time: float):
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+
+        from theodolite_common import qos
+
+        self._msg = Float64
+        self._ref, self._h = ref, sample_time
+        self._episode: str | None = None
+        self._stamp0: int | None = None
+        self._pub = node.create_publisher(Float64, "reference", qos.LATCHED)
+        node.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+
+    def start(self, episode: int):
+        self._pub.publish(self._msg(data=float(self._ref[0])))
+        self._stamp0 = None
+        self._episode = str(episode)
+
+    def stop(self):
+        self._episode = None
+
+    def _on_encoder(self, msg):
+        if self._episode is None or msg.header.frame_id != self._episode:
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self._stamp0 is None:
+            self._stamp0 = stamp
+        k = int(round((stamp - self._stamp0) * 1e-9 / self._h)) + 1  # the next sample's
+        self._pub.publish(self._msg(data=float(self._ref[min(k, len(self._ref) - 1)])))
 
 
 class _NONE:
@@ -296,6 +348,14 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--controller", default="controller")
     r.add_argument("--plant", default="plant")
     r.add_argument("--sample-time", type=float, default=0.001)
+    r.add_argument(
+        "--reference",
+        choices=("controller", "topic"),
+        default="controller",
+        help="controller: this project's controller plays the profile itself (reference_mode "
+        "identify, exactly repeatable; restored afterwards); topic: publish it on "
+        "`reference` per encoder sample, for a controller in reference_mode topic",
+    )
     r.add_argument("--timeout", type=float, default=600.0, help="s of wall time at most")
     r.set_defaults(func=run_cmd)
     f = sub.add_parser("fit", help="fit the plant's parameters to a recorded bag")

@@ -122,7 +122,7 @@ def controller_values(cfg, reference: scenario.Reference) -> dict:
     return values
 
 
-REFERENCE = ("reference_mode", "reference_target", "reference_rate")
+REFERENCE = ("reference_mode", "reference_target", "reference_rate", "reference_scale")
 
 
 def tuned_settings(cfg) -> dict:

@@ -56,6 +56,19 @@ def test_random_plants_are_identified_within_five_percent():
     assert np.median(errors) < 0.03
 
 
+def test_the_estimates_do_not_depend_on_the_guesses_in_the_base_plant():
+    # only the motor constants and units of ``base`` enter; its friction, Stribeck
+    # speed or inertia are guesses a real axis's user may get wrong by far
+    plant = _draw(np.random.default_rng(11), scenario.load("S4").plant)
+    rec = _record(plant, scale=0.3)
+    wrong = plant.replace(
+        J=3 * plant.J, fs=4 * plant.fs, fc=2 * plant.fc, omega_s=0.1 * plant.omega_s
+    )
+    a, b = fit(rec, plant, bootstrap=2).values, fit(rec, wrong, bootstrap=2).values
+    assert a == b
+    assert abs(a["fs"] / plant.fs - 1) < 0.05
+
+
 def test_a_recording_that_does_not_move_is_refused():
     plant = scenario.load("S4").plant
     t = np.arange(2000) * 1e-3
