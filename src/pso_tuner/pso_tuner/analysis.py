@@ -164,7 +164,14 @@ class Margins:
 
 
 def _response(L, w):
-    return np.asarray(control.frequency_response(L, w).complex).ravel()
+    """L(e^{jwT}) of the SISO discrete state-space ``L`` at the frequencies ``w``, as
+    C (zI - A)^-1 B + D from its matrices: python-control's frequency_response gives
+    the same numbers, at a cost per call that the bisections' single points multiply."""
+    z = np.exp(1j * np.atleast_1d(np.asarray(w, dtype=float)) * L.dt)
+    A, B = np.asarray(L.A), np.asarray(L.B)[:, :1]
+    zI_A = z[:, None, None] * np.eye(A.shape[0]) - A
+    x = np.linalg.solve(zI_A, np.broadcast_to(B, (z.size, *B.shape)))
+    return (np.asarray(L.C)[:1] @ x)[:, 0, 0] + np.asarray(L.D)[0, 0]
 
 
 def _refine(f, lo, hi, steps=60):
@@ -225,8 +232,10 @@ def margins(L: control.StateSpace, exact: bool = True, points: int = 20000) -> M
     return Margins(gm, wg, gl, wl, pm, wc, bw, float(np.abs(S).max()), stable, exact)
 
 
-def analyse(plant: PlantConfig, cfg: ControllerConfig, delay: int = 0) -> Margins:
-    return margins(loop_gain(plant, cfg, delay), exact=linear_gains(cfg).exact)
+def analyse(
+    plant: PlantConfig, cfg: ControllerConfig, delay: int = 0, points: int = 20000
+) -> Margins:
+    return margins(loop_gain(plant, cfg, delay), exact=linear_gains(cfg).exact, points=points)
 
 
 def step_response(plant: PlantConfig, cfg: ControllerConfig, v: np.ndarray) -> np.ndarray:

@@ -85,3 +85,20 @@ def test_the_committed_report_is_a_full_run_covering_every_claim():
     assert sorted(_claim_rows(text)) == sorted(CLAIM_IDS)
     for name in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text):
         assert (report.parent / name).is_file(), name
+
+
+def test_quick_report_has_the_loop_margins_of_s1_and_s2(quick_report):
+    text = (quick_report / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Loop margins of S1's and S2's gain sets", 1)[1].split("\n## ", 1)[0]
+    rows = [r for r in section.splitlines() if r.startswith("| S1 ") or r.startswith("| S2 ")]
+    assert len(rows) == 2 * (3 + 5)  # S1's three, S2's five gain sets, delay 0 and 1
+    assert "small-signal linearisation" in section
+    # a sample of delay costs phase: the margin falls for every gain set
+    pm = {}
+    for r in rows:
+        cells = [c.strip() for c in r.split("|")]
+        pm[(cells[1], cells[2], cells[3])] = float(cells[5])
+        assert cells[9] == "stable"
+    for (s, label, delay), value in pm.items():
+        if delay == "1":
+            assert value < pm[(s, label, "0")]

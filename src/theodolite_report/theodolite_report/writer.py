@@ -12,6 +12,7 @@ from theodolite_common.metrics import BAND, CHATTER_WINDOW, STEADY_FRACTION
 from theodolite_plant.config import PlantConfig
 
 from .claims import CLAIMS, RANKS, Claim, rank
+from .margins_section import write_margins_section
 from .s4_section import write_s4_section
 from .study import DEG, SWEEPS, Mode, and_list, span
 from .sweep_sections import write_sweep_section, write_table2
@@ -135,6 +136,7 @@ def write_report(
                 write_table2(md, sweeps[name])
     if s4:
         write_s4_section(md, out, scenario.load("S4"), s4, mode)
+    write_margins_section(md, sweeps, mode.quick)
     if sweeps:
         write_limit_section(md, sweeps)
     if sweeps or s4:
