@@ -342,18 +342,19 @@ def shoot_stiction(rec: Recording, config: PlantConfig, fs_hi: float, ws_range):
         return None
     theta = rec.theta * config.model_per_rad
     u, t = np.asarray(rec.u, dtype=float), np.asarray(rec.t, dtype=float)
-    fs_grid = np.linspace(config.fc, fs_hi, 25)
+    fs_grid = np.linspace(config.fc, fs_hi, 13)
 
     def sse(fs, ws):
         return _shooting_sse(starts, ends, theta, u, t, config.replace(fs=fs, omega_s=ws).coeffs())
 
     def best_fs(ws):
-        return _golden(lambda fs: sse(fs, ws), fs_grid)
+        return _golden(lambda fs: sse(fs, ws), fs_grid, steps=20)
 
     def cost(ws):
         return sse(best_fs(ws), ws)
 
-    ws = _golden(cost, np.geomspace(*ws_range, 25), steps=12, log=True)
+    # 16 points over the 2-3 decades of ws_range: ~2.5 a decade
+    ws = _golden(cost, np.geomspace(*ws_range, 16), steps=10, log=True)
     return best_fs(ws), ws
 
 

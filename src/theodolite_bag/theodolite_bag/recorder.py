@@ -31,6 +31,7 @@ import importlib
 import json
 import math
 import re
+import threading
 import time
 from collections.abc import Iterable
 from contextlib import suppress
@@ -198,6 +199,9 @@ class Recorder:
         self._snapshot_pub = None
         self._snapshot_waiting = {}
         self._snapshot_timer = None
+        # the poll runs from the timer (executor thread) and from snapshot_parameters
+        # (the caller's thread): both may find the same service ready
+        self._snapshot_lock = threading.Lock()
         self.discover()
         self._timer = node.create_timer(discovery_period, self.discover, callback_group=self._cbg)
         self._drain_timer = node.create_timer(
@@ -320,24 +324,29 @@ class Recorder:
                 f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
             ]
         deadline = time.monotonic() + 3.0
-        for fqn in sorted(set(nodes) - {me}):
-            lister = self.node.create_client(
-                ListParameters, f"{fqn}/list_parameters", callback_group=self._cbg
-            )
-            getter = self.node.create_client(
-                GetParameters, f"{fqn}/get_parameters", callback_group=self._cbg
-            )
-            self._pending_snapshots.append((lister, getter))
-            self._snapshot_waiting[fqn] = (lister, getter, deadline)
-        # never block the executor (recording goes on meanwhile): a new client needs a
-        # moment of discovery before its service is ready, so poll from a timer
-        if self._snapshot_timer is None:
-            self._snapshot_timer = self.node.create_timer(
-                0.05, self._poll_snapshots, callback_group=self._cbg
-            )
-        self._poll_snapshots()
+        with self._snapshot_lock:
+            for fqn in sorted(set(nodes) - {me}):
+                lister = self.node.create_client(
+                    ListParameters, f"{fqn}/list_parameters", callback_group=self._cbg
+                )
+                getter = self.node.create_client(
+                    GetParameters, f"{fqn}/get_parameters", callback_group=self._cbg
+                )
+                self._pending_snapshots.append((lister, getter))
+                self._snapshot_waiting[fqn] = (lister, getter, deadline)
+            # never block the executor (recording goes on meanwhile): a new client needs
+            # a moment of discovery before its service is ready, so poll from a timer
+            if self._snapshot_timer is None:
+                self._snapshot_timer = self.node.create_timer(
+                    0.05, self._poll_snapshots, callback_group=self._cbg
+                )
+            self._poll_snapshots_locked()
 
     def _poll_snapshots(self):
+        with self._snapshot_lock:
+            self._poll_snapshots_locked()
+
+    def _poll_snapshots_locked(self):
         from rcl_interfaces.srv import ListParameters
 
         now = time.monotonic()
