@@ -15,10 +15,12 @@ ESO gains, 250 iterations x 30 particles, 5 s episodes, seed 1, +-9 V, stick fri
 3. the check: both tuned gain sets on ``--check`` fresh variations (check_seed 1007,
    none of them a tuning variation), and on the nominal plant.
 
-Both tunings are timed after the kernels are compiled (a tiny run of each first). The
-goals (issue 16): robust over 16 variations <= 18x the nominal tuning's wall time on 2
-cores; the robust gains' worst ITAE on the fresh set below the nominal gains' worst.
-The machine is shared: the load average is printed before and after.
+Both tunings are timed after the kernels are compiled (a tiny run of each first), the
+best of ``--repeat`` interleaved runs; the CPU time of the process's threads is printed
+too (less sensitive than the wall time to other jobs on the cores). The goals (issue
+16): robust over 16 variations <= 18x the nominal tuning's wall time on 2 cores; the
+robust gains' worst ITAE on the fresh set below the nominal gains' worst. The machine
+is shared: the load average is printed before and after.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ def parse(argv=None):
     ap.add_argument("--samples", type=int, default=None, help="tuning variations")
     ap.add_argument("--check", type=int, default=None, help="fresh variations")
     ap.add_argument("--seed", type=int, default=None, help="PSO seed (default: scenario's)")
+    ap.add_argument("--repeat", type=int, default=1, help="best of N timings of each")
     ap.add_argument("--json", default=None, help="write the figures to this file")
     ap.add_argument("--dask", default=None, help="also tune on this Dask scheduler")
     ap.add_argument(
@@ -83,9 +86,20 @@ def stats(scores: np.ndarray) -> dict:
 
 
 def timed(fn):
-    t0 = time.perf_counter()
+    """(result, wall s, CPU s of this process's threads)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn()
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
+def best_of(repeat: int, *fns):
+    """Run the ``fns`` in turn ``repeat`` times (interleaved, so a burst of load on
+    the shared machine hits both alike); each one's result and least wall and CPU time."""
+    runs = [[timed(fn) for fn in fns] for _ in range(repeat)]
+    return [
+        (runs[0][j][0], min(r[j][1] for r in runs), min(r[j][2] for r in runs))
+        for j in range(len(fns))
+    ]
 
 
 def on_cluster(args, sc, settings, expected) -> dict:
@@ -107,7 +121,7 @@ def on_cluster(args, sc, settings, expected) -> dict:
             # the workers load the kernels and the variations once, untimed
             robust.tune_scenario(sc, settings.replace(iterations=1), samples=expected.info[
                 "variations"], progress=False, backend=be)  # fmt: skip
-            res, wall = timed(
+            res, wall, _ = timed(
                 lambda: robust.tune_scenario(
                     sc, settings, samples=expected.info["variations"], progress=False, backend=be
                 )
@@ -143,8 +157,11 @@ def main(argv=None) -> int:
     tiny = s.replace(iterations=2, particles=2)
     pso.tune(sc.plant, base, ref, tiny, progress=False)  # compile / load the kernels
     robust.tune_scenario(sc, tiny, samples=2, progress=False)
-    nominal, t_nom = timed(lambda: pso.tune(sc.plant, base, ref, s, progress=False))
-    rob, t_rob = timed(lambda: robust.tune_scenario(sc, s, samples=V, progress=False))
+    (nominal, t_nom, c_nom), (rob, t_rob, c_rob) = best_of(
+        args.repeat,
+        lambda: pso.tune(sc.plant, base, ref, s, progress=False),
+        lambda: robust.tune_scenario(sc, s, samples=V, progress=False),
+    )
     ratio = t_rob / t_nom
     print(
         f"\nnominal tuning: {t_nom:7.2f} s  ({nominal.info['simulated']} episodes, "
@@ -154,6 +171,8 @@ def main(argv=None) -> int:
           f"{rob.info['samples'] / rob.info['samples_full']:.0%} of their samples; "
           f"{rob.info['cut']} of {rob.info['candidates']} candidates cut after "
           f"their hardest variations)")  # fmt: skip
+    print(f"CPU time (both cores' threads): nominal {c_nom:.2f} s, robust {c_rob:.2f} s, "
+          f"ratio {c_rob / c_nom:.2f}x; wall times are the best of {args.repeat}")  # fmt: skip
     ok_time = ratio <= GOAL_RATIO
     print(f"ratio robust/nominal: {ratio:.2f}x for {V} variations "
           f"(goal <= {GOAL_RATIO:g}x: {'met' if ok_time else 'NOT met'})")  # fmt: skip
@@ -205,6 +224,7 @@ def main(argv=None) -> int:
             "spread_seed": sc.spread.seed, "check_seed": sc.spread.check_seed,
             "machine": machine(), "load_after": load(),
             "nominal_wall_s": t_nom, "robust_wall_s": t_rob, "ratio": ratio,
+            "nominal_cpu_s": c_nom, "robust_cpu_s": c_rob, "repeat": args.repeat,
             "goal_ratio": GOAL_RATIO, "ratio_met": ok_time, "worst_met": ok_worst,
             "gains": rows, "cluster": cluster,
         }  # fmt: skip

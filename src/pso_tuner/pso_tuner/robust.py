@@ -61,9 +61,9 @@ class VariationSet:
         if not self.plants:
             raise ValueError("a variation set needs at least one plant")
         gains = base.gains() if isinstance(base, ControllerConfig) else np.asarray(base, float)
-        self.base = sim.make_batch(self.plants, gains[None, :], reference,
-                                   initial_angle=initial_angle)  # fmt: skip
-        self._cache: dict[bytes, tuple] = {}
+        self.base = sim.make_batch(
+            self.plants, gains[None, :], reference, initial_angle=initial_angle
+        )
 
     @property
     def V(self) -> int:
@@ -79,21 +79,19 @@ class VariationSet:
         b = self.base
         if not np.all(G[:, G_MPR] == b.G[0, G_MPR]):
             raise ValueError("every gain row must keep the variation set's model units")
-        key = np.asarray(variation, dtype=np.int64).tobytes()
-        rows = self._cache.get(key)  # one lookup: safe with tasks on threads of a worker
-        if rows is None:
-            rows = tuple(np.ascontiguousarray(a[variation]) for a in (b.C, b.R, b.NOISE, b.X0))
-            if len(self._cache) >= 8:  # a few chunk layouts are all an optimiser uses
-                self._cache.clear()
-            self._cache[key] = rows
-        C, R, NOISE, X0 = rows
-        return sim.Batch(G=np.ascontiguousarray(G, dtype=np.float64), C=C, R=R, V=b.V,
-                         NOISE=NOISE, X0=X0, S0=b.S0, n=G.shape[0], n_samples=b.n_samples,
-                         sample_time=b.sample_time)  # fmt: skip
-
-    def __getstate__(self):
-        # the gathered rows are rebuilt where the set is used (a Dask worker, say)
-        return {**self.__dict__, "_cache": {}}
+        C, R, NOISE, X0 = (np.ascontiguousarray(a[variation]) for a in (b.C, b.R, b.NOISE, b.X0))
+        return sim.Batch(
+            G=np.ascontiguousarray(G, dtype=np.float64),
+            C=C,
+            R=R,
+            V=b.V,
+            NOISE=NOISE,
+            X0=X0,
+            S0=b.S0,
+            n=G.shape[0],
+            n_samples=b.n_samples,
+            sample_time=b.sample_time,
+        )
 
 
 @njit(cache=True)
@@ -170,8 +168,8 @@ class RobustFitness(pso.EpisodeFitness):
         backend: distribute.InProcess | distribute.DaskCluster | None = None,
     ):
         self.scoring = scoring or RobustScoring()
-        super().__init__(variations.base, parameters, base,
-                         screen=self.scoring.screening != "warning")  # fmt: skip
+        screen = self.scoring.screening != "warning"
+        super().__init__(variations.base, parameters, base, screen=screen)
         self.variations = variations
         self.backend = backend or distribute.InProcess()
         self.penalty_above = _penalty_threshold(self.scoring, base.voltage_limit)
@@ -217,8 +215,7 @@ class RobustFitness(pso.EpisodeFitness):
             np.ones(cands.size * k, dtype=np.bool_),
             np.repeat(limit[cands], k),
         )
-        W, used, excess = self.backend.rows(score_rows, self.variations, arrays,
-                                            self.penalty_above)  # fmt: skip
+        W, used, excess = self.backend.rows(score_rows, self.variations, arrays, self.penalty_above)
         score = W if self.penalty_above is None else W + self.scoring.voltage_penalty * excess
         stopped = used < self.variations.n_samples
         score = np.where(stopped, math.inf, score)  # a partial sum is only a lower bound
@@ -399,9 +396,17 @@ def tune_scenario(
     base = sc.candidate(candidate or sc.pso_tune).controller
     plants = spread.variations(sc.plant, samples, seed)
     ref = sc.reference.series(sc.n_samples(sc.pso_duration), sc.sample_time)
-    return robust_tune(plants, base, ref, s, scoring=sc.robust, progress=progress,
-                       initial_angle=sc.reference.initial, backend=backend,
-                       desc=f"robust PSO {sc.id} x{len(plants)}")  # fmt: skip
+    return robust_tune(
+        plants,
+        base,
+        ref,
+        s,
+        scoring=sc.robust,
+        progress=progress,
+        initial_angle=sc.reference.initial,
+        backend=backend,
+        desc=f"robust PSO {sc.id} x{len(plants)}",
+    )
 
 
 def check_scenario(
@@ -418,8 +423,9 @@ def check_scenario(
     n = spread.check_samples if samples is None else samples
     plants = spread.variations(sc.plant, n, spread.check_seed if seed is None else seed)
     ref = sc.reference.series(sc.n_samples(sc.pso_duration or None), sc.sample_time)
-    return evaluate(gains, plants, ref, initial_angle=sc.reference.initial, scoring=sc.robust,
-                    backend=backend)  # fmt: skip
+    return evaluate(
+        gains, plants, ref, initial_angle=sc.reference.initial, scoring=sc.robust, backend=backend
+    )
 
 
 def _spread_of(sc: Scenario) -> Spread:
