@@ -283,8 +283,14 @@ def _plants(plant, spread: Spread | None) -> tuple[PlantConfig, ...]:
 
 
 def _optimize(fitness, settings: pso.PSOSettings, progress: bool, desc: str) -> pso.PSOResult:
-    """Run the optimiser the settings name (the paper's PSO unless told otherwise)."""
-    return pso.minimize(fitness, settings, progress=progress, desc=desc)
+    """Run the optimiser ``settings.method`` names (:func:`optimizers.minimize`), the
+    paper's PSO where it names none or "pso" (optimizers runs that as pso.minimize)."""
+    # getattr: settings from before PSOSettings had a method field still run
+    if getattr(settings, "method", "pso") == "pso":
+        return pso.minimize(fitness, settings, progress=progress, desc=desc)
+    from . import optimizers
+
+    return optimizers.minimize(fitness, settings, progress=progress, desc=desc)
 
 
 def robust_tune(
@@ -335,6 +341,7 @@ def robust_tune(
         scores=scores,
         aggregate=scoring.aggregate,
         screening=scoring.screening,
+        method=getattr(s, "method", "pso"),
         fitness_unit="rad*s^2",
     )
     if not stable and scoring.screening != "constraint":
