@@ -42,6 +42,7 @@ setup(
         "console_scripts": [
             "theodolite-reproduce = theodolite_report.reproduce:main",
             "theodolite-paper-plant = theodolite_report.paper_plant_page:main",
+            "theodolite-robust-report = theodolite_report.robust_page:main",
         ]
     },
     cmdclass={"editable_wheel": EditableWheel},
