@@ -19,8 +19,9 @@ to a period (measured: commands applied in time 78 % when samples that came earl
 waited for a tick, BENCHMARKS.md); the tick then is the feedback watchdog, and answers
 a sample only if one is still unanswered.
 
-Episodes. An episode starts at ``~/reset`` (at the next sample) or when the encoder's
-episode number (header.frame_id) changes. At its first sample the TD and ESO restart
+Episodes. An episode starts at ``~/reset`` (at the next sample), when the encoder's
+episode number (header.frame_id) changes, or when ``reference_mode`` changes (a profile
+starts at its beginning, from where the axis is). At its first sample the TD and ESO restart
 at rest at the measured angle, and the profile clock starts: the reference at a sample
 is evaluated at t = k*T, k = (stamp - stamp of the episode's first sample)/T rounded:
 the sample index on the time base of the encoder stamps (the controller's /clock in
@@ -292,6 +293,10 @@ class ControllerNode(Node):
         self._answered = (self._stamp, self._episode)
         built = self._guard.built
         if built is not self._config:
+            if built.reference_mode != self._config.reference_mode:
+                # a profile starts at its beginning, from where the axis is: not at the
+                # running episode's k (an identify profile's last level is 1 deg off)
+                self._restart = True
             self._ctl.configure(built)
             self._config = built
             self._gains = self._ctl.G[0]
