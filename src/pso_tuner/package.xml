@@ -16,6 +16,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>  <!-- differential evolution (optimizers.py) -->
   <exec_depend>python-control-pip</exec_depend>  <!-- rosdep key: pip install control (brings scipy) -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

@@ -63,6 +63,9 @@ class PSOSettings:
     # stop an episode once it is sure to score worse than the particle's own best: the
     # swarm's moves are unchanged (exact); that particle's score is then reported as inf
     prune: bool = True
+    # the optimiser optimizers.minimize runs on this budget (iterations x particles
+    # evaluations): "pso" is this module's, the paper's; see optimizers.METHODS
+    method: str = "pso"
 
     def __post_init__(self):
         object.__setattr__(self, "parameters", tuple(self.parameters))
@@ -77,6 +80,9 @@ class PSOSettings:
             raise ValueError("iterations and particles must be >= 1")
         if not 0 < self.velocity_fraction <= 1:
             raise ValueError("velocity_fraction must be in (0, 1]")
+        from .optimizers import check_method  # here: optimizers imports this module
+
+        check_method(self.method)
 
     @property
     def dimensions(self) -> int:
@@ -251,6 +257,8 @@ class EpisodeFitness:
         return G
 
     def __call__(self, pos: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
+        if pos.shape[0] != self.batch.n:  # the kernel would read past the batch's rows
+            raise ValueError(f"{pos.shape[0]} positions for a batch of {self.batch.n}")
         G = self.gain_rows(pos)
         active = np.ones(G.shape[0], dtype=np.bool_)
         for i in range(G.shape[0]):
@@ -279,9 +287,11 @@ def tune(
     settings: PSOSettings | None = None,
     progress: bool = True,
     initial_angle: float = 0.0,
-    desc: str = "PSO",
+    desc: str | None = None,
 ) -> PSOResult:
-    """PSO over ``settings.parameters`` of ``base`` on one episode of ``reference``.
+    """Tune ``settings.parameters`` of ``base`` on one episode of ``reference``, with
+    the optimiser ``settings.method`` names (:func:`optimizers.minimize`; PSO by
+    default).
 
     ``plant``: a PlantConfig; ``reference`` (rad) sets the episode length. The result's
     ``info`` holds the counts of :class:`EpisodeFitness`, the tuned config (None for
@@ -293,13 +303,16 @@ def tune(
         plant, np.tile(base.gains(), (s.particles, 1)), reference, initial_angle=initial_angle
     )
     fit = EpisodeFitness(batch, s.parameters, base, screen=s.screen)
-    result = minimize(fit, s, progress=progress, desc=desc)
+    from . import optimizers  # here: optimizers imports this module
+
+    result = optimizers.minimize(fit, s, progress=progress, desc=desc)
     best_row = fit.gain_rows(result.best[None, :])[0]
     linear, stable = observer_check(best_row)
     # A linear ESO takes its gains from omega_o, so tuned beta1..3 have no config form.
     betas_on_linear = linear and any(p.startswith("beta") for p in s.parameters)
     tuned = None if betas_on_linear else base.replace(**result.best_values())
     result.info.update(
+        method=s.method,
         simulated=fit.simulated,
         screened=fit.screened,
         samples=fit.samples,
@@ -313,7 +326,7 @@ def tune(
     )
     if not stable and not linear:
         warnings.warn(
-            f"PSO's best ESO gains {eso_gains_of(best_row)} fail the small-signal "
+            f"{s.method.upper()}'s best ESO gains {eso_gains_of(best_row)} fail the small-signal "
             "Routh-Hurwitz test (fal gains near 0): the observer may limit-cycle or drift "
             "in episodes longer than the tuning one",
             RuntimeWarning,
