@@ -240,11 +240,14 @@ class Probe(Node):
         }
 
 
-def tune_online(context: Context, bag, *, particles: int, seed: int, timeout: float = 240.0):
+def tune_online(
+    context: Context, bag, *, particles: int, seed: int, timeout: float = 240.0, **more
+):
     """The live graph in one executor on ``context``: plant (lockstep), controller and a
     tuner running an online PSO of 2 iterations x ``particles`` episodes of 0.5 s on
-    S4, recorded to ``bag``. Returns the tuner once it has its result and has closed
-    the bag (its shutdown hook, as on Ctrl-C); TimeoutError if it has none in time."""
+    S4, recorded to ``bag`` (``more``: other tuner parameters, e.g. mode offline).
+    Returns the tuner once it has its result and has closed the bag (its shutdown
+    hook, as on Ctrl-C); TimeoutError if it has none in time."""
     from adrc_controller.controller_node import ControllerNode
     from pso_tuner.tuner_node import Tuner
     from theodolite_plant.plant_node import PlantNode
@@ -261,6 +264,7 @@ def tune_online(context: Context, bag, *, particles: int, seed: int, timeout: fl
         "episode_duration": 0.5,
         "bag": str(bag),
         "seed": seed,
+        **more,
     }
     tuner = Tuner(
         context=context,

@@ -68,8 +68,9 @@ ROSDEP = {
     "pytest": "python3-pytest",
     "mcap": None,
     "foxglove": None,
+    "dask": None,
 }
-PYPI_ONLY = {"mcap": "mcap", "foxglove": "foxglove-sdk"}
+PYPI_ONLY = {"mcap": "mcap", "foxglove": "foxglove-sdk", "dask": "dask[distributed]"}
 ROS_PACKAGES = {
     "rclpy",
     "rcl_interfaces",

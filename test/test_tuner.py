@@ -119,3 +119,28 @@ def test_bag_values_match_the_episode(tuned):
         ref = np.array([state[s]["ref"] for s in stamps])
         assert np.array_equal(y, [state[s]["y"] for s in stamps])
         assert metrics.itae(t, ref, y, h=1e-3) == end["itae"]  # at the nominal T, as scored
+
+
+def test_offline_robust_tuning_on_the_graph_is_the_batch_robust_optimum(tmp_path):
+    """A scenario with a [spread] makes the offline tuner score candidates over its
+    plant variations; with the optimiser the ``method`` parameter names. What it
+    confirms live and keeps is the best the batch robust tuning finds."""
+    from pso_tuner import pso, robust
+
+    settings = {"mode": "offline", "scenario": "S4_robust", "method": "de", "confirm": 1}
+    with rosutil.ros_context() as ctx:
+        tuner = rosutil.tune_online(ctx, tmp_path / "robust", particles=5, seed=5, **settings)
+    assert "error" not in tuner.result, tuner.result
+    sc = scenario.load("S4_robust")
+    n = 500  # 0.5 s episodes
+    offline = robust.robust_tune(
+        sc.spread.variations(sc.plant),
+        sc.candidate(sc.pso_tune).controller,
+        sc.reference.series(n, sc.sample_time),
+        (sc.pso or pso.PSOSettings()).replace(iterations=2, particles=5, seed=5, method="de"),
+        scoring=sc.robust,
+        initial_angle=sc.reference.initial,
+        progress=False,
+    )
+    assert tuner.result["tuned"] == offline.best_values()
+    assert tuner.result["pso_history"] == pytest.approx(list(offline.history), rel=0, abs=0)

@@ -18,6 +18,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-scipy</exec_depend>  <!-- differential evolution (optimizers.py) -->
   <exec_depend>python-control-pip</exec_depend>  <!-- rosdep key: pip install control (brings scipy) -->
+  <!-- robust campaigns on a cluster (pso_tuner.distribute), no rosdep key: pip install dask[distributed] -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -256,3 +256,28 @@ def step_response(plant: PlantConfig, cfg: ControllerConfig, v: np.ndarray) -> n
         xc = C.A @ xc + C.B @ inp
         xp = P.A @ xp + P.B[:, 0] * u
     return y / plant.model_per_rad
+
+
+@dataclass(frozen=True)
+class MarginRequirement:
+    """Minimum margins a tuned loop must keep (0: no requirement), judged on the
+    linear(ised) model with ``delay`` samples of computation delay."""
+
+    gain_margin_db: float = 0.0
+    phase_margin_deg: float = 0.0
+    delay: int = 1
+
+    def __post_init__(self):
+        if self.gain_margin_db < 0 or self.phase_margin_deg < 0 or self.delay not in (0, 1):
+            raise ValueError(f"margins need gain/phase >= 0 and delay 0 or 1: {self}")
+
+    @property
+    def active(self) -> bool:
+        return self.gain_margin_db > 0 or self.phase_margin_deg > 0
+
+    def met(self, plant: PlantConfig, cfg: ControllerConfig, points: int = 2000) -> bool:
+        """Is the closed loop stable with at least these margins? A coarse grid (each
+        crossing is refined anyway): a tuner asks this of every candidate."""
+        m = margins(loop_gain(plant, cfg, self.delay), points=points)
+        gm_db = 20 * math.log10(m.gain_margin) if math.isfinite(m.gain_margin) else math.inf
+        return m.stable and gm_db >= self.gain_margin_db and m.phase_margin >= self.phase_margin_deg

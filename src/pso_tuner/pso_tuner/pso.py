@@ -60,12 +60,21 @@ class PSOSettings:
     velocity_fraction: float = 0.2  # |v_d| <= this share of (upper_d - lower_d)
     seed: int = 0
     screen: bool = True  # skip linear-ESO candidates that fail Routh-Hurwitz
+    # also skip nonlinear-ESO candidates that fail the small-signal test (model.md only
+    # counts them): the observer test as a constraint, not a warning
+    observer_constraint: bool = False
     # stop an episode once it is sure to score worse than the particle's own best: the
     # swarm's moves are unchanged (exact); that particle's score is then reported as inf
     prune: bool = True
     # the optimiser optimizers.minimize runs on this budget (iterations x particles
     # evaluations): "pso" is this module's, the paper's; see optimizers.METHODS
     method: str = "pso"
+    # minimum loop margins a candidate must keep on the plant's linear part (0: none),
+    # with margin_delay samples of computation delay (pso_tuner.analysis): a candidate
+    # short of them is screened out like an unstable observer. NLSEF law only
+    min_gain_margin_db: float = 0.0
+    min_phase_margin_deg: float = 0.0
+    margin_delay: int = 1
 
     def __post_init__(self):
         object.__setattr__(self, "parameters", tuple(self.parameters))
@@ -83,6 +92,16 @@ class PSOSettings:
         from .optimizers import check_method  # here: optimizers imports this module
 
         check_method(self.method)
+        self.margins  # noqa: B018 (checks the margin settings now)
+
+    @property
+    def margins(self):
+        """The :class:`analysis.MarginRequirement` of these settings."""
+        from .analysis import MarginRequirement
+
+        return MarginRequirement(
+            self.min_gain_margin_db, self.min_phase_margin_deg, self.margin_delay
+        )
 
     @property
     def dimensions(self) -> int:
@@ -230,11 +249,20 @@ class EpisodeFitness:
         parameters: Sequence[str],
         base: ControllerConfig,
         screen: bool = True,
+        margins=None,
+        observer_constraint: bool = False,
     ):
         self.batch = batch
         self.parameters = tuple(parameters)
         self.base = base
         self.screen = screen
+        self.observer_constraint = observer_constraint
+        # (plant, analysis.MarginRequirement): candidates short of the margins on that
+        # plant's linear part are screened out
+        self.margins = margins if margins is not None and margins[1].active else None
+        if self.margins is not None:
+            self._check_margins_apply()
+        self.margin_screened = 0
         self.base_gains = base.gains()
         self.simulated = 0
         self.screened = 0
@@ -256,6 +284,28 @@ class EpisodeFitness:
                 G[i] = self.base.replace(**values).gains()
         return G
 
+    def _check_margins_apply(self):
+        from .analysis import linear_gains
+
+        linear_gains(self.base)  # NotLinearisable (a ValueError) for NTSM: say so now
+        try:
+            self.base.replace(**dict.fromkeys(self.parameters, 1.0))
+        except (TypeError, ValueError) as err:
+            raise ValueError(
+                f"margins need tuned parameters that are controller settings: {err}"
+            ) from None
+
+    def screen_margins(self, pos: np.ndarray, active: np.ndarray) -> None:
+        """Clear ``active`` for the candidates short of the required margins."""
+        if self.margins is None:
+            return
+        plant, need = self.margins
+        for i in np.flatnonzero(active):
+            cfg = self.base.replace(**dict(zip(self.parameters, pos[i].tolist(), strict=True)))
+            if not need.met(plant, cfg):
+                active[i] = False
+                self.margin_screened += 1
+
     def __call__(self, pos: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
         if pos.shape[0] != self.batch.n:  # the kernel would read past the batch's rows
             raise ValueError(f"{pos.shape[0]} positions for a batch of {self.batch.n}")
@@ -267,6 +317,8 @@ class EpisodeFitness:
                 active[i] = False
             elif not linear and not stable:
                 self.small_signal_unstable += 1
+                active[i] = not self.observer_constraint
+        self.screen_margins(pos, active)
         self.screened += int(np.sum(~active))
         self.simulated += int(np.sum(active))
         self.batch.G = np.ascontiguousarray(G)
@@ -302,7 +354,14 @@ def tune(
     batch = sim.make_batch(
         plant, np.tile(base.gains(), (s.particles, 1)), reference, initial_angle=initial_angle
     )
-    fit = EpisodeFitness(batch, s.parameters, base, screen=s.screen)
+    fit = EpisodeFitness(
+        batch,
+        s.parameters,
+        base,
+        screen=s.screen,
+        margins=(plant, s.margins),
+        observer_constraint=s.observer_constraint,
+    )
     from . import optimizers  # here: optimizers imports this module
 
     result = optimizers.minimize(fit, s, progress=progress, desc=desc)
@@ -319,6 +378,7 @@ def tune(
         pruned=fit.pruned,
         samples_full=fit.simulated * batch.n_samples,
         small_signal_unstable=fit.small_signal_unstable,
+        margin_screened=fit.margin_screened,
         config=tuned,
         gains=best_row,
         observer_stable=stable,

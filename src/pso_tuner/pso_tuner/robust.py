@@ -166,10 +166,11 @@ class RobustFitness(pso.EpisodeFitness):
         base: ControllerConfig,
         scoring: RobustScoring | None = None,
         backend: distribute.InProcess | distribute.DaskCluster | None = None,
+        margins=None,
     ):
         self.scoring = scoring or RobustScoring()
         screen = self.scoring.screening != "warning"
-        super().__init__(variations.base, parameters, base, screen=screen)
+        super().__init__(variations.base, parameters, base, screen=screen, margins=margins)
         self.variations = variations
         self.backend = backend or distribute.InProcess()
         self.penalty_above = _penalty_threshold(self.scoring, base.voltage_limit)
@@ -237,6 +238,7 @@ class RobustFitness(pso.EpisodeFitness):
         G = self.gain_rows(np.atleast_2d(pos))
         m = G.shape[0]
         active = self._active(G)
+        self.screen_margins(np.atleast_2d(pos), active)
         limit = self._episode_bound(bound, m)
         scores = np.full((m, self.variations.V), math.inf)
         todo = np.flatnonzero(active)
@@ -318,7 +320,10 @@ def robust_tune(
     if scoring is None:
         scoring = RobustScoring(screening="linear" if s.screen else "warning")
     vs = VariationSet(_plants(plant, spread), reference, base, initial_angle)
-    fit = RobustFitness(vs, s.parameters, base, scoring, backend)
+    # required margins (settings.min_*_margin_*) hold on the nominal plant's linear part
+    # (the first variation when given variations only)
+    nominal = plant if isinstance(plant, PlantConfig) else vs.plants[0]
+    fit = RobustFitness(vs, s.parameters, base, scoring, backend, margins=(nominal, s.margins))
     result = _optimize(fit, s, progress, desc)
     best_row = fit.gain_rows(result.best[None, :])[0]
     linear, stable = pso.observer_check(best_row)

@@ -42,7 +42,7 @@ from theodolite_common import metrics, node_main
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 
-from . import pso, scenario
+from . import optimizers, pso, scenario
 from .live import Episode, EpisodeClient, EpisodeError
 
 GRAPH_TIMEOUT = 120.0  # s the tuner waits at start for the plant's and controller's topics
@@ -62,6 +62,21 @@ SCHEMA = Schema(
         ParamSpec("iterations", 40, "PSO iterations G", "", lo=1, hi=100000, integer=True),
         ParamSpec("particles", 30, "PSO swarm size m", "", lo=1, hi=10000, integer=True),
         ParamSpec("seed", 1, "PSO random seed", "", lo=0, hi=2**62, integer=True),
+        ParamSpec(
+            "method",
+            "",
+            "offline optimiser on the iterations x particles budget: pso (the paper's), "
+            "de (scipy's differential evolution); '' = the scenario's [pso] method",
+            "",
+            choices=("", *optimizers.METHODS),
+        ),
+        ParamSpec(
+            "scheduler",
+            "",
+            "Dask scheduler address (tcp://host:8786) to spread a robust campaign's "
+            "candidate x variation batches over; '' = in this process",
+            "",
+        ),
         ParamSpec(
             "episode_duration",
             5.0,
@@ -290,6 +305,8 @@ class Tuner(Node):
         settings = (sc.pso or pso.PSOSettings()).replace(
             iterations=p["iterations"], particles=p["particles"], seed=p["seed"]
         )
+        if p["method"]:
+            settings = settings.replace(method=p["method"])
         names = settings.parameters
         log.info(
             f"scenario {sc.id}, candidate {key}: tuning {names} over "
@@ -337,10 +354,22 @@ class Tuner(Node):
         """PSO on the batch simulator, then the best distinct candidates live; the
         best live one wins (the first on a tie)."""
         ref = sc.reference.series(n, sc.sample_time)
-        res = pso.tune(sc.plant, base, ref, settings, initial_angle=sc.reference.initial)
+        start = {"initial_angle": sc.reference.initial, "progress": False}
+        what = f"{settings.method} {settings.iterations} x {settings.particles}"
+        if sc.spread is None:
+            res = pso.tune(sc.plant, base, ref, settings, **start)
+        else:
+            from . import distribute, robust
+
+            plants = sc.spread.variations(sc.plant)
+            with distribute.backend(self.guard.values["scheduler"] or None) as where:
+                res = robust.robust_tune(
+                    plants, base, ref, settings, scoring=sc.robust, backend=where, **start
+                )
+            what += f", {sc.robust.aggregate} of {len(plants)} plant variations"
         self.get_logger().info(
-            f"offline PSO: {settings.iterations} x {settings.particles} episodes "
-            f"in {res.wall_time:.2f} s, best simulated ITAE {res.best_fitness:.6g}"
+            f"offline ({what}) in {res.wall_time:.2f} s, best simulated "
+            f"{'score' if sc.spread else 'ITAE'} {res.best_fitness:.6g}"
         )
         trials = []
         for i, (x, simulated) in enumerate(distinct_best(res, self.guard.values["confirm"])):

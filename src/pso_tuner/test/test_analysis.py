@@ -78,3 +78,37 @@ def test_the_sliding_mode_law_is_refused_and_nonlinear_gains_are_labelled():
     with pytest.raises(analysis.NotLinearisable):
         analysis.linear_gains(LINEAR.replace(law="ntsm"))
     assert not analysis.linear_gains(LINEAR.replace(eso="nonlinear")).exact
+
+
+def test_a_margin_requirement_screens_the_tuner_s_candidates():
+    # tuning omega_c of S2's NLSEF loop: ITAE alone rewards a fast, thinly damped loop;
+    # with 40 deg of phase margin required (one sample of delay) every candidate that
+    # is scored keeps it, and so does the optimum, which then lies elsewhere
+    from pso_tuner import pso, scenario
+
+    sc = scenario.load("S2")
+    base = sc.candidates[0].controller
+    ref = sc.reference.series(1500, sc.sample_time)
+    free = pso.PSOSettings(
+        iterations=4, particles=6, parameters=("omega_c",), lower=(1.0,), upper=(40.0,), seed=2
+    )
+    need = analysis.MarginRequirement(phase_margin_deg=40.0, delay=1)
+    tied = free.replace(min_phase_margin_deg=40.0)
+    a = pso.tune(sc.plant, base, ref, free, progress=False)
+    b = pso.tune(sc.plant, base, ref, tied, progress=False)
+    assert not need.met(sc.plant, a.info["config"])  # the free optimum is thin
+    assert need.met(sc.plant, b.info["config"])
+    assert b.info["margin_screened"] > 0
+    scored = np.isfinite(b.fitness.ravel())
+    for x in b.positions.reshape(-1, 1)[scored]:
+        assert need.met(sc.plant, base.replace(omega_c=float(x[0])))
+
+
+def test_margins_refuse_a_law_without_a_linear_model():
+    from pso_tuner import pso, scenario
+
+    sc = scenario.load("S4")
+    s = pso.PSOSettings(iterations=1, particles=2, min_gain_margin_db=6.0)
+    ref = sc.reference.series(100, sc.sample_time)
+    with pytest.raises(ValueError, match="linearisation"):
+        pso.tune(sc.plant, sc.candidate("proposed").controller, ref, s, progress=False)

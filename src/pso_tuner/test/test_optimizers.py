@@ -172,3 +172,27 @@ def test_an_episode_fitness_refuses_more_positions_than_its_batch():
     fit = pso.EpisodeFitness(batch, ("beta1", "beta2", "beta3"), base)
     with pytest.raises(ValueError, match="4 positions for a batch of 3"):
         fit(np.full((4, 3), 50.0))
+
+
+def test_the_observer_constraint_scores_a_failing_candidate_inf_and_keeps_the_rest():
+    # PSOSettings.observer_constraint: the option optimizer_quality.py's "screened"
+    # objective measures; failing the small-signal test makes a candidate inf, the
+    # others score as without it
+    from pso_tuner import scenario, sim
+
+    sc = scenario.load("S4")
+    base = sc.candidate("proposed").controller
+    ref = sc.reference.series(300, sc.sample_time)
+    pos = np.array([[31.2, 141.5, 6579.2], [173.6, 505.1, 15482.2], [197.7, 1.0, 10213.3]])
+
+    def fitness(constraint):
+        batch = sim.make_batch(sc.plant, np.tile(base.gains(), (3, 1)), ref)
+        return pso.EpisodeFitness(batch, pso.PSOSettings().parameters, base,
+                                  observer_constraint=constraint)  # fmt: skip
+
+    free, tied = fitness(False), fitness(True)
+    W, Wc = free(pos), tied(pos)
+    fails = np.array([not pso.observer_check(r)[1] for r in free.gain_rows(pos)])
+    assert fails.any() and not fails.all()
+    assert np.all(np.isinf(Wc[fails])) and np.all(np.isfinite(W))
+    assert np.array_equal(Wc[~fails], W[~fails])
