@@ -5,7 +5,11 @@ publisher from another process or from this one.
 A flood is bounded in count and time (FLOOD_SECONDS, FLOOD_LIMIT messages), from a
 Python publisher at full speed (tens of thousands of messages a second on this
 machine, a core of its own). The loop's health during it is compared with the same
-loop just before it, on the same clock, so a busy machine moves both figures alike.
+loop just before it, on the same clock, under a decoy flood: the same publisher
+flooding a topic of the same type that only a sink process reads. The machine then
+runs as many busy processes in both windows, so what differs is only who receives
+the flood: on a busy machine (both cores hogged) one more process at full speed
+alone halves the plant's share of a core, which says nothing about the plant.
 """
 
 from __future__ import annotations
@@ -50,6 +54,20 @@ while n < limit and time.monotonic() < end:
 print(f"sent {n} messages in {seconds:g} s", flush=True)
 """
 
+SINK = """
+import sys, time
+import rclpy
+from std_msgs.msg import Float64
+from theodolite_common import qos
+rclpy.init()
+node = rclpy.create_node("sink")
+# read like the loop's nodes read side inputs: into DDS's history, taken by no one
+node.create_subscription(Float64, sys.argv[1], lambda m: None, qos.LOOP)
+print("sinking", flush=True)
+time.sleep(float(sys.argv[2]))
+"""
+DECOY = "flood_decoy"
+
 pytestmark = [pytest.mark.realtime, pytest.mark.timeout(240)]
 
 
@@ -67,28 +85,39 @@ def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
     return [m for t, m in zip(list(log.times), list(log.messages), strict=False) if t0 <= t < t1]
 
 
-def _flood_the_loop(processes, node, watched: tuple, topic: str, wait: float):
-    """What a probe got on ``watched`` (type, topic) in WINDOW s just before a flood on
-    ``topic`` and in WINDOW s of it (from 0.5 s in), once the loop runs (``node``'s
-    output if it does not); and the flood's process, finished."""
+def _flood_the_loop(processes, node, watched: tuple, topic: str, wait: float, read: bool):
+    """What a probe got on ``watched`` (type, topic) in WINDOW s of a decoy flood and in
+    WINDOW s of a flood on ``topic`` (each from 0.5 s in), once the loop runs
+    (``node``'s output if it does not); and the second flood's process, finished.
+    ``read``: does a node read ``topic`` (then a sink reads the decoy, so that both
+    floods cost the machine alike)."""
     with rosutil.ros_context() as ctx:
         probe = rosutil.Probe("probe", ctx)
         log = probe.log(*watched, qos.LOOP)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             assert wait_until(lambda: len(log) > 2000, START), node.output()
-            return _before_and_during_a_flood(processes, log, topic, wait)
+            return _before_and_during_a_flood(processes, log, topic, wait, read)
 
 
-def _before_and_during_a_flood(processes, log: rosutil.MessageLog, topic: str, wait: float):
-    t0 = time.monotonic()
-    time.sleep(WINDOW)
-    before = _between(log, t0, t0 + WINDOW)
-    flood, t_flood = _flood(processes, topic, wait)
-    time.sleep(0.5 + WINDOW)
-    during = _between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW)
-    processes.check_alive()
-    flood.wait(FLOOD_SECONDS + 30.0)
-    return before, during, flood
+def _before_and_during_a_flood(
+    processes, log: rosutil.MessageLog, topic: str, wait: float, read: bool
+):
+    sink = None
+    if read:  # the flooded topic has a reader: so has the decoy
+        sink = processes.start([sys.executable, "-c", SINK, DECOY, str(4 * START)])
+        assert wait_until(lambda: "sinking" in sink.output(), START), sink.output()
+    windows = []
+    for name, reader_wait in ((DECOY, START if read else 0.0), (topic, wait)):
+        flood, t_flood = _flood(processes, name, reader_wait)
+        time.sleep(0.5 + WINDOW)
+        windows.append(_between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW))
+        processes.check_alive()
+        flood.wait(FLOOD_SECONDS + 30.0)
+        if name == DECOY:  # done: not one of the processes that must stay alive
+            del processes.procs[flood.name]
+    if sink is not None:
+        sink.stop()
+    return *windows, flood
 
 
 def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
@@ -102,13 +131,13 @@ def test_a_reference_flood_leaves_the_controller_answering_samples(processes):
         + ["-p", "reference_rate:=0.05", "-p", "reference_target:=3.0"]
     )
     before, during, flood = _flood_the_loop(
-        processes, controller, (Float64, "motor_voltage"), "reference", wait=1.0
+        processes, controller, (Float64, "motor_voltage"), "reference", wait=1.0, read=False
     )
     zeros_before = sum(m.data == 0.0 for m in before) / max(len(before), 1)
     zeros = sum(m.data == 0.0 for m in during) / max(len(during), 1)
     print(
         f"reference flood ({flood.output().strip().splitlines()[-1]}): commands "
-        f"{len(before)} -> {len(during)} in {WINDOW:g} s, 0 V outage share "
+        f"{len(before)} (decoy flood) -> {len(during)} in {WINDOW:g} s, 0 V outage share "
         f"{zeros_before:.1%} -> {zeros:.1%}"
     )
     assert len(during) >= 0.5 * len(before), "the controller answered far fewer samples"
@@ -120,7 +149,7 @@ def test_a_command_flood_leaves_the_plant_sampling(processes):
     and keeps its sample rate (working through a queue of commands would halve it)."""
     plant = processes.start([str(BIN / "theodolite-plant")])
     before, during, flood = _flood_the_loop(
-        processes, plant, (JointState, "encoder"), "motor_voltage", wait=30.0
+        processes, plant, (JointState, "encoder"), "motor_voltage", wait=30.0, read=True
     )
 
     def samples(msgs) -> int:
@@ -131,7 +160,8 @@ def test_a_command_flood_leaves_the_plant_sampling(processes):
 
     n_before, n_during = samples(before), samples(during)
     print(
-        f"command flood ({flood.output().strip().splitlines()[-1]}): plant samples "
+        f"command flood ({flood.output().strip().splitlines()[-1]}): plant samples under "
+        "a decoy flood -> under this one: "
         f"{n_before} -> {n_during} in {WINDOW:g} s"
     )
     assert n_during >= 0.8 * n_before, "the flood slowed the plant's sampling"
