@@ -224,6 +224,14 @@ def one_process(args, n: int) -> list[float]:
         ex = _executor(args.executor, ctx)
         ex.add_node(plant)
         ex.add_node(controller)
+        # the episode the plant began at start-up (its sample 0 went out before the
+        # controller existed, and is answered once resent): a reset in the middle of it
+        # would discard an answer that is not owed, and wait GIVE_UP_DISCARD for nothing
+        t0 = time.monotonic()
+        while not plant._held:
+            ex.spin_once(timeout_sec=0.1)
+            if time.monotonic() - t0 > 30 + n * T * 10:
+                raise RuntimeError("the start-up episode never ended")
         for _ in range(args.episodes):
             t0 = time.monotonic()
             plant._on_reset(Trigger.Request(), Trigger.Response())  # as the service would

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import rosutil
 from rcl_interfaces.srv import DescribeParameters, SetParametersAtomically
+from rclpy.clock import ClockType
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -73,7 +74,19 @@ class Loop:
         return self
 
     def __exit__(self, *exc):
+        # the loop stops here, the probe spins on until what was sent has arrived: its
+        # readers of three topics, in one executor, otherwise stop anywhere in between
+        # (a row of controller_state taken before the motor_voltage sent ahead of it)
+        for node in (self.plant, self.controller):
+            self.spinner.executor.remove_node(node)
+        rosutil.wait_for(self._drained, 5.0)
         self.spinner.stop()
+        for node in (self.plant, self.controller):
+            node.destroy_node()
+
+    def _drained(self) -> bool:
+        seen = {_stamp(m) for m in list(self.encoder.messages)}
+        return len(self.rows()) <= len(self.voltage) <= len(seen)
 
     def run_until(self, n: int, timeout: float = 30.0):
         assert rosutil.wait_for(lambda: len(self.state) >= n, timeout), (
@@ -90,6 +103,10 @@ class Loop:
         return self.probe.call(
             SetParametersAtomically, "controller/set_parameters_atomically", request
         ).result
+
+
+def _stamp(msg: JointState) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
 
 
 def _gains(values: dict) -> np.ndarray:
@@ -135,7 +152,7 @@ def _offline(values: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
 def _assert_each_sample_answered_once(loop: Loop, rows: np.ndarray):
     stamps = np.round(rows[:, COL["stamp"]] * 1e9).astype(np.int64)
     assert np.all(np.diff(stamps) == round(T * 1e9)), "a sample was skipped or answered twice"
-    seen = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in loop.encoder.messages}
+    seen = {_stamp(m) for m in loop.encoder.messages}
     assert set(stamps) <= seen
     # every distinct sample but the one in flight was answered, each by one command
     assert len(seen) - len(loop.voltage) in (0, 1)
@@ -461,10 +478,11 @@ def _sample(ns: int, y: float = 0.0) -> JointState:
 
 
 @pytest.mark.parametrize("sim_time", [False, True])
-def test_a_realtime_sample_is_answered_on_arrival_a_lockstep_one_at_its_tick(ctx, sim_time):
+def test_a_sample_is_answered_on_arrival_on_the_wall_clock_and_on_sim_time(ctx, sim_time):
     """The rule itself, on a real node whose callbacks the test calls (nothing spins, so
-    no tick comes by itself): on the wall clock a sample is answered as it arrives,
-    with the tick a whole period away; on /clock (lockstep) it waits for the tick."""
+    no tick comes by itself): a sample is answered as it arrives, with the tick a whole
+    period away, on the wall clock and on /clock alike (in lockstep no timer wakes the
+    node per simulated sample)."""
     overrides = [SIM] if sim_time else []
     controller = ControllerNode(context=ctx, parameter_overrides=overrides)
     try:
@@ -484,9 +502,12 @@ def test_a_realtime_sample_is_answered_on_arrival_a_lockstep_one_at_its_tick(ctx
         assert controller._answered == (now, "0")
         controller._timer.reset()  # the tick now a whole period away
         controller._on_encoder(_sample(now + 10**6))
+        assert controller._answered == (now + 10**6, "0")
+        # the watchdog's timer is not on the simulated clock, which stops with the plant
+        watchdog = controller._timer.clock
         if sim_time:
-            assert controller._answered == (now, "0")  # waits for its tick
+            assert watchdog.clock_type == ClockType.STEADY_TIME
         else:
-            assert controller._answered == (now + 10**6, "0")
+            assert watchdog is controller.get_clock()
     finally:
         controller.destroy_node()

@@ -1,23 +1,17 @@
 """The ``controller`` node: ADRC / NTSM-ADRC at 1 kHz on the encoder (docs/graph.md).
 
-Timing. A timer of period ``sample_time`` on the node's clock: the system clock, or
-/clock with ``use_sim_time``. rcl timers are deadline based (the next call is the last
-deadline plus one period, skipping whole periods if late), so the rate does not drift
-on the wall clock and a tick never accumulates sleep error. Each tick answers the
-encoder sample that has not been answered yet; if there is none, the tick stays open
-and the sample is answered the moment it arrives. Every distinct sample (stamp,
-episode) gets exactly one command: duplicates are ignored, and a sample that arrives
-while the one before is still unanswered first gets that one answered. The numbers a
-run produces therefore do not depend on callback order, which is what makes lockstep
-(the plant waits for the answer before integrating on) deterministic. Two more cases
-answer a sample on arrival: the first sample of an episode (the timer's phase need
-not match the new episode's stamps), and a republished sample that is still
-unanswered (the lockstep plant waiting for us: liveness if a /clock update was lost).
-In realtime every sample is answered as it arrives: the plant's timer and ours keep
-their own phases on the wall clock, so a sample that waited for our tick would wait up
-to a period (measured: commands applied in time 78 % when samples that came early
-waited for a tick, BENCHMARKS.md); the tick then is the feedback watchdog, and answers
-a sample only if one is still unanswered.
+Timing. Every encoder sample is answered as it arrives: the plant's schedule is the
+loop's, and a sample that waited for a tick of ours would wait up to a period
+(measured: commands applied in time 78 % when samples that came early waited for a
+tick, BENCHMARKS.md). Every distinct sample (stamp, episode) gets exactly one
+command: a republished one (the lockstep plant waiting for an answer that was lost)
+is answered only if it has not been yet, so the numbers a run produces do not depend
+on callback order, which is what makes lockstep (the plant waits for the answer
+before integrating on) deterministic. A timer of period ``sample_time`` is the
+feedback watchdog: on the system clock in realtime; on the steady clock with
+``use_sim_time``, where it reads the node's simulated clock, so that the node stays
+on EventsExecutor (whose timers do not follow /clock) and in lockstep no timer wakes
+it per simulated sample.
 
 Episodes. An episode starts at ``~/reset`` (at the next sample), when the encoder's
 episode number (header.frame_id) changes, or when ``reference_mode`` changes (a profile
@@ -129,7 +123,6 @@ class ControllerNode(Node):
         self._stamp = -1
         self._episode: str | None = None
         self._answered: tuple[int, str] | None = None
-        self._tick_open = False
 
         # episode / profile
         self._run_episode: str | None = None  # episode number the state belongs to
@@ -172,11 +165,15 @@ class ControllerNode(Node):
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._period_ns = round(self._config.sample_time * 1e9)
-        self._timer = self.create_timer(self._config.sample_time, self._on_tick)
-        # wall time: in lockstep the node clock stops with the plant
-        self._flush_timer = self.create_timer(
-            FLUSH_PERIOD, self._flush_idle, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        # no timer on simulated time (EventsLoop): in lockstep the node clock stops
+        # with the plant, and samples, not ticks, drive the loop
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.ros_time_timers = False
+        self._sim_time = self.get_parameter("use_sim_time").value
+        self._timer = self.create_timer(
+            self._config.sample_time, self._on_tick, clock=steady if self._sim_time else None
         )
+        self._flush_timer = self.create_timer(FLUSH_PERIOD, self._flush_idle, clock=steady)
 
     def started(self) -> str:
         """node_main.run logs this once the start-up checks have passed."""
@@ -227,18 +224,17 @@ class ControllerNode(Node):
         return response
 
     def _on_encoder(self, msg: JointState):
-        realtime = not self.get_clock().ros_time_is_active
-        self._on_sample(msg, realtime)
-        if realtime and time.time_ns() - self._stamp > self._period_ns:
+        self._on_sample(msg)
+        if not self._sim_time and time.time_ns() - self._stamp > self._period_ns:
             # behind (a stall, a burst): samples queued after this one are answered in
             # this wake, in order, so that the newest is answered now; one per wake
             # would keep the loop behind for as long as the backlog lasts. Each still
             # gets its command: the ESO and TD step once per sample period. (Only when
             # behind: an empty take costs a sixth of the callback.)
             for newer, _info in take_pending(self._enc_sub, BACKLOG_LIMIT):
-                self._on_sample(newer, realtime)
+                self._on_sample(newer)
 
-    def _on_sample(self, msg: JointState, realtime: bool):
+    def _on_sample(self, msg: JointState):
         stamp = _stamp_ns(msg.header.stamp)
         episode = msg.header.frame_id
         if stamp == self._stamp and episode == self._episode:
@@ -246,11 +242,6 @@ class ControllerNode(Node):
             if self._answered != (stamp, episode):
                 self._answer()
             return
-        if self._episode is not None and self._answered != (self._stamp, self._episode):
-            # the one before has not been answered yet: answer it first, every sample gets
-            # its command (in lockstep this happens around a plant reset, whose protocol
-            # discards exactly the answer to the old episode's last sample)
-            self._answer()
         names = msg.name
         i = 0 if not names or names[0] == JOINT else (names.index(JOINT) if JOINT in names else -1)
         if 0 <= i < len(msg.position) and -ANGLE_LIMIT <= msg.position[i] <= ANGLE_LIMIT:
@@ -268,18 +259,13 @@ class ControllerNode(Node):
                 f"{self.backward_stamps.count} so far"
             )
         self._stamp, self._episode = stamp, episode
-        if self._tick_open or first or realtime:
-            self._answer()
+        self._answer()
 
     # ---------------------------------------------------------------- the loop
 
     def _on_tick(self):
         if self._episode is None:
             return  # no sample yet: nothing to answer (a command now would be a stray one)
-        if self._answered != (self._stamp, self._episode):
-            self._answer()
-            return
-        self._tick_open = True  # completed when the sample arrives
         if self._stale():
             self._enter_outage()  # and 0 V at every tick while the encoder is silent
 
@@ -289,7 +275,6 @@ class ControllerNode(Node):
 
     def _answer(self):
         """One sample: swap in accepted gains, then control (or 0 V if stale)."""
-        self._tick_open = False
         self._answered = (self._stamp, self._episode)
         built = self._guard.built
         if built is not self._config:

@@ -44,14 +44,16 @@ STOP = threading.Event()
 
 
 class EventsLoop:
-    """The loop nodes' executor: rclpy's EventsExecutor on the wall clock, spun by
-    ``spin_once`` in a loop; SingleThreadedExecutor for a node on ``use_sim_time``.
+    """The loop nodes' executor: rclpy's EventsExecutor, spun by ``spin_once`` in a
+    loop; SingleThreadedExecutor for a node whose timers run on simulated time.
 
     Both limits were checked with rclpy 7.1 on this project's machines:
     ``EventsExecutor.spin()`` never fires a timer, busy-loops a core and does not
     return on shutdown, while ``spin_once`` does all three right; and its timers do
     not follow /clock from another process (a lockstep episode across processes
-    stalls), so a node on simulated time keeps the executor that does.
+    stalls). A node says which kind it is by ``ros_time_timers`` (default: True when
+    it is on ``use_sim_time``): the loop nodes keep their timers on the steady clock
+    in lockstep, where time comes with the samples, and so keep the cheap executor.
     """
 
     def __init__(self, context=None):
@@ -61,7 +63,10 @@ class EventsLoop:
 
     def add_node(self, node):
         if self._executor is None:
-            self._events = not node.get_parameter("use_sim_time").value
+            ros_timers = getattr(node, "ros_time_timers", None)
+            if ros_timers is None:
+                ros_timers = node.get_parameter("use_sim_time").value
+            self._events = not ros_timers
             if self._events:
                 from rclpy.experimental import EventsExecutor
 

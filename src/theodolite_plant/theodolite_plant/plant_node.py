@@ -157,6 +157,8 @@ class PlantNode(Node):
         self._period_ns = round(self._config.sample_time * 1e9)
         self.lockstep = self._settings.clock_mode == "lockstep"
         self._sim_time = self.get_parameter("use_sim_time").value
+        # for EventsLoop: only the realtime schedule runs a timer on the node clock
+        self.ros_time_timers = self._sim_time and not self.lockstep
 
         self.episode = 0
         self.samples = 0  # index g of the sample published last, over all episodes
