@@ -39,6 +39,7 @@ from loop_health import LOOP_TOPICS, controller_params, ros_params  # noqa: E402
 
 from theodolite_common.isolation import claim_domain  # noqa: E402
 from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa: E402
+from theodolite_plant.plant_node import LOCKSTEP_EPOCH_NS  # noqa: E402
 
 GOAL_RATIO = 0.8  # across processes: x the bare rclpy pair's lockstep speed (anchor.py)
 GOAL_ONE = 3.0  # x real time, both nodes in one process
@@ -104,11 +105,13 @@ def across_processes(args, n: int) -> list[float]:
                 args.executor,
                 [
                     "-p",
-                    "use_sim_time:=true",
+                    f"use_sim_time:={os.environ.get('PLANT_SIM', 'true')}",
                     "-p",
                     "clock_mode:=lockstep",
                     "-p",
                     f"episode_samples:={n}",
+                    "-p",
+                    f"clock_period:={os.environ.get('CLOCK_PERIOD', '0.01')}",
                 ],
             ),
             name="plant",
@@ -133,9 +136,15 @@ def across_processes(args, n: int) -> list[float]:
             node.create_subscription(Clock, "/clock", on_clock, watch, raw=True)
 
             def idle(quiet=0.3, timeout=300.0):
-                # the plant holds (publishes nothing) once an episode has its samples
+                # the plant holds (publishes nothing) once an episode has its samples;
+                # the first time, the episode it began at start-up must have been seen
+                # to its end (before, nothing may have been seen at all)
                 end = time.monotonic() + timeout
-                while time.monotonic() - max(seen["wall"], t_start) < quiet:
+                first_end = LOCKSTEP_EPOCH_NS + (n - 1) * round(T * 1e9)
+                while (
+                    time.monotonic() - max(seen["wall"], t_start) < quiet
+                    or seen["stamp"] < first_end
+                ):
                     ex.spin_once(timeout_sec=0.05)
                     if time.monotonic() > end:
                         raise RuntimeError("the plant never went idle")
@@ -176,7 +185,10 @@ def across_processes(args, n: int) -> list[float]:
                             "ms of sim time before its end"
                         )
                 wall = seen["wall"] - t0
-                assert fut.done()
+                end = time.monotonic() + 10
+                while not fut.done() and time.monotonic() < end:
+                    ex.spin_once(timeout_sec=0.05)  # the reset's response, if still queued
+                assert fut.done(), "the plant never answered its reset"
                 cpu = {
                     k: 100 * (graphproc.cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()
                 }
@@ -265,31 +277,38 @@ def main(argv=None) -> int:
     )
     out = {"load_before": graphproc.load(), "seconds": args.seconds}
     try:
-        # the bare rclpy pair in lockstep, same invocation: the floor this graph is held to
+        # the bare rclpy pair in lockstep, same invocation: the floor this graph is held
+        # to. It runs before and (on EventsExecutor) again after the graph, and the best
+        # run is the floor: this machine's speed drifts by half within minutes (anchor
+        # 3.0-5.9x in one hour), and a floor from one moment would flatter or wrong it
         anchors = [anchor.run("lockstep", kind, args.seconds) for kind in anchor.KINDS]
         for a in anchors:
             print(anchor.describe(a))
+        results = {}
+        if args.layout in ("processes", "both"):
+            results["processes"] = across_processes(args, n)
+        if args.layout in ("one", "both"):
+            results["one_process"] = one_process(args, n)
+        anchors.append(anchor.run("lockstep", "events", args.seconds))
+        print(anchor.describe(anchors[-1]), "(after)")
         floor = max(a["speed"] for a in anchors)
         out["anchor"] = anchors
-        if args.layout in ("processes", "both"):
-            speeds = across_processes(args, n)
+        for layout, speeds in results.items():
             best = max(speeds)
             ratio = best / floor
-            verdict = "MET" if ratio >= GOAL_RATIO else "MISSED"
-            print(
-                f"across processes: best {best:.2f}x real time = {ratio:.2f} x the anchor's "
-                f"{floor:.2f}x   goal >= {GOAL_RATIO:g} x anchor: {verdict}"
-            )
-            out["processes"] = {"speeds": speeds, "best": best, "ratio_to_anchor": ratio}
-        if args.layout in ("one", "both"):
-            speeds = one_process(args, n)
-            best = max(speeds)
-            verdict = "MET" if best >= GOAL_ONE else "MISSED"
-            print(
-                f"one process: best {best:.2f}x real time = {best / floor:.2f} x the anchor   "
-                f"goal >= {GOAL_ONE:g}x real time: {verdict}"
-            )
-            out["one_process"] = {"speeds": speeds, "best": best, "ratio_to_anchor": best / floor}
+            if layout == "processes":
+                verdict = "MET" if ratio >= GOAL_RATIO else "MISSED"
+                print(
+                    f"across processes: best {best:.2f}x real time = {ratio:.2f} x the "
+                    f"anchor's best {floor:.2f}x   goal >= {GOAL_RATIO:g} x anchor: {verdict}"
+                )
+            else:
+                verdict = "MET" if best >= GOAL_ONE else "MISSED"
+                print(
+                    f"one process: best {best:.2f}x real time = {ratio:.2f} x the anchor   "
+                    f"goal >= {GOAL_ONE:g}x real time: {verdict}"
+                )
+            out[layout] = {"speeds": speeds, "best": best, "ratio_to_anchor": ratio}
     except KeyboardInterrupt:
         print("interrupted: nodes stopped", file=sys.stderr)
         return 130

@@ -123,7 +123,8 @@ def test_lockstep_steps_sample_by_sample_like_the_model(ctx):
     applied = [0.0]  # u_applied of sample k: what was integrated into it
     for k, msg in enumerate(driver.samples[: len(volts) + 1]):
         assert ns(msg.header.stamp) == LOCKSTEP_EPOCH_NS + k * T_NS
-        assert ns(msg.header.stamp) in clock_stamps
+        if k % 10 == 0:  # /clock every clock_period (10 ms), and with each resend
+            assert ns(msg.header.stamp) in clock_stamps
         assert msg.header.frame_id == "0" and list(msg.name) == ["vertical_axis"]
         theta, omega = model.measure()
         ref = model.truth()
@@ -136,6 +137,7 @@ def test_lockstep_steps_sample_by_sample_like_the_model(ctx):
         if k < len(volts):
             applied.append(model.step(volts[k])[0])
     assert len(truth) >= len(volts)
+    assert len(clock_stamps) < len(volts) / 2  # not every sample: the loop nodes read stamps
     # the first messages may predate the subscription matching: compare the tail
     got = [m.data for m in list(driver.applied.messages)]
     assert len(got) >= len(volts) and got == applied[-len(got) :]

@@ -68,6 +68,7 @@ from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake, take_pending
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
+from theodolite_common.scheduling import priority_spec
 from theodolite_common.schema import Schema
 from theodolite_common.units import ANGLE_LIMIT
 from theodolite_common.watch import SourceWatch, Throttle
@@ -94,7 +95,7 @@ FIELDS = ("t", "y", "ref") + STATE_FIELDS + ("law", "stamp")
 _F_T, _F_Y, _F_REF = 0, 1, 2
 _F_S0 = 3  # the controller state vector, in STATE_FIELDS order
 _F_LAW, _F_STAMP = _F_S0 + N_STATE, _F_S0 + N_STATE + 1
-NODE_SCHEMA = Schema([batch_spec("controller_state")])
+NODE_SCHEMA = Schema([batch_spec("controller_state"), priority_spec()])
 BACKLOG_LIMIT = 64  # queued samples one encoder callback answers at most: bounded work per wake
 FLUSH_PERIOD = 0.02  # s wall: a batch of controller_state rows left unfilled this long goes out
 
@@ -108,7 +109,8 @@ class ControllerNode(Node):
         super().__init__("controller", **kwargs)
         self._guard = ParameterGuard(self, SCHEMA, ControllerConfig.from_values, self._accepted)
         # the node's own settings, read-only: beside the control schema, not in it
-        batch = ParameterGuard(self, NODE_SCHEMA, dict, lambda *_: None).built["diagnostic_batch"]
+        own = ParameterGuard(self, NODE_SCHEMA, dict, lambda *_: None).built
+        batch = own["diagnostic_batch"]
         self._config: ControllerConfig = self._guard.built
         self._ctl = Controller(self._config)
         self._S = self._ctl.S[0]  # a view: the state controller_step updates in place
@@ -170,6 +172,8 @@ class ControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.ros_time_timers = False
         self._sim_time = self.get_parameter("use_sim_time").value
+        # for node_main: real-time scheduling where time does not wait for the loop
+        self.thread_priority = 0 if self._sim_time else own["thread_priority"]
         self._timer = self.create_timer(
             self._config.sample_time, self._on_tick, clock=steady if self._sim_time else None
         )

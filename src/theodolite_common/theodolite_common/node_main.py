@@ -36,6 +36,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from .ros_params import params_file_warnings, unknown_overrides
+from .scheduling import set_fifo
 from .schema import ParameterError
 
 STOP_POLL = 0.1  # s: the longest a spin waits before it looks at the stop flag
@@ -169,6 +170,11 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
         started = getattr(node, "started", None)
         if started is not None:
             node.get_logger().info(started())
+        # a node's thread_priority (theodolite_common.scheduling): before the executor,
+        # whose threads then inherit it
+        refused = set_fifo(getattr(node, "thread_priority", 0))
+        if refused:
+            node.get_logger().warning(refused)
         _warm_logging()
         # what start-up allocated (imports, numba, the node) lives as long as the
         # process: kept out of the cyclic collector, a full collection costs ~2 us

@@ -49,8 +49,10 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake
+from theodolite_common.joint_cdr import JointSample
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
+from theodolite_common.scheduling import priority_spec
 from theodolite_common.schema import ParamSpec, Schema
 from theodolite_common.units import ANGLE_LIMIT
 from theodolite_common.watch import SourceWatch, Throttle
@@ -93,6 +95,17 @@ NODE_SCHEMA = Schema(
         ParamSpec("publish_truth", True, "publish plant_truth every sample", ""),
         batch_spec("plant_truth"),
         ParamSpec(
+            "clock_period",
+            0.01,
+            "lockstep: /clock is published for the samples whose episode time is a "
+            "multiple of this, for an episode's last sample and with every resend; the "
+            "loop nodes take time from the samples' stamps, so /clock need not wake "
+            "every node at every sample",
+            "s",
+            lo=0.0,
+            hi=1.0,
+        ),
+        ParamSpec(
             "episode_samples",
             0,
             "lockstep: after this many samples of an episode the plant holds (time stops, "
@@ -102,6 +115,7 @@ NODE_SCHEMA = Schema(
             hi=10**9,
             integer=True,
         ),
+        priority_spec(),
     ]
 )
 FULL_SCHEMA = Schema([*SCHEMA, *NODE_SCHEMA])
@@ -124,8 +138,10 @@ class NodeSettings:
     command_timeout: float
     initial_angle: float
     publish_truth: bool
+    clock_period: float
     episode_samples: int
     diagnostic_batch: int
+    thread_priority: int
 
 
 def build(values: dict) -> tuple[PlantConfig, NodeSettings]:
@@ -159,6 +175,9 @@ class PlantNode(Node):
         self._sim_time = self.get_parameter("use_sim_time").value
         # for EventsLoop: only the realtime schedule runs a timer on the node clock
         self.ros_time_timers = self._sim_time and not self.lockstep
+        # for node_main: real-time scheduling where time does not wait for the loop
+        realtime = not (self.lockstep or self._sim_time)
+        self.thread_priority = self._settings.thread_priority if realtime else 0
 
         self.episode = 0
         self.samples = 0  # index g of the sample published last, over all episodes
@@ -198,6 +217,15 @@ class PlantNode(Node):
 
         if self.lockstep:
             self._clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
+            # the plant is the clock: on use_sim_time its own /clock subscription would
+            # wake it every sample to read back what it has just sent (measured: the
+            # loop across processes 2.5-2.9x real time with it, 3.6-4.1x without); its
+            # clock is set from each sample instead (a clock of the TimeSource follows
+            # it after detach_node, without a subscription)
+            self._own_clock = self._sim_time
+            if self._own_clock:
+                self._time_source.detach_node()
+            self._clock_every = self._samples_per_clock()
             self._discard = False
             self._discarded: float | None = None  # the command discarded at the last reset
             self._discarded_at = 0.0
@@ -226,9 +254,9 @@ class PlantNode(Node):
     # --- messages, built once; the loop only writes numbers into them -----------------
 
     def _build_messages(self):
-        self._enc = JointState(name=[JOINT], position=[0.0], velocity=[0.0], effort=[0.0])
-        self._enc.header.frame_id = str(self.episode)
-        self._pos, self._vel, self._eff = self._enc.position, self._enc.velocity, self._enc.effort
+        # published as bytes: rclpy's conversion and serialization of a JointState were
+        # most of the publish (joint_cdr)
+        self._enc = JointSample(JOINT, str(self.episode))
         self._scratch_truth = np.empty(len(ROW_FIELDS))  # publish_truth off
         self._clock_msg = ClockMsg()
 
@@ -242,13 +270,16 @@ class PlantNode(Node):
         truth = self._truth_rows.next_row() if publish_truth else self._scratch_truth
         self.plant.truth_into(truth[:_I_STAMP])
         truth[_I_STAMP] = stamp_ns * 1e-9
-        stamp = self._enc.header.stamp
-        stamp.sec, stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-        self._pos[0], self._vel[0], self._eff[0] = theta, omega, truth[_I_MOTOR]
+        data = self._enc.write(stamp_ns, theta, omega, truth[_I_MOTOR])
         if self.lockstep:
-            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = stamp.sec, stamp.nanosec
-            self._clock_pub.publish(self._clock_msg)
-        self._enc_pub.publish(self._enc)
+            clock = self._clock_msg.clock
+            clock.sec, clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+            i, last = self._episode_index, self._settings.episode_samples - 1
+            if i % self._clock_every == 0 or i == last:
+                self._clock_pub.publish(self._clock_msg)
+        self._enc_pub.publish(data)
+        if self.lockstep and self._own_clock:
+            self._time_source.clock_callback(self._clock_msg)  # after: off the loop's path
         if publish_truth:
             self._truth_rows.commit()
         self._published_wall = time.monotonic()
@@ -263,6 +294,11 @@ class PlantNode(Node):
             self._active = self._wanted
             self._config, self._settings = self._active
             self.plant.reconfigure(self._config)
+            if self.lockstep:
+                self._clock_every = self._samples_per_clock()
+
+    def _samples_per_clock(self) -> int:
+        return max(1, round(self._settings.clock_period / self._config.sample_time))
 
     # --- commands ---------------------------------------------------------------------
 
@@ -405,7 +441,7 @@ class PlantNode(Node):
             self._truth_rows.flush()  # nobody answers: the rows so far need not wait
         if not self._held and now - self._published_wall >= RESEND_PERIOD:
             self._clock_pub.publish(self._clock_msg)
-            self._enc_pub.publish(self._enc)
+            self._enc_pub.publish(self._enc.data)
             self._published_wall = time.monotonic()
 
     # --- parameters, reset, shutdown ------------------------------------------------------
@@ -418,7 +454,7 @@ class PlantNode(Node):
         self._take_parameters()
         self.plant.reset(self._settings.initial_angle)
         self.episode += 1
-        self._enc.header.frame_id = str(self.episode)
+        self._enc.set_frame(str(self.episode))
         self._u_hold = 0.0
         if self.lockstep:
             # the answer to the sample published last may still be on its way

@@ -1,0 +1,37 @@
+"""The plant's pre-serialized encoder sample is the JointState rclpy would send."""
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from theodolite_common.joint_cdr import JointSample
+
+
+@pytest.mark.parametrize("frame_id", ["", "0", "7", "12", "123", "1234", "1234567890123"])
+def test_a_written_sample_deserializes_to_its_values(frame_id):
+    rng = np.random.default_rng(len(frame_id))
+    sample = JointSample("vertical_axis", frame_id)
+    for _ in range(50):
+        stamp = int(rng.integers(0, 2**31 * 10**9))
+        p, v, e = rng.normal(size=3) * 10.0 ** rng.integers(-300, 300, size=3)
+        msg = deserialize_message(sample.write(stamp, p, v, e), JointState)
+        assert msg.header.frame_id == frame_id
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+        assert list(msg.name) == ["vertical_axis"]
+        assert list(msg.position) == [p] and list(msg.velocity) == [v]
+        assert list(msg.effort) == [e]
+
+
+def test_the_image_is_as_long_as_rclpy_s_and_takes_a_new_frame():
+    sample = JointSample("vertical_axis", "3")
+    ref = JointState(name=["vertical_axis"], position=[1.0], velocity=[2.0], effort=[3.0])
+    ref.header.frame_id = "3"
+    assert len(sample.data) == len(serialize_message(ref))
+    sample.set_frame("10000")
+    out = deserialize_message(sample.write(5, math.inf, -0.0, math.nan), JointState)
+    assert out.header.frame_id == "10000"
+    assert out.position[0] == math.inf and math.copysign(1, out.velocity[0]) < 0
+    assert math.isnan(out.effort[0])

@@ -1,0 +1,64 @@
+"""A one-joint ``sensor_msgs/JointState`` kept serialized: the plant's encoder sample.
+
+rclpy converts a message object to C and serializes it on every publish; a
+``Publisher.publish`` of ``bytes`` skips both (measured: 17.8 us a JointState publish
+as a message, 4.9 us as bytes, BENCHMARKS.md). The plant's sample has one layout for
+a whole episode: one joint name, one frame_id, one value in each of position,
+velocity and effort. So rclpy serializes it once (:meth:`JointSample.set_frame`),
+the offsets of the numbers are found in that image, and each sample writes only its
+stamp and three doubles into it. What goes out deserializes to the message rclpy
+would have sent (``test_joint_cdr``): readers see an ordinary JointState.
+"""
+
+from __future__ import annotations
+
+import struct
+
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+
+_STAMP = struct.Struct("<iI")  # header.stamp: sec, nanosec, right after the CDR header
+_STAMP_AT = 4
+_DOUBLE = struct.Struct("<d")
+# distinct values that cannot occur elsewhere in the image, to find the doubles by
+_MARKS = (1.2345678901234567e-300, 2.3456789012345678e-300, 3.4567890123456789e-300)
+
+
+class JointSample:
+    """The serialized JointState of one joint; :meth:`write` fills in a sample."""
+
+    def __init__(self, joint: str, frame_id: str = ""):
+        self._joint = joint
+        self.set_frame(frame_id)
+
+    def set_frame(self, frame_id: str):
+        """Lay the image out again for ``frame_id`` (the plant's episode number)."""
+        msg = JointState(
+            name=[self._joint], position=[_MARKS[0]], velocity=[_MARKS[1]], effort=[_MARKS[2]]
+        )
+        msg.header.frame_id = frame_id
+        image = bytearray(serialize_message(msg))
+        at = []
+        for mark in _MARKS:
+            packed = _DOUBLE.pack(mark)
+            i = image.find(packed)
+            if i < 0 or image.find(packed, i + 1) >= 0:
+                raise RuntimeError(f"JointState image without one place for {mark}")
+            at.append(i)
+        if min(at) < _STAMP_AT + _STAMP.size:
+            raise RuntimeError("JointState image of an unexpected layout")
+        self._at = tuple(at)
+        self._image = image
+        self.frame_id = frame_id
+        self.write(0, 0.0, 0.0, 0.0)
+
+    def write(self, stamp_ns: int, position: float, velocity: float, effort: float) -> bytes:
+        """The image with this sample's stamp and values, ready for ``publish``."""
+        image = self._image
+        _STAMP.pack_into(image, _STAMP_AT, *divmod(stamp_ns, 1_000_000_000))
+        p, v, e = self._at
+        _DOUBLE.pack_into(image, p, position)
+        _DOUBLE.pack_into(image, v, velocity)
+        _DOUBLE.pack_into(image, e, effort)
+        self.data = bytes(image)
+        return self.data
