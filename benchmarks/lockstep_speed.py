@@ -39,7 +39,6 @@ from loop_health import LOOP_TOPICS, controller_params, ros_params  # noqa: E402
 
 from theodolite_common.isolation import claim_domain  # noqa: E402
 from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa: E402
-from theodolite_plant.plant_node import LOCKSTEP_EPOCH_NS  # noqa: E402
 
 GOAL_RATIO = 0.8  # across processes: x the bare rclpy pair's lockstep speed (anchor.py)
 GOAL_ONE = 3.0  # x real time, both nodes in one process
@@ -136,15 +135,9 @@ def across_processes(args, n: int) -> list[float]:
             node.create_subscription(Clock, "/clock", on_clock, watch, raw=True)
 
             def idle(quiet=0.3, timeout=300.0):
-                # the plant holds (publishes nothing) once an episode has its samples;
-                # the first time, the episode it began at start-up must have been seen
-                # to its end (before, nothing may have been seen at all)
+                # the plant holds (publishes nothing) once an episode has its samples
                 end = time.monotonic() + timeout
-                first_end = LOCKSTEP_EPOCH_NS + (n - 1) * round(T * 1e9)
-                while (
-                    time.monotonic() - max(seen["wall"], t_start) < quiet
-                    or seen["stamp"] < first_end
-                ):
+                while time.monotonic() - max(seen["wall"], t_start) < quiet:
                     ex.spin_once(timeout_sec=0.05)
                     if time.monotonic() > end:
                         raise RuntimeError("the plant never went idle")
@@ -168,7 +161,10 @@ def across_processes(args, n: int) -> list[float]:
                 graphproc.apply_scheduling(
                     pids[name], nice=args.nice, cpus=cpus[i] if cpus else None
                 )
-            for _ in range(args.episodes):
+            # episode 0 warms up and is not counted: the one the plant began at
+            # start-up may have ended before this observer matched its /clock writer,
+            # or still be running unseen, so the first reset may find it anywhere
+            for episode in range(args.episodes + 1):
                 t_start = time.monotonic()
                 idle()
                 procs.check_alive()
@@ -189,6 +185,8 @@ def across_processes(args, n: int) -> list[float]:
                 while not fut.done() and time.monotonic() < end:
                     ex.spin_once(timeout_sec=0.05)  # the reset's response, if still queued
                 assert fut.done(), "the plant never answered its reset"
+                if episode == 0:
+                    continue
                 cpu = {
                     k: 100 * (graphproc.cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()
                 }
