@@ -29,7 +29,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 import warnings
@@ -38,23 +37,11 @@ import numpy as np
 
 from pso_tuner import distribute, pso, robust, scenario
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from pso_speed import load, machine  # noqa: E402
+
 GOAL_RATIO = 18.0
 DEG = 180.0 / math.pi  # rad s^2 -> deg s^2, the report's unit
-
-
-def machine() -> str:
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            names = [ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")]
-        cpu = names[0] if names else cpu
-    except OSError:
-        pass
-    return f"{os.cpu_count()} CPUs ({cpu}), Python {platform.python_version()}"
-
-
-def load() -> str:
-    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def parse(argv=None):

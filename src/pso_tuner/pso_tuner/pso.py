@@ -332,6 +332,17 @@ class EpisodeFitness:
         return W
 
 
+def best_of(fit, result, base, parameters):
+    """The optimum's gain row; whether its ESO is linear and passes the observer test;
+    its ControllerConfig, None where tuned beta1..3 meet a linear ESO (which takes its
+    gains from omega_o, so they have no config form)."""
+    best_row = fit.gain_rows(result.best[None, :])[0]
+    linear, stable = observer_check(best_row)
+    betas_on_linear = linear and any(p.startswith("beta") for p in parameters)
+    config = None if betas_on_linear else base.replace(**result.best_values())
+    return best_row, linear, stable, config
+
+
 def tune(
     plant,
     base: ControllerConfig,
@@ -365,11 +376,7 @@ def tune(
     from . import optimizers  # here: optimizers imports this module
 
     result = optimizers.minimize(fit, s, progress=progress, desc=desc)
-    best_row = fit.gain_rows(result.best[None, :])[0]
-    linear, stable = observer_check(best_row)
-    # A linear ESO takes its gains from omega_o, so tuned beta1..3 have no config form.
-    betas_on_linear = linear and any(p.startswith("beta") for p in s.parameters)
-    tuned = None if betas_on_linear else base.replace(**result.best_values())
+    best_row, linear, stable, tuned = best_of(fit, result, base, s.parameters)
     result.info.update(
         method=s.method,
         simulated=fit.simulated,

@@ -325,10 +325,7 @@ def robust_tune(
     nominal = plant if isinstance(plant, PlantConfig) else vs.plants[0]
     fit = RobustFitness(vs, s.parameters, base, scoring, backend, margins=(nominal, s.margins))
     result = _optimize(fit, s, progress, desc)
-    best_row = fit.gain_rows(result.best[None, :])[0]
-    linear, stable = pso.observer_check(best_row)
-    # A linear ESO takes its gains from omega_o, so tuned beta1..3 have no config form.
-    betas_on_linear = linear and any(p.startswith("beta") for p in s.parameters)
+    best_row, _linear, stable, tuned = pso.best_of(fit, result, base, s.parameters)
     scores = evaluate(best_row, vs, scoring=scoring, backend=backend)
     result.info.update(
         simulated=fit.simulated,
@@ -339,7 +336,7 @@ def robust_tune(
         pruned=fit.pruned,
         samples_full=fit.simulated * vs.n_samples,
         small_signal_unstable=fit.small_signal_unstable,
-        config=None if betas_on_linear else base.replace(**result.best_values()),
+        config=tuned,
         gains=best_row,
         observer_stable=stable,
         variations=vs.V,
