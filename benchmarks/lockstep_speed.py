@@ -16,11 +16,13 @@ its end), everything on ``use_sim_time``.
 * ``one``: both nodes in one executor in this process; the episode is done when the
   plant has published its last sample (``PlantNode.samples``).
 
-Each layout runs ``--episodes`` episodes and prints each and the best. First the bare
-rclpy anchor (``anchor.py``: a JointState out, a Float64 back, in lockstep, both
-executors) runs in the same invocation; across processes the goal is >= 0.8 x the
-anchor's best speed, in one process >= 3x real time. Load average is printed: the
-machine is shared.
+Each layout runs ``--episodes`` episodes (across processes after one warm-up episode
+that is not counted) and prints each and the best. The bare rclpy anchor
+(``anchor.py``: a JointState out, a Float64 back, in lockstep) runs in the same
+invocation, on both executors before the graph and on EventsExecutor again after
+it; the best anchor run is the floor. Across processes the goal is >= 0.8 x that
+floor, in one process >= 3x real time. Load average is printed: the machine is
+shared.
 """
 
 from __future__ import annotations
