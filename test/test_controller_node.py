@@ -19,6 +19,7 @@ import rosutil
 from rcl_interfaces.srv import DescribeParameters, SetParametersAtomically
 from rclpy.clock import ClockType
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -498,10 +499,11 @@ def test_a_sample_is_answered_on_arrival_on_the_wall_clock_and_on_sim_time(ctx, 
                 )
             clock.destroy_node()
         now = controller.get_clock().now().nanoseconds
-        controller._on_encoder(_sample(now))  # an episode's first sample: answered on arrival
+        # an episode's first sample: answered on arrival
+        controller._on_encoder(serialize_message(_sample(now)))
         assert controller._answered == (now, "0")
         controller._timer.reset()  # the tick now a whole period away
-        controller._on_encoder(_sample(now + 10**6))
+        controller._on_encoder(serialize_message(_sample(now + 10**6)))
         assert controller._answered == (now + 10**6, "0")
         # the watchdog's timer is not on the simulated clock, which stops with the plant
         watchdog = controller._timer.clock

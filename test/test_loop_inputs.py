@@ -14,6 +14,7 @@ alone halves the plant's share of a core, which says nothing about the plant.
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -28,7 +29,9 @@ from theodolite_common.processes import wait_until
 
 BIN = Path(sys.executable).parent
 FLOOD_SECONDS = 4.0
-FLOOD_LIMIT = 400_000
+# bounded in count too, but not before the window is over: 400 000 were sent in
+# under 2.5 s on a 2-core AMD EPYC machine (the process had exited when checked)
+FLOOD_LIMIT = 2_000_000
 WINDOW = 2.0  # s: the stretch of the loop measured before and during the flood
 START = 60.0  # s: nodes up and the loop running, on a loaded machine
 
@@ -111,10 +114,15 @@ def _before_and_during_a_flood(
         flood, t_flood = _flood(processes, name, reader_wait)
         time.sleep(0.5 + WINDOW)
         windows.append(_between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW))
-        processes.check_alive()
-        flood.wait(FLOOD_SECONDS + 30.0)
-        if name == DECOY:  # done: not one of the processes that must stay alive
-            del processes.procs[flood.name]
+        # a flood process that has ended is done, not dead: only the others must live
+        del processes.procs[flood.name]
+        try:
+            processes.check_alive()
+        finally:
+            try:
+                flood.wait(FLOOD_SECONDS + 30.0)
+            except subprocess.TimeoutExpired:
+                flood.stop()
     if sink is not None:
         sink.stop()
     return *windows, flood

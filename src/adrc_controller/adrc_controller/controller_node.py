@@ -59,6 +59,7 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -66,6 +67,7 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake, take_pending
+from theodolite_common.joint_cdr import JointReader
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.scheduling import priority_spec
@@ -151,7 +153,11 @@ class ControllerNode(Node):
         self._state_rows = RowBatcher(FIELDS, self._pub_state.publish, batch)
         # rows committed, now and when the idle flush last looked
         self._rows_seen = self._last_rows_seen = 0
-        self._enc_sub = self.create_subscription(JointState, "encoder", self._on_encoder, qos.LOOP)
+        # raw: the samples are read from their CDR (joint_cdr.JointReader)
+        self._reader = JointReader(JOINT)
+        self._enc_sub = self.create_subscription(
+            JointState, "encoder", self._on_encoder, qos.LOOP, raw=True
+        )
         # read when a sample is answered, the newest only (depth 1): a flood of references
         # costs the loop one take per sample, not an executor wake per message; and only
         # subscribed in reference_mode topic, so that in the other modes a flood on it
@@ -227,8 +233,8 @@ class ControllerNode(Node):
         response.message = "TD and ESO cleared and the profile clock restarted at the next sample"
         return response
 
-    def _on_encoder(self, msg: JointState):
-        self._on_sample(msg)
+    def _on_encoder(self, data: bytes):
+        self._on_sample(data)
         if not self._sim_time and time.time_ns() - self._stamp > self._period_ns:
             # behind (a stall, a burst): samples queued after this one are answered in
             # this wake, in order, so that the newest is answered now; one per wake
@@ -238,19 +244,20 @@ class ControllerNode(Node):
             for newer, _info in take_pending(self._enc_sub, BACKLOG_LIMIT):
                 self._on_sample(newer)
 
-    def _on_sample(self, msg: JointState):
-        stamp = _stamp_ns(msg.header.stamp)
-        episode = msg.header.frame_id
+    def _on_sample(self, data: bytes):
+        sample = self._reader.read(data)  # the plant's one-joint layout, read in place
+        if sample is None:
+            sample = self._any_sample(data)
+            if sample is None:
+                return
+        stamp, episode, y, w = sample
         if stamp == self._stamp and episode == self._episode:
             # a republished sample: the lockstep plant is waiting for its answer
             if self._answered != (stamp, episode):
                 self._answer()
             return
-        names = msg.name
-        i = 0 if not names or names[0] == JOINT else (names.index(JOINT) if JOINT in names else -1)
-        if 0 <= i < len(msg.position) and -ANGLE_LIMIT <= msg.position[i] <= ANGLE_LIMIT:
-            self._y = msg.position[i]
-            self._w = msg.velocity[i] if len(msg.velocity) > i else math.nan
+        if -ANGLE_LIMIT <= y <= ANGLE_LIMIT:  # (NaN compares false)
+            self._y, self._w = y, w
         else:
             # still a sample to answer (lockstep waits for it), but with nothing to control
             # on: _answer sends 0 V and leaves the state alone
@@ -264,6 +271,24 @@ class ControllerNode(Node):
             )
         self._stamp, self._episode = stamp, episode
         self._answer()
+
+    def _any_sample(self, data: bytes) -> tuple[int, str, float, float] | None:
+        """A JointState of another layout (more joints, no names, ...), read as rclpy
+        reads it: (stamp, episode, position, velocity) of our joint, NaN where absent."""
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception:  # damaged CDR from a raw publisher (rclpy raises several kinds)
+            if self.bad_samples():
+                self.get_logger().warning(
+                    f"encoder message that is no JointState ({len(data)} bytes) ignored; "
+                    f"{self.bad_samples.count} bad samples so far"
+                )
+            return None
+        names = msg.name
+        i = 0 if not names or names[0] == JOINT else (names.index(JOINT) if JOINT in names else -1)
+        y = msg.position[i] if 0 <= i < len(msg.position) else math.nan
+        w = msg.velocity[i] if 0 <= i < len(msg.velocity) else math.nan
+        return _stamp_ns(msg.header.stamp), msg.header.frame_id, y, w
 
     # ---------------------------------------------------------------- the loop
 

@@ -7,7 +7,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-from theodolite_common.joint_cdr import JointSample
+from theodolite_common.joint_cdr import JointReader, JointSample
 
 
 @pytest.mark.parametrize("frame_id", ["", "0", "7", "12", "123", "1234", "1234567890123"])
@@ -35,3 +35,52 @@ def test_the_image_is_as_long_as_rclpy_s_and_takes_a_new_frame():
     assert out.header.frame_id == "10000"
     assert out.position[0] == math.inf and math.copysign(1, out.velocity[0]) < 0
     assert math.isnan(out.effort[0])
+
+
+def _cdr(frame_id="4", names=("vertical_axis",), position=(0.5,), velocity=(-2.0,), effort=()):
+    msg = JointState(
+        name=list(names), position=list(position), velocity=list(velocity), effort=list(effort)
+    )
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+    return serialize_message(msg)
+
+
+@pytest.mark.parametrize("frame_id", ["", "0", "12", "123", "1234", "99999"])
+@pytest.mark.parametrize("effort", [(), (1.5,), (1.0, 2.0)])
+def test_the_reader_reads_the_one_joint_layout_whatever_the_frame_and_effort(frame_id, effort):
+    reader = JointReader("vertical_axis")
+    assert reader.read(_cdr(frame_id, effort=effort)) == (12_000_000_345, frame_id, 0.5, -2.0)
+    data = JointSample("vertical_axis", frame_id).write(7, 1.25, 3.5, 9.0)
+    assert reader.read(data) == (7, frame_id, 1.25, 3.5)
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        _cdr(names=("azimuth",)),
+        _cdr(names=("vertical_axis", "azimuth"), position=(1.0, 2.0), velocity=(3.0, 4.0)),
+        _cdr(names=()),
+        _cdr(position=()),
+        _cdr(velocity=()),
+        _cdr(position=(1.0, 2.0)),
+        _cdr()[:30],
+        _cdr()[:-9],
+        b"",
+        b"\x00\x00" + _cdr()[2:],  # big-endian CDR
+    ],
+    ids=[
+        "other name",
+        "two joints",
+        "no names",
+        "no position",
+        "no velocity",
+        "two positions",
+        "cut in the name",
+        "cut in a value",
+        "empty",
+        "big-endian",
+    ],
+)
+def test_the_reader_leaves_every_other_message_to_the_deserializer(data):
+    assert JointReader("vertical_axis").read(data) is None

@@ -62,3 +62,54 @@ class JointSample:
         _DOUBLE.pack_into(image, e, effort)
         self.data = bytes(image)
         return self.data
+
+
+_HEAD = struct.Struct("<iII")  # stamp sec, nanosec, frame_id length (with its NUL)
+_U32 = struct.Struct("<I")
+
+
+def _pad(offset: int, align: int) -> int:
+    """``offset`` moved up to ``align``, counted from the CDR body (after its 4-byte header)."""
+    return offset + (-(offset - 4)) % align
+
+
+class JointReader:
+    """Reads the one-joint sample of :class:`JointSample`'s layout straight from its
+    CDR: the controller's encoder callback then builds no JointState, Header and Time
+    objects (measured: 16 us to deserialize one, 0.3 us to unpack the numbers).
+    Anything else, more joints, other names, other lengths, big-endian, damaged,
+    gives None, and the caller deserializes it as rclpy would."""
+
+    def __init__(self, joint: str):
+        name = joint.encode() + b"\0"
+        self._names = _U32.pack(1) + _U32.pack(len(name)) + name  # a sequence of one string
+
+    def read(self, data: bytes) -> tuple[int, str, float, float] | None:
+        """``(stamp_ns, frame_id, position, velocity)`` of the joint, or None."""
+        n = len(data)
+        if n < 16 or data[0] != 0 or data[1] != 1:  # CDR little-endian
+            return None
+        sec, nanosec, flen = _HEAD.unpack_from(data, 4)
+        end = 16 + flen
+        if flen == 0 or end > n or data[end - 1] != 0:
+            return None
+        at = _pad(end, 4)
+        names = self._names
+        if data[at : at + len(names)] != names:
+            return None
+        at += len(names)
+        values = []
+        for _ in range(2):  # position, velocity: one double each
+            at = _pad(at, 4)
+            if at + 4 > n or _U32.unpack_from(data, at)[0] != 1:
+                return None
+            at = _pad(at + 4, 8)
+            if at + 8 > n:
+                return None
+            values.append(_DOUBLE.unpack_from(data, at)[0])
+            at += 8
+        try:
+            frame = data[16 : end - 1].decode()
+        except UnicodeDecodeError:
+            return None
+        return sec * 1_000_000_000 + nanosec, frame, values[0], values[1]
