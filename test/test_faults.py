@@ -149,6 +149,11 @@ class CommandProbe(rosutil.Probe):
                 self.pub.publish(Float64(data=float(u)))
             sent += min(500, len(volts))
             volts = np.roll(volts, -500)
+            # let the plant's thread have the GIL between chunks: back to back, this
+            # thread took it back after each of its releases inside publish, and on a
+            # fast machine the plant ran 0-5 samples/s (GIL convoy, not DDS: a burst
+            # from another process costs the plant no GIL at all)
+            time.sleep(0.001)
         return sent, sent / (time.monotonic() - t0)
 
     def check_bounded(self, u0: float = U0):

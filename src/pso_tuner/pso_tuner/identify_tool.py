@@ -240,6 +240,14 @@ def run_cmd(args) -> int:
         recorder.snapshot_parameters()
         # the plant's parameters (motor constants, model units) must precede the episode
         _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, 10.0)
+        # the recorder finds topics on a timer and subscribes then: until it has a
+        # message of each loop stream, the episode's first samples may go unrecorded
+        # (seen: the first 3-58 samples missing, the fit's profile then out of step)
+        streams = ("encoder", "motor_voltage", "controller_state")
+        loop = [node.resolve_topic_name(t) for t in streams]
+        if not _wait_until(lambda: all(recorder.stats.get(t, _NONE).count for t in loop), 30.0):
+            missing = [t for t in loop if not recorder.stats.get(t, _NONE).count]
+            raise EpisodeError(f"the recorder got nothing on {', '.join(missing)} in 30 s")
         if feed is not None:
             feed.start(client.last_episode + 1)
         recorder.start_episode(candidate="identification", gains={})

@@ -62,6 +62,16 @@ def test_sigint_stops_a_process_that_honours_it():
     assert time.monotonic() - t0 < 5
 
 
+def test_sigint_stops_a_process_started_where_sigint_is_ignored():
+    # as in a shell's background job without job control (`scripts/test.sh &`)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        proc = _stubborn("")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert proc.stop() == -signal.SIGINT
+
+
 def test_sigterm_then_sigkill_when_earlier_signals_are_ignored(monkeypatch):
     monkeypatch.setattr("theodolite_common.processes.GRACE", 0.5)
     proc = _stubborn("SIGINT")

@@ -49,8 +49,18 @@ def wait_until(predicate: Callable[[], object], timeout: float, period: float = 
     return bool(predicate())
 
 
+def _stoppable():
+    # runs in the child between fork and exec. Started from a shell's background job
+    # (`cmd &` without job control: CI runners, nohup, scripts), a process inherits
+    # SIGINT ignored, and Python then installs no KeyboardInterrupt for it: stop()'s
+    # SIGINT would do nothing. Seen: a whole clean-clone run started so, every helper
+    # process stopped by SIGTERM instead. Back to the default, as a terminal gives it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _die_with_parent():
-    # runs in the child between fork and exec: SIGTERM when the parent thread dies
+    _stoppable()
+    # SIGTERM when the parent thread dies
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
@@ -91,7 +101,7 @@ class Process(subprocess.Popen):
             super().__init__(
                 [str(c) for c in cmd],
                 start_new_session=True,
-                preexec_fn=_die_with_parent if die_with_parent else None,
+                preexec_fn=_die_with_parent if die_with_parent else _stoppable,
                 **popen_kw,
             )
         finally:
