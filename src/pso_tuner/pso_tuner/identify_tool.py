@@ -262,7 +262,10 @@ def run_cmd(args) -> int:
             feed.stop()
         if restore:
             try:
-                client.set_values("controller", restore, timeout=5.0)
+                # patient: after the episode the loop runs on at lockstep speed, and
+                # on a busy machine this process's own queue answered in > 5 s (seen
+                # with both cores hogged: the controller left on identify)
+                client.set_values("controller", restore, timeout=30.0)
             except EpisodeError as err:
                 print(f"theodolite-identify: could not restore {restore}: {err}", file=sys.stderr)
                 rc = 1
