@@ -13,6 +13,7 @@ import json
 import os
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 BIN = Path(sys.executable).parent
@@ -81,6 +82,68 @@ def cpu_seconds(pid: int) -> float:
     except OSError:
         return float("nan")
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # fields 14, 15 of stat(5)
+
+
+#: a second in which the hypervisor took more than this share of the machine's CPU time
+#: makes the figures of its phase those of a busy machine, not of a quiet one
+QUIET_STEAL_PCT = 2.0
+
+
+class Steal:
+    """The time the hypervisor took from this virtual machine (the ``steal`` column of
+    /proc/stat), sampled every second in a thread while the block runs: a loop that
+    misses its deadlines while the host runs someone else is not the loop's fault, and
+    the load average does not show it (measured on a 2 vCPU VM: 20-36 % steal for half
+    a minute, the bare anchor then applying 78 % of its replies in time, 99.4 % at 0 %)."""
+
+    def __init__(self, period: float = 1.0):
+        self.period = period
+        self.seconds: list[float] = []  # steal, % of the machine's CPU time, per period
+        self._stop = threading.Event()
+
+    @staticmethod
+    def _sample() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            ticks = [int(x) for x in f.readline().split()[1:]]
+        # user nice system idle iowait irq softirq steal (guest time is inside user)
+        return ticks[7] if len(ticks) > 7 else 0, sum(ticks[:8])
+
+    def _watch(self):
+        last = self._sample()
+        while not self._stop.wait(self.period):
+            now = self._sample()
+            total = now[1] - last[1]
+            if total > 0:
+                self.seconds.append(100.0 * (now[0] - last[0]) / total)
+            last = now
+
+    def __enter__(self):
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+    def figures(self) -> dict:
+        s = self.seconds
+        return {
+            "mean_pct": sum(s) / len(s) if s else 0.0,
+            "worst_second_pct": max(s, default=0.0),
+            "seconds_over": sum(x > QUIET_STEAL_PCT for x in s),
+            "seconds": len(s),
+            "per_second_pct": [round(x, 2) for x in s],
+        }
+
+
+def describe_steal(name: str, fig: dict) -> str:
+    quiet = fig["seconds_over"] == 0
+    return (
+        f"hypervisor steal during {name}: mean {fig['mean_pct']:.1f} %, worst second "
+        f"{fig['worst_second_pct']:.1f} %, {fig['seconds_over']} of {fig['seconds']} s over "
+        f"{QUIET_STEAL_PCT:g} %: {'quiet' if quiet else 'NOT QUIET (figures of a busy host)'}"
+    )
 
 
 def load() -> str:

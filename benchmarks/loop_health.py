@@ -23,6 +23,13 @@ the controller restarts its TD, ESO and step profile on it), lets the loop run f
   answers (from the controller_state published right after it: same ``u``, source time
   not earlier) to its log time, the time the recorder, a third process like the
   plant, received it. Its source time (controller's send) is given too.
+* round trip: the same command's log time minus the source time of the encoder
+  message it answers, i.e. sample sent -> command received. The anchor's round trip
+  (source publishes -> reply taken) starts when its timer's callback sends, as this
+  one does, where the latency from the stamp also holds the plant's own timer
+  lateness ("plant publish after due"); but it ends at the reply's take, one executor
+  wake after its arrival. The goal is held to the latency (the harsher of the two);
+  the round trip is printed beside it.
 * commands in time: plant_truth at sample k+1 carries the voltage the plant applied
   from k to k+1; it equals the controller's u for sample k when the command arrived
   before the plant integrated on. This is what decides whether the loop equals the
@@ -45,7 +52,10 @@ and their commands-in-time ratio: watching must not disturb the loop.
 
 Scheduling options (priority, affinity, executor kind) exist to compare them; the
 defaults are what a user gets from the console scripts. Load average is printed
-before and after: the machine is shared.
+before and after: the machine is shared. So is the host of a virtual machine: the
+hypervisor's steal time is sampled every second during the anchor's runs and the
+graph's, and a phase with a second over ``graphproc.QUIET_STEAL_PCT`` is marked NOT
+QUIET (the Done-when goals are those of a quiet machine).
 """
 
 from __future__ import annotations
@@ -241,8 +251,10 @@ def run_graph(args, bag: Path, logs: Path, viewer: bool = False) -> dict:
             )
         cpu0 = {n: graphproc.cpu_seconds(p) for n, p in pids.items()}
         w0 = time.monotonic()
-        time.sleep(args.duration + 0.5)
+        with graphproc.Steal() as steal:
+            time.sleep(args.duration + 0.5)
         wall = time.monotonic() - w0
+        run["steal"] = steal.figures()
         cpu1 = {n: graphproc.cpu_seconds(p) for n, p in pids.items()}
         procs.check_alive()
         run["load_after"] = graphproc.load()
@@ -392,6 +404,9 @@ def analyse(rec: dict, run: dict, duration: float) -> dict:
         "max": float(lat_recv.max()),
     }
     fig["latency_send_ms"] = {"p50": pct(lat_send, 50), "p99": pct(lat_send, 99)}
+    sent = e_pub[np.searchsorted(e_stamp, s_stamp[ok])]
+    trip = (m_log[j] - sent) / 1e6
+    fig["round_trip_ms"] = {"p50": pct(trip, 50), "p99": pct(trip, 99), "max": float(trip.max())}
     fig["transport_ms"] = {"p50": pct(lat_recv - lat_send, 50), "p99": pct(lat_recv - lat_send, 99)}
     fig["controller_wait_ms"] = {  # encoder received (by the recorder) -> command sent
         "p50": pct((m_pub[j] - np.interp(s_stamp[ok], e_stamp, e_log)) / 1e6, 50),
@@ -456,6 +471,7 @@ def report(fig: dict, run: dict, args, anchors: list[dict]) -> str:
         f"run: {args.duration:g} s at 1 kHz, executor {args.executor or 'console script'}, "
         f"nice {args.nice}, fifo {args.fifo}, recorder fifo {args.recorder_fifo}, "
         f"affinity {args.affinity}",
+        graphproc.describe_steal("the graph's run", run["steal"]),
         *(anchor.describe(a) for a in anchors),
         f"samples produced {fig['samples']} of {fig['samples_due']} due, "
         f"controller ticks {fig['ticks']}",
@@ -467,6 +483,8 @@ def report(fig: dict, run: dict, args, anchors: list[dict]) -> str:
         f"  sample age at tick p50/p99 ms: {trio(fig['sample_age_at_tick_ms'])}",
         f"sample-to-command latency (receive) p50/p99/max ms: {trio(lat)}",
         f"  stamp -> controller sends p50/p99 ms: {trio(fig['latency_send_ms'])}",
+        f"round trip (encoder sent -> command received) p50/p99/max ms: "
+        f"{trio(fig['round_trip_ms'])}",
         f"  controller sends -> received p50/p99 ms: {trio(fig['transport_ms'])}",
         f"  encoder received -> command sent p50/p99 ms: {trio(fig['controller_wait_ms'])}",
         f"commands applied in time by the plant: {fig['commands_in_time_pct']:.3f} %   "
@@ -487,12 +505,16 @@ def report(fig: dict, run: dict, args, anchors: list[dict]) -> str:
     ]
     if floor is not None:
         rtt, a_cpu = floor["rtt_ms"], sum(floor["cpu_pct"].values())
+        trip = fig["round_trip_ms"]
         ratio = lat["p99"] / rtt["p99"]
         lines += [
             f"against the anchor ({floor['executor']}): latency p50 {lat['p50']:.3f} / "
             f"{rtt['p50']:.3f} ms = {lat['p50'] / rtt['p50']:.2f}, p99 {lat['p99']:.3f} / "
             f"{rtt['p99']:.3f} ms = {ratio:.2f}   goal p99 <= {GOAL_LATENCY_RATIO:g} x: "
             f"{verdict(ratio <= GOAL_LATENCY_RATIO)}",
+            f"  round trip p99 {trip['p99']:.3f} / {rtt['p99']:.3f} ms = "
+            f"{trip['p99'] / rtt['p99']:.2f} (without the plant's timer lateness, as the "
+            "anchor's; but to the command's arrival, not to its take)",
             f"  in time {fig['commands_in_time_pct']:.2f} / {floor['in_time_pct']:.2f} % = "
             f"{fig['commands_in_time_pct'] / floor['in_time_pct']:.3f}; CPU {cpu:.0f} / "
             f"{a_cpu:.0f} % = {cpu / a_cpu:.2f} (three processes against two)",
@@ -508,10 +530,12 @@ def main(argv=None) -> int:
     interrupt_on_sigterm()
     try:
         # the bare rclpy pair first, in the same invocation (anchor.py)
-        anchors = [
-            anchor.run("realtime", kind, args.anchor_seconds)
-            for kind in (anchor.KINDS if args.anchor_seconds > 0 else ())
-        ]
+        with graphproc.Steal() as steal:
+            anchors = [
+                anchor.run("realtime", kind, args.anchor_seconds)
+                for kind in (anchor.KINDS if args.anchor_seconds > 0 else ())
+            ]
+        anchor_steal = steal.figures()
         run = run_graph(args, bag, tmp)
         fig = analyse(read_bag(bag), run, args.duration)
         if args.viewer:
@@ -527,6 +551,7 @@ def main(argv=None) -> int:
     finally:
         if args.bag is None:
             shutil.rmtree(tmp / "bag", ignore_errors=True)
+    print(graphproc.describe_steal("the anchor's runs", anchor_steal))
     print(report(fig, run, args, anchors))
     if args.viewer:
         print("\n--- the same, with theodolite-live serving and a client watching ---")
@@ -544,6 +569,8 @@ def main(argv=None) -> int:
         out.update(
             load_before=run["load_before"],
             load_after=run["load_after"],
+            steal=run["steal"],
+            anchor_steal=anchor_steal,
             anchor=anchors,
             options={k: str(v) for k, v in vars(args).items()},
         )

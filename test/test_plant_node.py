@@ -335,7 +335,7 @@ def test_realtime_tick_after_a_stall_applies_the_newest_queued_command(ctx):
         for u in volts:
             pub.publish(Float64(data=u))
         assert pub.wait_for_all_acked(Duration(seconds=10.0)), "not all in the plant's queue"
-        plant._on_tick()  # what the plant's timer runs
+        plant._on_tick()  # what the plant's sampling thread runs
         assert plant._u_hold == volts[-1]
         assert plant.watchdog_trips == 0
     finally:
@@ -392,3 +392,52 @@ def test_realtime_follows_sim_time(ctx):
     stamps = np.array([ns(m.header.stamp) for m in list(enc.messages)])
     assert stamps[0] == start and np.all(np.diff(stamps) % T_NS == 0)
     assert plant.samples == 500
+
+
+@pytest.mark.realtime
+def test_realtime_sampling_thread_runs_when_spun_and_ends_with_the_node(ctx):
+    """On the system clock the plant samples from a thread of its own
+    (theodolite_common.sampler): it starts once the node is spun, as a timer would,
+    and no thread of it outlives the node."""
+    plant = make_plant(ctx)
+    probe = rosutil.Probe("probe", ctx)
+    enc = probe.log(JointState, "encoder", qos.LOOP)
+    try:
+        time.sleep(0.2)
+        assert not plant._sampler.running and plant.samples == 0  # not spun yet
+        with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+            assert rosutil.wait_for(lambda: len(enc) > 20, 10.0)
+            assert plant._sampler.running
+            stamps = [ns(m.header.stamp) for m in list(enc.messages)[-20:]]
+            assert all(s % T_NS == 0 for s in stamps)  # due times on the 1 ms grid
+    finally:
+        probe.destroy_node()
+        plant.destroy_node()
+    assert not plant._sampler.running
+
+
+@pytest.mark.realtime
+def test_realtime_sampling_that_fails_is_fatal_and_loud_not_silent(ctx):
+    """An exception in a sample (here the model's step) must not leave a plant that
+    looks alive and samples nothing: the node logs it as fatal, holds 0 V, asks
+    node_main.run to stop and exits non-zero."""
+    from theodolite_common import node_main
+
+    plant = make_plant(ctx)
+    probe = rosutil.Probe("probe", ctx)
+    enc = probe.log(JointState, "encoder", qos.LOOP)
+
+    def broken(_u):
+        raise FloatingPointError("model state overflowed")
+
+    try:
+        with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+            assert rosutil.wait_for(lambda: len(enc) > 5, 10.0)
+            plant.plant.step_one = broken
+            assert rosutil.wait_for(lambda: not plant._sampler.running, 10.0)
+            assert node_main.STOP.is_set()
+            assert getattr(plant, "exit_status", 0) == 1 and plant._u_hold == 0.0
+    finally:
+        node_main.STOP.clear()
+        probe.destroy_node()
+        plant.destroy_node()

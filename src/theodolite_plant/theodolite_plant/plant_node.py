@@ -12,7 +12,8 @@ QoS per topic from :mod:`theodolite_common.qos`.
 Clock modes (parameter ``clock_mode``, fixed at start):
 
 * ``realtime``: sample g is due at t0 + g*T on the node clock (system time, or /clock
-  with use_sim_time). A 1 ms timer produces every sample that is due, so a late tick
+  with use_sim_time). A thread of its own (:class:`~theodolite_common.sampler.Sampler`;
+  on use_sim_time a 1 ms timer) produces every sample that is due, so a late tick
   catches up instead of shifting the schedule; stamps are the due times. More than
   ``MAX_CATCH_UP`` samples behind (a stall), it skips ahead and says so. The command
   watchdog applies 0 V after ``command_timeout`` without a valid command.
@@ -50,8 +51,9 @@ from theodolite_common import qos
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake
 from theodolite_common.joint_cdr import JointSample
-from theodolite_common.node_main import EventsLoop, run
+from theodolite_common.node_main import STOP, EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
+from theodolite_common.sampler import Sampler
 from theodolite_common.scheduling import priority_spec
 from theodolite_common.schema import ParamSpec, Schema
 from theodolite_common.units import ANGLE_LIMIT
@@ -241,7 +243,15 @@ class PlantNode(Node):
             self._fresh = True  # the next sample starts an episode: publish, don't integrate
             self._last_cmd_ns: int | None = None
             self._tripped = False
-            self._timer = self.create_timer(self._config.sample_time, self._on_tick)
+            self._sampler = None
+            if self._sim_time:
+                self._timer = self.create_timer(self._config.sample_time, self._on_tick)
+            else:
+                # on the system clock a thread of its own wakes at the due times, two
+                # thread wakes sooner than a timer's callback (theodolite_common.sampler);
+                # it starts once the node is spun, as a timer would
+                self._sampler = Sampler(self._period_ns, self._on_tick, self._sampler_failed)
+                self._timer = self.create_timer(self._config.sample_time, self._start_sampling)
 
     def started(self) -> str:
         """node_main.run logs this once the start-up checks have passed."""
@@ -374,12 +384,29 @@ class PlantNode(Node):
             self._next += 1
             self._publish_sample(stamp)
 
+    def _start_sampling(self):
+        self._timer.cancel()
+        if not self._sampler.running:
+            self._sampler.start()
+
+    def _sampler_failed(self, exc: BaseException):
+        # the executor would have ended the node's spin with this exception: so does
+        # this, and the process exits non-zero (node_main.run reads exit_status)
+        self.exit_status = 1
+        self.get_logger().fatal(
+            f"plant sampling stopped: {type(exc).__name__}: {exc}; driver at 0 V"
+        )
+        self._u_hold = 0.0
+        STOP.set()
+
     def _scheduled_call(self, now: int) -> int:
         """When the timer call running now was due. The sample schedule starts there,
         not at ``now``: the first call is often late (start-up), and a schedule anchored
         on it would put every later due time up to a period after the timer's own
         phase, each sample then leaving almost a period old (measured: p50 0.95 ms
         after its due time, against 0.2-0.5 ms on the timer's phase)."""
+        if self._sampler is not None and self._sampler.first_due is not None:
+            return self._sampler.first_due
         until = self._timer.time_until_next_call()
         if until is None or not 0 < until <= self._period_ns:
             return now
@@ -449,7 +476,14 @@ class PlantNode(Node):
     def _on_parameters(self, built, _changes):
         self._wanted = built  # swapped in by the loop before the next sample
 
-    def _on_reset(self, _request, response):
+    def _on_reset(self, request, response):
+        sampler = None if self.lockstep else self._sampler
+        if sampler is None:
+            return self._reset(request, response)
+        with sampler.lock:  # between two samples of the sampling thread
+            return self._reset(request, response)
+
+    def _reset(self, _request, response):
         self._truth_rows.flush()  # the old episode's last rows
         self._take_parameters()
         self.plant.reset(self._settings.initial_angle)
@@ -481,12 +515,18 @@ class PlantNode(Node):
 
     def destroy_node(self):
         if not self.lockstep:
+            self._stop_sampling()
             self._cmd_sub.destroy()
         super().destroy_node()
 
+    def _stop_sampling(self):
+        self._timer.cancel()
+        if not self.lockstep and self._sampler is not None:
+            self._sampler.stop()
+
     def shutdown(self):
         """Stop sampling; the driver is left at 0 V (there is no motor to stop)."""
-        self._timer.cancel()
+        self._stop_sampling()
         self._u_hold = 0.0
         if self.context.ok():
             self._truth_rows.flush()

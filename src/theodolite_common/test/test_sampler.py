@@ -1,0 +1,81 @@
+"""The plant's sampling thread: on its schedule, never early, never silently dead."""
+
+import threading
+import time
+
+from theodolite_common.sampler import Sampler
+
+P = 1_000_000  # ns
+
+
+def run_for(seconds, tick, on_error=None):
+    errors = []
+    s = Sampler(P, tick, on_error or errors.append)
+    s.start()
+    time.sleep(seconds)
+    s.stop()
+    return s, errors
+
+
+def test_each_call_starts_at_or_after_a_due_time_one_period_each():
+    starts = []
+    s, errors = run_for(0.3, lambda: starts.append(time.time_ns()))
+    assert not errors and not s.running
+    assert len(starts) > 10
+    assert s.first_due % P == 0 and starts[0] >= s.first_due
+    slots = [(t - s.first_due) // P for t in starts]
+    # whatever the machine's load made late: never two calls in one period
+    assert all(b > a for a, b in zip(slots, slots[1:], strict=False))
+
+
+def test_a_call_that_overran_is_followed_by_one_call_not_a_backlog():
+    starts = []
+
+    def tick():
+        starts.append(time.time_ns())
+        if len(starts) == 3:
+            time.sleep(0.05)  # 50 periods
+
+    s, _ = run_for(0.3, tick)
+    slots = [(t - s.first_due) // P for t in starts]
+    assert slots[3] - slots[2] >= 50  # the missed periods were not called one by one
+    assert all(b > a for a, b in zip(slots, slots[1:], strict=False))
+
+
+def test_the_tick_runs_under_the_lock_that_the_node_shares():
+    held = []
+    s = Sampler(P, lambda: held.append(s.lock.locked()), lambda e: None)
+    s.start()
+    time.sleep(0.05)
+    with s.lock:  # what the plant's reset does: no tick meanwhile
+        n = len(held)
+        time.sleep(0.02)
+        assert len(held) == n
+    s.stop()
+    assert held and all(held)
+
+
+def test_an_exception_in_the_tick_is_reported_and_ends_the_thread():
+    reported = threading.Event()
+    seen = []
+
+    def tick():
+        raise ValueError("model blew up")
+
+    def on_error(exc):
+        seen.append(exc)
+        reported.set()
+
+    s = Sampler(P, tick, on_error)
+    s.start()
+    assert reported.wait(10.0)
+    s.stop()
+    assert not s.running
+    assert len(seen) == 1 and isinstance(seen[0], ValueError)
+
+
+def test_stop_before_start_and_twice_is_harmless():
+    s = Sampler(P, lambda: None, lambda e: None)
+    s.stop()
+    s.stop()
+    assert not s.running
