@@ -441,3 +441,32 @@ def test_realtime_sampling_that_fails_is_fatal_and_loud_not_silent(ctx):
         node_main.STOP.clear()
         probe.destroy_node()
         plant.destroy_node()
+
+
+@pytest.mark.realtime
+def test_realtime_commands_in_other_cdr_layouts_apply_and_garbage_is_ignored(ctx):
+    """The plant reads its commands from their CDR (joint_cdr.read_float64); a valid
+    big-endian Float64 still applies as rclpy would read it, and bytes that are no
+    Float64 are counted and ignored, the held command kept."""
+    import struct
+
+    plant = make_plant(ctx, command_timeout=2.0)
+    probe = rosutil.Probe("probe", ctx)
+    applied = probe.rows("plant_truth", qos.DIAGNOSTIC, "u_applied")
+    pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
+
+    def send_for(seconds, data):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            pub.publish(data)
+            time.sleep(0.01)
+
+    with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
+        assert rosutil.wait_for(lambda: plant._cmd_sub.get_publisher_count() >= 1, 10.0)
+        send_for(0.3, b"\x00\x00\x00\x00" + struct.pack(">d", 2.5))
+        assert rosutil.wait_for(lambda: applied.last is not None and applied.last.data == 2.5, 5.0)
+        send_for(0.3, b"\x00\x01\x00")  # truncated: no Float64 at all
+        assert plant._undecodable.count > 0
+        assert plant._u_hold == 2.5 and applied.last.data == 2.5
+    probe.destroy_node()
+    plant.destroy_node()

@@ -84,3 +84,30 @@ def test_the_reader_reads_the_one_joint_layout_whatever_the_frame_and_effort(fra
 )
 def test_the_reader_leaves_every_other_message_to_the_deserializer(data):
     assert JointReader("vertical_axis").read(data) is None
+
+
+def test_a_command_reads_as_rclpy_serializes_it():
+    from std_msgs.msg import Float64
+
+    from theodolite_common.joint_cdr import read_float64
+
+    rng = np.random.default_rng(3)
+    values = [0.0, -0.0, 9.0, -9.0, math.inf, -math.inf, *rng.normal(size=50) * 1e3]
+    for u in values:
+        assert read_float64(serialize_message(Float64(data=u))) == u
+    assert math.isnan(read_float64(serialize_message(Float64(data=math.nan))))
+
+
+def test_a_command_in_another_layout_is_left_to_the_deserializer():
+    import struct
+
+    from std_msgs.msg import Float64
+
+    from theodolite_common.joint_cdr import read_float64
+
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">d", 2.5)
+    assert read_float64(big_endian) is None
+    assert deserialize_message(big_endian, Float64).data == 2.5  # rclpy reads it
+    good = serialize_message(Float64(data=1.0))
+    for other in (good[:-1], good + b"\x00", b"", good[:4]):
+        assert read_float64(other) is None

@@ -1,4 +1,5 @@
-"""A one-joint ``sensor_msgs/JointState`` kept serialized: the plant's encoder sample.
+"""A one-joint ``sensor_msgs/JointState`` kept serialized: the plant's encoder sample;
+and the ``std_msgs/Float64`` of a command read from its CDR.
 
 rclpy converts a message object to C and serializes it on every publish; a
 ``Publisher.publish`` of ``bytes`` skips both (measured: 17.8 us a JointState publish
@@ -113,3 +114,15 @@ class JointReader:
         except UnicodeDecodeError:
             return None
         return sec * 1_000_000_000 + nanosec, frame, values[0], values[1]
+
+
+_FLOAT64_LE = b"\x00\x01"  # CDR little-endian, no options: what every rmw here sends
+
+
+def read_float64(data: bytes) -> float | None:
+    """The value of a serialized ``std_msgs/Float64`` (the plant's command), or None
+    for any other layout (big-endian, damaged), which the caller deserializes as rclpy
+    would. Measured: 0.5 us a take and read raw, 9.9 us a take as a message."""
+    if len(data) == 12 and data[:2] == _FLOAT64_LE:
+        return _DOUBLE.unpack_from(data, 4)[0]
+    return None

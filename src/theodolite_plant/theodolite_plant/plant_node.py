@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -50,7 +51,7 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake
-from theodolite_common.joint_cdr import JointSample
+from theodolite_common.joint_cdr import JointSample, read_float64
 from theodolite_common.node_main import STOP, EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.sampler import Sampler
@@ -207,7 +208,8 @@ class PlantNode(Node):
             # no executor wake per command (half the wakes of the node), and its depth
             # of one keeps only the newest, the one a zero-order hold applies: a flood
             # of commands costs the tick one take
-            self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.NEWEST)
+            self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.NEWEST, raw=True)
+            self._undecodable = Throttle()  # commands whose bytes are no Float64
         self.sources = SourceWatch(
             self,
             {
@@ -315,8 +317,21 @@ class PlantNode(Node):
     def _on_lockstep_command(self, msg: Float64):
         self._lockstep_command(msg.data)
 
-    def _on_command(self, msg: Float64, info, now: int):
-        if not self._hold(msg.data):
+    def _decode_command(self, data: bytes) -> float | None:
+        """A command in a layout other than the little-endian one every rmw here
+        sends, as rclpy reads it; None (counted, warned) when it is no Float64."""
+        try:
+            return deserialize_message(data, Float64).data
+        except Exception as err:  # noqa: BLE001 - untrusted bytes: reported, not fatal
+            if self._undecodable():
+                self.get_logger().warning(
+                    f"ignored a motor_voltage that is no Float64 ({err}); "
+                    f"{self._undecodable.count} so far"
+                )
+            return None
+
+    def _on_command(self, u: float, info, now: int):
+        if not self._hold(u):
             return
         # the watchdog ages a command from when it was sent, not from when this node
         # got round to it: after a stall of the plant itself, a command that waited in
@@ -358,8 +373,12 @@ class PlantNode(Node):
         if now == 0:
             return  # use_sim_time and no /clock yet
         # the newest command is the one to apply (the intake keeps no other)
-        for msg, info in self._cmd_sub.take(1):
-            self._on_command(msg, info, now)
+        for data, info in self._cmd_sub.take(1):
+            u = read_float64(data)  # taken raw: a take as a message cost 10 us of the tick
+            if u is None:
+                u = self._decode_command(data)
+            if u is not None:
+                self._on_command(u, info, now)
         if self._t0 is None:
             self._t0 = self._scheduled_call(now)
         elif now < self._t0 + (self._next - 1) * self._period_ns:
