@@ -470,3 +470,29 @@ def test_realtime_commands_in_other_cdr_layouts_apply_and_garbage_is_ignored(ctx
         assert plant._u_hold == 2.5 and applied.last.data == 2.5
     probe.destroy_node()
     plant.destroy_node()
+
+
+@pytest.mark.realtime
+def test_realtime_context_shut_down_under_a_sampling_plant_is_a_stop_not_a_failure():
+    """Whoever owns the context may shut it down before the plant's own shutdown (an
+    external shutdown, a test's teardown): the sampling thread's next publish then
+    fails, and that must end it quietly, not as a fatal error with exit status 1 and
+    node_main's stop flag set for the whole process."""
+    from theodolite_common import node_main
+
+    with rosutil.ros_context() as context:
+        plant = make_plant(context)
+        probe = rosutil.Probe("probe", context)
+        enc = probe.log(JointState, "encoder", qos.LOOP)
+        ex = rosutil.executor(context, plant, probe)
+        deadline = time.monotonic() + 10.0
+        while len(enc) < 20 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert len(enc) >= 20 and plant._sampler.running
+        context.try_shutdown()
+        assert rosutil.wait_for(lambda: not plant._sampler.running, 10.0)
+        assert getattr(plant, "exit_status", 0) == 0
+        assert not node_main.STOP.is_set()
+        ex.shutdown()
+        probe.destroy_node()
+        plant.destroy_node()

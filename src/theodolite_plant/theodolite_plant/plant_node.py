@@ -409,6 +409,10 @@ class PlantNode(Node):
             self._sampler.start()
 
     def _sampler_failed(self, exc: BaseException):
+        if not self.context.ok():
+            # the context was shut down under a sampling plant (by whoever owns it, before
+            # the node's shutdown): its publish fails, and that is a stop, not a failure
+            return
         # the executor would have ended the node's spin with this exception: so does
         # this, and the process exits non-zero (node_main.run reads exit_status)
         self.exit_status = 1
