@@ -8,20 +8,24 @@ from theodolite_common.sampler import Sampler
 P = 1_000_000  # ns
 
 
-def run_for(seconds, tick, on_error=None):
+def run_until(calls, enough, tick, on_error=None, timeout=20.0):
+    """Run a sampler until ``calls`` (a list its tick appends to) has ``enough``
+    entries: a count, not a duration, so that a busy machine only makes it slower."""
     errors = []
     s = Sampler(P, tick, on_error or errors.append)
     s.start()
-    time.sleep(seconds)
+    deadline = time.monotonic() + timeout
+    while len(calls) < enough and time.monotonic() < deadline:
+        time.sleep(0.01)
     s.stop()
+    assert len(calls) >= enough, f"{len(calls)} calls in {timeout} s"
     return s, errors
 
 
 def test_each_call_starts_at_or_after_a_due_time_one_period_each():
     starts = []
-    s, errors = run_for(0.3, lambda: starts.append(time.time_ns()))
+    s, errors = run_until(starts, 200, lambda: starts.append(time.time_ns()))
     assert not errors and not s.running
-    assert len(starts) > 10
     assert s.first_due % P == 0 and starts[0] >= s.first_due
     slots = [(t - s.first_due) // P for t in starts]
     # whatever the machine's load made late: never two calls in one period
@@ -36,7 +40,7 @@ def test_a_call_that_overran_is_followed_by_one_call_not_a_backlog():
         if len(starts) == 3:
             time.sleep(0.05)  # 50 periods
 
-    s, _ = run_for(0.3, tick)
+    s, _ = run_until(starts, 10, tick)
     slots = [(t - s.first_due) // P for t in starts]
     assert slots[3] - slots[2] >= 50  # the missed periods were not called one by one
     assert all(b > a for a, b in zip(slots, slots[1:], strict=False))
@@ -46,7 +50,9 @@ def test_the_tick_runs_under_the_lock_that_the_node_shares():
     held = []
     s = Sampler(P, lambda: held.append(s.lock.locked()), lambda e: None)
     s.start()
-    time.sleep(0.05)
+    deadline = time.monotonic() + 20.0
+    while not held and time.monotonic() < deadline:
+        time.sleep(0.01)
     with s.lock:  # what the plant's reset does: no tick meanwhile
         n = len(held)
         time.sleep(0.02)

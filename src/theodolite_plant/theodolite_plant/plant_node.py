@@ -254,6 +254,9 @@ class PlantNode(Node):
                 # it starts once the node is spun, as a timer would
                 self._sampler = Sampler(self._period_ns, self._on_tick, self._sampler_failed)
                 self._timer = self.create_timer(self._config.sample_time, self._start_sampling)
+                # a timer ends with the spin; the thread ends with the context at the
+                # latest, should nobody stop the node first (a test that drops it)
+                self.context.on_shutdown(self._sampler.stop)
 
     def started(self) -> str:
         """node_main.run logs this once the start-up checks have passed."""
@@ -409,7 +412,11 @@ class PlantNode(Node):
             self._sampler.start()
 
     def _sampler_failed(self, exc: BaseException):
-        if not self.context.ok():
+        try:
+            alive = self.context.ok()
+        except Exception:  # noqa: BLE001 - the context is destroyed already
+            alive = False
+        if not alive:
             # the context was shut down under a sampling plant (by whoever owns it, before
             # the node's shutdown): its publish fails, and that is a stop, not a failure
             return
