@@ -42,6 +42,14 @@ def ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def publish_for(pub, seconds: float, msg) -> None:
+    """``msg`` (a message or CDR bytes) every 10 ms for ``seconds``, as a controller would."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(msg)
+        time.sleep(0.01)
+
+
 def make_plant(ctx, **params) -> PlantNode:
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     return PlantNode(context=ctx, parameter_overrides=overrides)
@@ -300,10 +308,7 @@ def test_realtime_watchdog_trips_once_and_resumes(ctx):
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
 
     def command_for(seconds, u):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            pub.publish(Float64(data=u))
-            time.sleep(0.01)
+        publish_for(pub, seconds, Float64(data=u))
 
     with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
         assert rosutil.wait_for(lambda: plant.watchdog_trips == 1, 10.0)  # none yet at start
@@ -456,10 +461,7 @@ def test_realtime_commands_in_other_cdr_layouts_apply_and_garbage_is_ignored(ctx
     pub = probe.create_publisher(Float64, "motor_voltage", qos.LOOP)
 
     def send_for(seconds, data):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            pub.publish(data)
-            time.sleep(0.01)
+        publish_for(pub, seconds, data)
 
     with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
         assert rosutil.wait_for(lambda: plant._cmd_sub.get_publisher_count() >= 1, 10.0)
