@@ -3,9 +3,10 @@
 Why not an rclpy timer: on EventsExecutor a timer's call reaches Python through two
 thread wakes (rclpy's timers thread, then the executor's), and on this project's
 2 vCPU machines it ran 127-173 us after its due time at the median, 240-280 us at
-p99, while a thread of its own sleeping to the due time woke 35-47 us late
-(BENCHMARKS.md, "The plant's sampling thread"). For a 1 kHz plant that delay is in
-every sample's age and in every command's chance to arrive in time.
+p99, while a thread of its own sleeping to the due time woke 35-48 us late
+(BENCHMARKS.md, "The realtime tail"; ``benchmarks/plant_tick.py`` measures both). For
+a 1 kHz plant that delay is in every sample's age and in every command's chance to
+arrive in time.
 
 The schedule is on the system clock (``time.time_ns``), which is what a ROS node
 clock reads when ``use_sim_time`` is off: a node on simulated time keeps its timer.
