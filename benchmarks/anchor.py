@@ -18,7 +18,11 @@ invocation and print their figures beside it and as a ratio to it.
 Both processes are started in process groups of their own, in a ROS domain of their
 own, and always stopped (theodolite_common.processes). Executors: ``events`` (rclpy's
 EventsExecutor, spun by ``spin_once`` as the project's loop nodes spin it) and
-``single`` (SingleThreadedExecutor).
+``single`` (SingleThreadedExecutor). Both run on Fast DDS's defaults, as plain rclpy
+does; the project's nodes start with ``theodolite_common/fastdds_loop.xml`` (a 50 ms
+heartbeat instead of 3 s, a 10 ms NACK suppression instead of 0). To give the anchor
+the same, run the benchmark with ``FASTRTPS_DEFAULT_PROFILES_FILE`` set to that file;
+set to a copy with Fast DDS's defaults, it runs the nodes on them too.
 """
 
 from __future__ import annotations

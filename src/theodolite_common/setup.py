@@ -26,6 +26,7 @@ setup(
     name=PKG,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PKG: ["fastdds_loop.xml"]},  # theodolite_common.dds
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PKG}"]),
         (f"share/{PKG}", ["package.xml"]),

@@ -35,6 +35,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from .dds import use_loop_profile
 from .ros_params import params_file_warnings, unknown_overrides
 from .scheduling import set_fifo
 from .schema import ParameterError
@@ -149,6 +150,7 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
     global _signalled
     STOP.clear()
     _signalled = False
+    use_loop_profile()  # before the first participant, which reads it
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = executor = None

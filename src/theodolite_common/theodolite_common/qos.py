@@ -6,7 +6,8 @@ than ``depth`` behind, so publishers keep 1 s at 1 kHz for a slow reader (a reco
 a tuner in a busy process). Deeper histories were tried: 10000 made Fast DDS slow to
 start and starved the nodes under bursts. Queued
 commands cannot drive the motor after a stall: the plant's watchdog ages each command
-from the time it was sent.
+from the time it was sent. A reliable writer frees what its readers acknowledged on
+each heartbeat: the nodes run Fast DDS with a 50 ms one (theodolite_common.dds).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
