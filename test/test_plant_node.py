@@ -165,6 +165,24 @@ def test_lockstep_nan_dropped_and_out_of_range_clamped(ctx):
     assert all(np.isfinite(row).all() for row in truth.values())
 
 
+def test_lockstep_commands_in_other_cdr_layouts_apply_and_garbage_answers_nothing(ctx):
+    """The lockstep plant takes its commands raw, as the realtime one: a valid
+    big-endian Float64 answers its sample as rclpy would read it; bytes that are no
+    Float64 are counted and answer nothing (the sample waits for a real command)."""
+    import struct
+
+    plant, driver, spinner = run_lockstep(ctx, [1.0])
+    with spinner:
+        assert plant.samples == 1
+        driver.command.publish(b"\x00\x01\x00")  # truncated: no Float64 at all
+        assert rosutil.wait_for(lambda: plant._undecodable.count > 0, 5.0)
+        assert plant.samples == 1  # still waiting for sample 1's answer
+        driver.command.publish(b"\x00\x00\x00\x00" + struct.pack(">d", 2.5))
+        assert rosutil.wait_for(lambda: plant.samples == 2, 5.0)
+        assert plant._u_hold == 2.5
+        assert rosutil.wait_for(lambda: 2.5 in [m.data for m in list(driver.applied.messages)], 5.0)
+
+
 def test_lockstep_waits_for_its_command_and_resends_the_sample(ctx):
     plant, driver, spinner = run_lockstep(ctx, [1.0, 1.0])
     with spinner:

@@ -67,7 +67,7 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake, take_pending
-from theodolite_common.joint_cdr import JointReader
+from theodolite_common.joint_cdr import JointReader, float64_cdr
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.scheduling import priority_spec
@@ -100,6 +100,11 @@ _F_LAW, _F_STAMP = _F_S0 + N_STATE, _F_S0 + N_STATE + 1
 NODE_SCHEMA = Schema([batch_spec("controller_state"), priority_spec()])
 BACKLOG_LIMIT = 64  # queued samples one encoder callback answers at most: bounded work per wake
 FLUSH_PERIOD = 0.02  # s wall: a batch of controller_state rows left unfilled this long goes out
+
+
+# commands go out as bytes: rclpy converts and serializes a message object on every
+# publish (the lockstep loop waits for it), bytes it hands to the rmw as they are
+_ZERO_V = float64_cdr(0.0)
 
 
 def _stamp_ns(stamp) -> int:
@@ -145,7 +150,6 @@ class ControllerNode(Node):
         self.reseeds = Throttle()  # times the state went non-finite and was re-seeded
         self.backward_stamps = Throttle()  # samples stamped before the one before them
 
-        self._u_msg = Float64()
         self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
         self._pub_state = self.create_publisher(
             Float64MultiArray, "controller_state", qos.DIAGNOSTIC
@@ -352,8 +356,7 @@ class ControllerNode(Node):
             # the limiter made it 0 V, and a NaN state stays NaN: start again from here
             self._reseed(y)
             u = 0.0
-        self._u_msg.data = u
-        self._pub_u.publish(self._u_msg)
+        self._pub_u.publish(float64_cdr(u))
         d = self._state_rows.next_row()
         d[_F_T], d[_F_Y], d[_F_REF] = t, y, ref
         d[_F_S0:_F_LAW] = self._S
@@ -396,8 +399,7 @@ class ControllerNode(Node):
 
     def _send_zero(self):
         self._S[S_U] = 0.0  # what the ESO will see as applied when control resumes
-        self._u_msg.data = 0.0
-        self._pub_u.publish(self._u_msg)
+        self._pub_u.publish(_ZERO_V)
 
     def _enter_outage(self):
         self._send_zero()
@@ -435,8 +437,7 @@ class ControllerNode(Node):
         command watchdog (realtime) is what brings the driver to 0 V."""
         self.get_logger().info(f"controller stopped; feedback outages {self.outages}")
         if self.context.ok():
-            self._u_msg.data = 0.0
-            self._pub_u.publish(self._u_msg)
+            self._pub_u.publish(_ZERO_V)
             self._state_rows.flush()
 
 

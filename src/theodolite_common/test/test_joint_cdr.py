@@ -98,6 +98,19 @@ def test_a_command_reads_as_rclpy_serializes_it():
     assert math.isnan(read_float64(serialize_message(Float64(data=math.nan))))
 
 
+def test_a_command_written_raw_is_what_rclpy_serializes():
+    from std_msgs.msg import Float64
+
+    from theodolite_common.joint_cdr import float64_cdr
+
+    rng = np.random.default_rng(5)
+    for u in [0.0, -0.0, 9.0, -9.0, math.inf, math.nan, 5e-324, *rng.normal(size=50) * 1e3]:
+        data = float64_cdr(u)
+        assert data == serialize_message(Float64(data=u))
+        back = deserialize_message(data, Float64).data
+        assert back == u or (math.isnan(u) and math.isnan(back))
+
+
 def test_a_command_in_another_layout_is_left_to_the_deserializer():
     import struct
 

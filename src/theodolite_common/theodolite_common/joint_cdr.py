@@ -1,5 +1,5 @@
 """A one-joint ``sensor_msgs/JointState`` kept serialized: the plant's encoder sample;
-and the ``std_msgs/Float64`` of a command read from its CDR.
+and the ``std_msgs/Float64`` of a command, written as and read from its CDR.
 
 rclpy converts a message object to C and serializes it on every publish; a
 ``Publisher.publish`` of ``bytes`` skips both (measured: 17.8 us a JointState publish
@@ -117,6 +117,16 @@ class JointReader:
 
 
 _FLOAT64_LE = b"\x00\x01"  # CDR little-endian, no options: what every rmw here sends
+
+
+_FLOAT64 = struct.Struct("<4sd")
+_FLOAT64_HEAD = _FLOAT64_LE + b"\x00\x00"
+
+
+def float64_cdr(value: float) -> bytes:
+    """``std_msgs/Float64(data=value)`` serialized as rclpy would, for a ``publish`` of
+    bytes (the controller's command): no message object converted to C per sample."""
+    return _FLOAT64.pack(_FLOAT64_HEAD, value)
 
 
 def read_float64(data: bytes) -> float | None:

@@ -191,6 +191,7 @@ class PlantNode(Node):
         self._dropped = Throttle()  # non-finite commands, counted and logged
         self._u_hold = 0.0
         self._published_wall = time.monotonic()
+        self._destroyed = False
         self._build_messages()
 
         self._enc_pub = self.create_publisher(JointState, "encoder", qos.LOOP)
@@ -198,10 +199,11 @@ class PlantNode(Node):
         self._truth_rows = RowBatcher(
             ROW_FIELDS, self._truth_pub.publish, self._settings.diagnostic_batch
         )
+        self._undecodable = Throttle()  # commands whose bytes are no Float64
         if self.lockstep:
-            # lockstep answers each command as it arrives
+            # lockstep answers each command as it arrives; raw, as the realtime take
             self._cmd_sub = self.create_subscription(
-                Float64, "motor_voltage", self._on_lockstep_command, qos.LOOP
+                Float64, "motor_voltage", self._on_lockstep_command, qos.LOOP, raw=True
             )
         else:
             # realtime reads the command once per sample, at its tick: an Intake costs
@@ -209,7 +211,6 @@ class PlantNode(Node):
             # of one keeps only the newest, the one a zero-order hold applies: a flood
             # of commands costs the tick one take
             self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.NEWEST, raw=True)
-            self._undecodable = Throttle()  # commands whose bytes are no Float64
         self.sources = SourceWatch(
             self,
             {
@@ -317,8 +318,12 @@ class PlantNode(Node):
 
     # --- commands ---------------------------------------------------------------------
 
-    def _on_lockstep_command(self, msg: Float64):
-        self._lockstep_command(msg.data)
+    def _on_lockstep_command(self, data: bytes):
+        u = read_float64(data)  # raw: a take as a message cost twice as much (BENCHMARKS.md)
+        if u is None:
+            u = self._decode_command(data)
+        if u is not None:  # bytes that are no command answer nothing: the sample waits
+            self._lockstep_command(u)
 
     def _decode_command(self, data: bytes) -> float | None:
         """A command in a layout other than the little-endian one every rmw here
@@ -544,13 +549,18 @@ class PlantNode(Node):
         return self._dropped.count
 
     def destroy_node(self):
+        # idempotent, as rclpy's own: a test or a caller's finally may destroy it again
+        if self._destroyed:
+            return
         if not self.lockstep:
             self._stop_sampling()
             self._cmd_sub.destroy()
+        self._destroyed = True
         super().destroy_node()
 
     def _stop_sampling(self):
-        self._timer.cancel()
+        if not self._destroyed:  # the timer went with the node
+            self._timer.cancel()
         if not self.lockstep and self._sampler is not None:
             self._sampler.stop()
 
@@ -558,7 +568,7 @@ class PlantNode(Node):
         """Stop sampling; the driver is left at 0 V (there is no motor to stop)."""
         self._stop_sampling()
         self._u_hold = 0.0
-        if self.context.ok():
+        if self.context.ok() and not self._destroyed:
             self._truth_rows.flush()
         self.get_logger().info(
             f"plant stopped after sample {self.samples} of episode {self.episode}: driver at "
