@@ -263,6 +263,41 @@ def streamed_counts(mcap_path: Path) -> dict[str, int]:
 # -- the Recorder in this process --------------------------------------------------------
 
 
+def test_a_node_whose_parameter_services_come_late_is_still_in_the_snapshot(tmp_path, contexts):
+    """A node whose parameter services are matched only seconds after the snapshot
+    was asked (seen: a busy lockstep plant, past the 3 s the recorder used to wait, and
+    identify's bag then held no plant parameters) still gets into the bag."""
+    from rclpy.parameter import Parameter
+
+    rec_ctx, late_ctx = contexts(), contexts()
+    node = Node("test_recorder_snapshot", context=rec_ctx)
+    recorder = Recorder(node, tmp_path / "late", [])
+    with spun((node, rec_ctx)):
+        recorder.snapshot_parameters(["/late_node"])
+        time.sleep(4.0)
+        late = Node(
+            "late_node",
+            context=late_ctx,
+            parameter_overrides=[Parameter("gain", value=2.5)],
+            automatically_declare_parameters_from_overrides=True,
+        )
+        with spun((late, late_ctx)):
+            stats = recorder.stats
+            assert wait_until(lambda: SNAPSHOT_TOPIC in stats and stats[SNAPSHOT_TOPIC].count, 15)
+            recorder.close()
+        late.destroy_node()
+    node.destroy_node()
+    with Reader(tmp_path / "late") as reader:
+        events = [
+            TS.deserialize_cdr(data, conn.msgtype)
+            for conn, _log, data in reader.messages()
+            if conn.topic == SNAPSHOT_TOPIC
+        ]
+    assert [e.node for e in events] == ["/late_node"]
+    values = {p.name: p.value.double_value for p in events[0].new_parameters}
+    assert values["gain"] == 2.5
+
+
 def test_recorder_records_a_real_graph_exactly(tmp_path, contexts):
     pub_ctx, rec_ctx = contexts(), contexts()
     pubs = Publishers(pub_ctx)

@@ -238,8 +238,14 @@ def run_cmd(args) -> int:
                     f"the controller's reference_mode is {mode!r}; --reference topic needs 'topic'"
                 )
         recorder.snapshot_parameters()
-        # the plant's parameters (motor constants, model units) must precede the episode
-        _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, 10.0)
+        # the plant's parameters (motor constants, model units) must precede the episode:
+        # a fit without them would run on the defaults, and say nothing
+        wait = recorder.SNAPSHOT_TIMEOUT + 2.0
+        if not _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
+            raise EpisodeError(
+                f"the parameters of {args.plant} and {args.controller} did not reach the bag "
+                f"in {wait:g} s"
+            )
         # the recorder finds topics on a timer and subscribes then: until it has a
         # message of each loop stream, the episode's first samples may go unrecorded
         # (seen: the first 3-58 samples missing, the fit's profile then out of step)

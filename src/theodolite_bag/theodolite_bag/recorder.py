@@ -142,6 +142,18 @@ class _Sink:
         return n
 
 
+@dataclass
+class _Ask:
+    """One parameter-snapshot request of one node: sent, or waiting for its service."""
+
+    client: object
+    request: object
+    deadline: float
+    getter: object = None  # a ListParameters ask: the client that gets the values next
+    future: object = None
+    sent: float = 0.0
+
+
 class Recorder:
     """Records ``topics`` (or every topic with ``all_topics``) of the graph ``node`` sees.
 
@@ -296,11 +308,14 @@ class Recorder:
 
     # -- parameter snapshot ----------------------------------------------------------
 
+    SNAPSHOT_TIMEOUT = 10.0  # s: how long a node's parameter services may take to answer
+    SNAPSHOT_RETRY = 2.0  # s: a request unanswered this long is sent again
+
     def snapshot_parameters(self, nodes: Iterable[str] | None = None) -> None:
         """Ask each node (fully qualified names; default: all but this one) for all its
         parameters and write the answers as ParameterEvents. Asynchronous: answers are
-        written as they arrive while the executor spins; a node that never answers is
-        skipped."""
+        written as they arrive while the executor spins; a node that has not answered
+        within ``SNAPSHOT_TIMEOUT`` is skipped."""
         from rcl_interfaces.msg import ParameterEvent
         from rcl_interfaces.srv import GetParameters, ListParameters
 
@@ -323,7 +338,9 @@ class Recorder:
             nodes = [
                 f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
             ]
-        deadline = time.monotonic() + 3.0
+        # a new client's service is ready once discovery has matched it, which a busy
+        # process has taken over 3 s to do (seen: a lockstep plant, skipped at 3 s)
+        deadline = time.monotonic() + self.SNAPSHOT_TIMEOUT
         with self._snapshot_lock:
             for fqn in sorted(set(nodes) - {me}):
                 lister = self.node.create_client(
@@ -333,9 +350,10 @@ class Recorder:
                     GetParameters, f"{fqn}/get_parameters", callback_group=self._cbg
                 )
                 self._pending_snapshots.append((lister, getter))
-                self._snapshot_waiting[fqn] = (lister, getter, deadline)
-            # never block the executor (recording goes on meanwhile): a new client needs
-            # a moment of discovery before its service is ready, so poll from a timer
+                self._snapshot_waiting[fqn] = _Ask(
+                    lister, ListParameters.Request(), deadline, getter
+                )
+            # never block the executor (recording goes on meanwhile): poll from a timer
             if self._snapshot_timer is None:
                 self._snapshot_timer = self.node.create_timer(
                     0.05, self._poll_snapshots, callback_group=self._cbg
@@ -347,40 +365,49 @@ class Recorder:
             self._poll_snapshots_locked()
 
     def _poll_snapshots_locked(self):
-        from rcl_interfaces.srv import ListParameters
+        from rcl_interfaces.srv import GetParameters
 
         now = time.monotonic()
-        for fqn, (lister, getter, deadline) in list(self._snapshot_waiting.items()):
-            if lister.service_is_ready():
-                del self._snapshot_waiting[fqn]
-                fut = lister.call_async(ListParameters.Request())
-                fut.add_done_callback(lambda f, fqn=fqn, g=getter: self._got_names(fqn, g, f))
-            elif now > deadline:
-                del self._snapshot_waiting[fqn]  # a node without parameter services
+        for fqn, ask in list(self._snapshot_waiting.items()):
+            if ask.future is not None and ask.future.done():
+                result = ask.future.result()
+                if ask.getter is None:  # the values
+                    del self._snapshot_waiting[fqn]
+                    if result is not None:
+                        self._write_snapshot(fqn, list(ask.request.names), result.values)
+                    continue
+                names = list(result.result.names) if result is not None else []
+                if not names:
+                    del self._snapshot_waiting[fqn]
+                    continue
+                ask = self._snapshot_waiting[fqn] = _Ask(
+                    ask.getter, GetParameters.Request(names=names), ask.deadline
+                )
+            if now > ask.deadline:
+                del self._snapshot_waiting[fqn]  # no parameter services, or no answer
+                if ask.future is not None:
+                    ask.client.remove_pending_request(ask.future)
+            elif ask.future is None or now - ask.sent > self.SNAPSHOT_RETRY:
+                if not ask.client.service_is_ready():
+                    continue
+                if ask.future is not None:
+                    # no answer: a request or response lost while the endpoints were
+                    # still matching; ask again
+                    ask.client.remove_pending_request(ask.future)
+                ask.future, ask.sent = ask.client.call_async(ask.request), now
         if not self._snapshot_waiting and self._snapshot_timer is not None:
             self.node.destroy_timer(self._snapshot_timer)
             self._snapshot_timer = None
 
-    def _got_names(self, fqn, getter, future):
-        from rcl_interfaces.srv import GetParameters
-
-        if self._closed or future.result() is None:
-            return
-        names = list(future.result().result.names)
-        if not names:
-            return
-        fut = getter.call_async(GetParameters.Request(names=names))
-        fut.add_done_callback(lambda f: self._got_values(fqn, names, f))
-
-    def _got_values(self, fqn, names, future):
+    def _write_snapshot(self, fqn, names, values):
         from rcl_interfaces.msg import Parameter, ParameterEvent
 
-        if self._closed or future.result() is None:
+        if self._closed:
             return
         event = ParameterEvent(node=fqn)
         event.stamp.sec, event.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
         event.new_parameters = [
-            Parameter(name=n, value=v) for n, v in zip(names, future.result().values, strict=False)
+            Parameter(name=n, value=v) for n, v in zip(names, values, strict=False)
         ]
         self._snapshot_pub.publish(event)
 
