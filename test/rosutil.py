@@ -105,9 +105,10 @@ class Spinner:
         self._thread.join(timeout)
         if self._thread.is_alive():
             raise RuntimeError("executor did not stop spinning")
+        nodes = self.executor.get_nodes()  # before shutdown(), which forgets them
         self.executor.shutdown(timeout_sec=timeout)  # safe now: nothing spins
         if self.destroy_nodes:
-            for node in self.executor.get_nodes():
+            for node in nodes:
                 node.destroy_node()
         if self.error is not None:
             raise self.error
