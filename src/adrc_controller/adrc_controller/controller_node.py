@@ -65,6 +65,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
+from theodolite_common.backpressure import WaitingPublisher
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake, take_pending
 from theodolite_common.joint_cdr import JointReader, float64_cdr
@@ -150,11 +151,22 @@ class ControllerNode(Node):
         self.reseeds = Throttle()  # times the state went non-finite and was re-seeded
         self.backward_stamps = Throttle()  # samples stamped before the one before them
 
-        self._pub_u = self.create_publisher(Float64, "motor_voltage", qos.LOOP)
-        self._pub_state = self.create_publisher(
-            Float64MultiArray, "controller_state", qos.DIAGNOSTIC
+        self._sim_time = self.get_parameter("use_sim_time").value
+        # on the wall clock a reader that falls behind is left behind; on simulated
+        # time (lockstep) the loop waits for it (theodolite_common.backpressure)
+        loop_qos, diagnostic_qos = (
+            (qos.LOCKSTEP, qos.LOCKSTEP) if self._sim_time else (qos.LOOP, qos.DIAGNOSTIC)
         )
-        self._state_rows = RowBatcher(FIELDS, self._pub_state.publish, batch)
+        self._pub_u = self.create_publisher(Float64, "motor_voltage", loop_qos)
+        self._pub_state = self.create_publisher(
+            Float64MultiArray, "controller_state", diagnostic_qos
+        )
+        if self._sim_time:
+            self._u_out = WaitingPublisher(self, self._pub_u)
+            state_out = WaitingPublisher(self, self._pub_state)
+        else:
+            self._u_out, state_out = self._pub_u, self._pub_state
+        self._state_rows = RowBatcher(FIELDS, state_out.publish, batch)
         # rows committed, now and when the idle flush last looked
         self._rows_seen = self._last_rows_seen = 0
         # raw: the samples are read from their CDR (joint_cdr.JointReader)
@@ -181,7 +193,6 @@ class ControllerNode(Node):
         # with the plant, and samples, not ticks, drive the loop
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.ros_time_timers = False
-        self._sim_time = self.get_parameter("use_sim_time").value
         # for node_main: real-time scheduling where time does not wait for the loop
         self.thread_priority = 0 if self._sim_time else own["thread_priority"]
         self._timer = self.create_timer(
@@ -356,7 +367,7 @@ class ControllerNode(Node):
             # the limiter made it 0 V, and a NaN state stays NaN: start again from here
             self._reseed(y)
             u = 0.0
-        self._pub_u.publish(float64_cdr(u))
+        self._u_out.publish(float64_cdr(u))
         d = self._state_rows.next_row()
         d[_F_T], d[_F_Y], d[_F_REF] = t, y, ref
         d[_F_S0:_F_LAW] = self._S
@@ -399,7 +410,7 @@ class ControllerNode(Node):
 
     def _send_zero(self):
         self._S[S_U] = 0.0  # what the ESO will see as applied when control resumes
-        self._pub_u.publish(_ZERO_V)
+        self._u_out.publish(_ZERO_V)
 
     def _enter_outage(self):
         self._send_zero()
@@ -437,7 +448,7 @@ class ControllerNode(Node):
         command watchdog (realtime) is what brings the driver to 0 V."""
         self.get_logger().info(f"controller stopped; feedback outages {self.outages}")
         if self.context.ok():
-            self._pub_u.publish(_ZERO_V)
+            self._u_out.publish(_ZERO_V)
             self._state_rows.flush()
 
 

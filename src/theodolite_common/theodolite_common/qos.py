@@ -8,6 +8,9 @@ start and starved the nodes under bursts. Queued
 commands cannot drive the motor after a stall: the plant's watchdog ages each command
 from the time it was sent. A reliable writer frees what its readers acknowledged on
 each heartbeat: the nodes run Fast DDS with a 50 ms one (theodolite_common.dds).
+In lockstep the loop's own writers are KEEP_ALL instead (:data:`LOCKSTEP`): simulated
+time waits for a reader that falls behind rather than lose its samples
+(theodolite_common.backpressure).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -27,6 +30,14 @@ def _keep_last(
 LOOP = _keep_last(1000)
 #: plant_truth, controller_state: diagnostics at 1 kHz
 DIAGNOSTIC = _keep_last(1000)
+#: the plant's and the controller's writers of the LOOP and DIAGNOSTIC streams in
+#: lockstep: every sample kept until each reliable reader has it (up to Fast DDS's
+#: 5000, then the write waits: theodolite_common.backpressure.WaitingPublisher)
+LOCKSTEP = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 #: the plant's realtime command reader: a zero-order hold applies the newest command
 #: only, and a reader that keeps no other costs nothing more under a flood
 NEWEST = _keep_last(1)

@@ -49,6 +49,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from theodolite_common import qos
+from theodolite_common.backpressure import WaitingPublisher
 from theodolite_common.diagnostics import RowBatcher, batch_spec
 from theodolite_common.intake import Intake
 from theodolite_common.joint_cdr import JointSample, read_float64
@@ -194,10 +195,20 @@ class PlantNode(Node):
         self._destroyed = False
         self._build_messages()
 
-        self._enc_pub = self.create_publisher(JointState, "encoder", qos.LOOP)
-        self._truth_pub = self.create_publisher(Float64MultiArray, "plant_truth", qos.DIAGNOSTIC)
+        # realtime leaves a reader that falls behind behind; lockstep waits for it
+        # (theodolite_common.backpressure)
+        loop_qos, diagnostic_qos = (
+            (qos.LOCKSTEP, qos.LOCKSTEP) if self.lockstep else (qos.LOOP, qos.DIAGNOSTIC)
+        )
+        self._enc_pub = self.create_publisher(JointState, "encoder", loop_qos)
+        self._truth_pub = self.create_publisher(Float64MultiArray, "plant_truth", diagnostic_qos)
+        if self.lockstep:
+            self._enc_out = WaitingPublisher(self, self._enc_pub)
+            truth_out = WaitingPublisher(self, self._truth_pub)
+        else:
+            self._enc_out, truth_out = self._enc_pub, self._truth_pub
         self._truth_rows = RowBatcher(
-            ROW_FIELDS, self._truth_pub.publish, self._settings.diagnostic_batch
+            ROW_FIELDS, truth_out.publish, self._settings.diagnostic_batch
         )
         self._undecodable = Throttle()  # commands whose bytes are no Float64
         if self.lockstep:
@@ -293,7 +304,7 @@ class PlantNode(Node):
             i, last = self._episode_index, self._settings.episode_samples - 1
             if i % self._clock_every == 0 or i == last:
                 self._clock_pub.publish(self._clock_msg)
-        self._enc_pub.publish(data)
+        self._enc_out.publish(data)
         if self.lockstep and self._own_clock:
             self._time_source.clock_callback(self._clock_msg)  # after: off the loop's path
         if publish_truth:
@@ -503,7 +514,7 @@ class PlantNode(Node):
             self._truth_rows.flush()  # nobody answers: the rows so far need not wait
         if not self._held and now - self._published_wall >= RESEND_PERIOD:
             self._clock_pub.publish(self._clock_msg)
-            self._enc_pub.publish(self._enc.data)
+            self._enc_out.publish(self._enc.data)
             self._published_wall = time.monotonic()
 
     # --- parameters, reset, shutdown ------------------------------------------------------
