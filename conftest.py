@@ -19,3 +19,14 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if item.get_closest_marker("realtime") is not None:
             item.add_marker(pytest.mark.flaky(reruns=2))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """pytest-rerunfailures names a rerun test but not why it failed; without the why, a
+    rare failure cannot be told from a machine stall. Each failed attempt, at the end."""
+    reruns = terminalreporter.stats.get("rerun", [])
+    if reruns:
+        terminalreporter.section("why tests were rerun")
+        for report in reruns:
+            terminalreporter.line(f"{report.nodeid} ({report.when}):")
+            terminalreporter.line(report.longreprtext[-6000:])
