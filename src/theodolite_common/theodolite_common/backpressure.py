@@ -15,9 +15,9 @@ taken, after which rclpy's publish raises. :class:`WaitingPublisher` publishes
 again until the write goes through, says so (once a second at most) while it waits,
 and gives up loudly after :data:`GIVE_UP` seconds; once the node is stopping
 (``node_main.stopped``) it drops the write instead, so a stop never waits on a
-reader. A reader that was killed holds a writer only until Fast DDS drops its
-participant (its lease, 20 s by default); a viewer (best effort, ``qos.VIEWER``)
-never holds one.
+reader. A reader that stops answering holds a writer until Fast DDS drops its
+participant (measured with a frozen one: after ~20 s, its lease); a viewer (best
+effort, ``qos.VIEWER``) never holds one.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from .node_main import stopped
 from .watch import Throttle
 
-GIVE_UP = 60.0  # s wall: past a killed reader's lease, a write still refused is a fault
+GIVE_UP = 60.0  # s wall: past a silent reader's lease, a write still refused is a fault
 
 
 class WaitingPublisher:
