@@ -9,10 +9,11 @@ P = 1_000_000  # ns
 
 
 def run_until(calls, enough, tick, on_error=None, timeout=20.0):
-    """Run a sampler until ``calls`` (a list its tick appends to) has ``enough``
-    entries: a count, not a duration, so that a busy machine only makes it slower."""
+    """Run a sampler, which calls ``tick(sampler)``, until ``calls`` (a list the tick
+    appends to) has ``enough`` entries: a count, not a duration, so that a busy
+    machine only makes it slower."""
     errors = []
-    s = Sampler(P, tick, on_error or errors.append)
+    s = Sampler(P, lambda: tick(s), on_error or errors.append)
     s.start()
     deadline = time.monotonic() + timeout
     while len(calls) < enough and time.monotonic() < deadline:
@@ -24,7 +25,7 @@ def run_until(calls, enough, tick, on_error=None, timeout=20.0):
 
 def test_each_call_starts_at_or_after_a_due_time_one_period_each():
     starts = []
-    s, errors = run_until(starts, 200, lambda: starts.append(time.time_ns()))
+    s, errors = run_until(starts, 200, lambda s: starts.append(s.tick_start))
     assert not errors and not s.running
     assert s.first_due % P == 0 and starts[0] >= s.first_due
     slots = [(t - s.first_due) // P for t in starts]
@@ -35,8 +36,10 @@ def test_each_call_starts_at_or_after_a_due_time_one_period_each():
 def test_a_call_that_overran_is_followed_by_one_call_not_a_backlog():
     starts = []
 
-    def tick():
-        starts.append(time.time_ns())
+    # the sampler's own start of each call: a time read in the tick can be preempted
+    # into the next period, which says nothing about the schedule
+    def tick(s):
+        starts.append(s.tick_start)
         if len(starts) == 3:
             time.sleep(0.05)  # 50 periods
 

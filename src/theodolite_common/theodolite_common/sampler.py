@@ -43,6 +43,7 @@ class Sampler:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.first_due: int | None = None  # system time, ns
+        self.tick_start: int | None = None  # system time the call under way started, ns
 
     def start(self) -> None:
         now = time.time_ns()
@@ -63,13 +64,17 @@ class Sampler:
         due = self.first_due
         try:
             while not self._stop.is_set():
-                wait = due - time.time_ns()
-                if wait > 0 and self._stop.wait(wait * 1e-9):
-                    return
                 start = time.time_ns()
+                # a loop, not one wait: the wait runs on the monotonic clock and the
+                # schedule on the system clock, which a clock step can put behind it
+                while start < due:
+                    if self._stop.wait((due - start) * 1e-9):
+                        return
+                    start = time.time_ns()
                 with self.lock:
                     if self._stop.is_set():
                         return
+                    self.tick_start = start
                     self._tick()
                 # the first due time after this tick's start: tick() produced every
                 # sample due by then, so a late or overrunning tick is followed by one
