@@ -297,16 +297,28 @@ def test_realtime_rate_and_stamps(ctx):
     enc = probe.log(JointState, "encoder", qos.LOOP)  # (the only 1 kHz log: CPU is scarce)
     with rosutil.Spinner(rosutil.executor(ctx, plant, probe)):
         assert rosutil.wait_for(lambda: len(enc) > 10, 10.0)
-        n0, s0, w0 = plant.samples, plant.skipped_samples, time.monotonic()
+        w0 = time.monotonic()
+        n0, s0 = plant.samples, plant.skipped_samples
+
+        def produced():
+            return plant.samples - n0 + plant.skipped_samples - s0
+
+        # drift-free: sample g is due at t0 + g*T, so produced plus skipped samples (after
+        # a stall of more than MAX_CATCH_UP) keep pace with the wall clock. A stall, of the
+        # sampling thread or of this one between its reads, only puts the count behind
+        # for a while (a rerun in CI: 873 a second over 2 s): so the count must catch up
+        # with the clock, as it reads at that moment, and never run ahead of it
         time.sleep(2.0)
-        n1, s1, w1 = plant.samples, plant.skipped_samples, time.monotonic()
+        assert rosutil.wait_for(
+            lambda: produced() >= 0.95 * (time.monotonic() - w0) * 1000.0, 10.0
+        ), f"{produced()} samples in {time.monotonic() - w0:.3f} s"
+        n1, s1 = plant.samples, plant.skipped_samples
+        w1 = time.monotonic()
         msgs = list(enc.messages)
         now = plant.get_clock().now().nanoseconds
-    # drift-free: sample g is due at t0 + g*T, so produced plus skipped samples (after a
-    # stall of more than MAX_CATCH_UP) keep pace with the wall clock. How many the node
-    # produces, and the probe receives (KEEP_LAST 10, one thread spinning both), depends
-    # on the CPU it gets: that is judged loosely.
-    assert (n1 - n0 + s1 - s0) / (w1 - w0) == pytest.approx(1000.0, rel=0.05)
+    assert n1 - n0 + s1 - s0 <= 1.05 * (w1 - w0) * 1000.0 + 2
+    # how many the node produces, and the probe receives (KEEP_LAST 10, one thread
+    # spinning both), depends on the CPU it gets: that is judged loosely
     assert (n1 - n0) / (w1 - w0) > 200.0
     assert len(msgs) > 200
     stamps = np.array([ns(m.header.stamp) for m in msgs])
