@@ -8,8 +8,10 @@ The loop is S4's conventional ADRC on its 0.4 deg step, plant in lockstep
 its end), everything on ``use_sim_time``.
 
 * ``processes``: ``theodolite-plant`` and ``theodolite-controller`` as two processes
-  (optionally ``theodolite-record`` on the loop topics as a third), in a ROS domain of
-  their own, each in its own process group, always stopped. This script waits for the
+  (optionally ``theodolite-record`` as a third: ``--record`` records controller_state
+  and plant_truth, as a lockstep recording should, ``--record full`` every loop topic),
+  in a ROS domain of their own, each in its own process group, always stopped. This
+  script waits for the
   plant to hold, resets it and watches ``/clock`` (best effort, raw, never deserialised)
   until the stamp of the episode's last sample; wall time runs from the reset request
   to that sample.
@@ -44,6 +46,10 @@ from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa:
 
 GOAL_RATIO = 0.8  # across processes: x the bare rclpy pair's lockstep speed (anchor.py)
 GOAL_ONE = 3.0  # x real time, both nodes in one process
+#: what the recorder records: in lockstep the batched rows hold every value of the
+#: per-sample topics (docs/graph.md), and recording those too costs each loop process
+#: a reader to wake every sample (BENCHMARKS.md); full is the A/B's other arm
+RECORDED = {"lean": ("controller_state", "plant_truth"), "full": LOOP_TOPICS}
 T = 0.001
 
 
@@ -53,7 +59,14 @@ def parse_args(argv=None):
     p.add_argument("-e", "--episodes", type=int, default=3)
     p.add_argument("--layout", choices=("processes", "one", "both"), default="both")
     p.add_argument("--executor", choices=graphproc.EXECUTORS, help="default: the nodes' own")
-    p.add_argument("--record", action="store_true", help="processes: a recorder too")
+    p.add_argument(
+        "--record",
+        nargs="?",
+        const="lean",
+        choices=("lean", "full"),
+        help="processes: a recorder too, of the batched streams (lean, what a lockstep "
+        "recording holds) or of every loop topic (full)",
+    )
     p.add_argument("--nice", type=int, help="processes: nice value of plant and controller")
     p.add_argument("--affinity", help="processes: CPU sets plant/controller, e.g. 0/1")
     p.add_argument("--json", type=Path, help="also write the figures and the anchor's here")
@@ -90,7 +103,7 @@ def across_processes(args, n: int) -> list[float]:
                     "-o",
                     str(logs / "bag"),
                     "--no-snapshot",
-                    *LOOP_TOPICS,
+                    *RECORDED[args.record],
                 ],
                 name="recorder",
             )
@@ -146,8 +159,11 @@ def across_processes(args, n: int) -> list[float]:
 
             reset = node.create_client(Trigger, "plant/reset")
             deadline = time.monotonic() + 30
-            while node.count_subscribers("encoder") < 1 + args.record or not (
-                reset.service_is_ready()
+            readers = {"encoder": 1 + ("encoder" in RECORDED.get(args.record, ()))}
+            if args.record:
+                readers["plant_truth"] = 1
+            while not reset.service_is_ready() or any(
+                node.count_subscribers(t) < k for t, k in readers.items()
             ):
                 if time.monotonic() > deadline:
                     raise RuntimeError("graph not up")
@@ -273,7 +289,7 @@ def main(argv=None) -> int:
     print(f"machine: {graphproc.machine()}; load average {graphproc.load()}")
     print(
         f"executor {args.executor or 'the nodes own'}, {args.seconds:g} s episodes, "
-        f"recorder {'on' if args.record else 'off'}"
+        f"recorder {' '.join(RECORDED[args.record]) if args.record else 'off'}"
     )
     out = {"load_before": graphproc.load(), "seconds": args.seconds}
     try:

@@ -79,6 +79,7 @@ def write_bag(path: Path, degraded: bool) -> None:
         values = {"t": t[k], "theta": y[k], "omega": omega[k], "u_applied": u[k]}
         values.update(T_motor=0.6 * u[k], T_viscous=0.2 * omega[k], T_friction=0.0)
         values.update(T_ripple=0.1 * np.sin(79 * y[k]), T_load=0.3, stamp=stamp * 1e-9)
+        values.update(position=y[k], velocity=omega[k], episode=1)
         row[:] = [values[f] for f in TRUTH_ROW]
         truth.commit()
         if not (degraded and k in CS_LOST):

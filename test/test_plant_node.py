@@ -87,7 +87,7 @@ class Driver(rosutil.Probe):
 
     def truth_rows(self) -> dict[int, np.ndarray]:
         """Truth by sample index of the episode (t / T); the first may predate the match."""
-        n = len(TRUTH_FIELDS)  # the model's fields; the row's stamp follows them
+        n = len(TRUTH_FIELDS)  # the model's fields; the stamp and the encoder reading follow
         return {round(m.data[0] / 1e-3): np.array(m.data[:n]) for m in list(self.truth.messages)}
 
 
@@ -399,7 +399,7 @@ def test_realtime_reset_and_clamp(ctx):
         assert first.position[0] == pytest.approx(-0.5, abs=1e-6) and first.velocity[0] == 0.0
         assert rosutil.wait_for(lambda: truth.last.data[0] > 0.0, 5.0)
         assert truth.last.data[0] < 1.0  # episode time restarted
-        assert truth.last.fields == (*TRUTH_FIELDS, "stamp")
+        assert truth.last.fields == (*TRUTH_FIELDS, "stamp", "position", "velocity", "episode")
         plant.shutdown()  # what node_main.run calls on Ctrl-C/SIGTERM: sampling stops
         stopped = plant.samples
         time.sleep(0.05)

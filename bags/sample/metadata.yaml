@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 4455762859
+    nanoseconds: 10348964407
   starting_time:
-    nanoseconds_since_epoch: 1797874220410695478
-  message_count: 9319
+    nanoseconds_since_epoch: 1798122216938960184
+  message_count: 8078
   topics_with_message_count:
   - topic_metadata:
       name: /clock
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 410
+    message_count: 357
   - topic_metadata:
       name: /controller_state
       type: std_msgs/msg/Float64MultiArray
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 404
+    message_count: 350
   - topic_metadata:
       name: /encoder
       type: sensor_msgs/msg/JointState
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 4040
+    message_count: 3500
   - topic_metadata:
       name: /motor_voltage
       type: std_msgs/msg/Float64
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-    message_count: 4040
+    message_count: 3500
   - topic_metadata:
       name: /parameter_events
       type: rcl_interfaces/msg/ParameterEvent
@@ -168,7 +168,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 405
+    message_count: 351
   - topic_metadata:
       name: /tuner/episode
       type: std_msgs/msg/String
@@ -198,9 +198,9 @@ rosbag2_bagfile_information:
   files:
   - path: sample_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797874220410695478
+      nanoseconds_since_epoch: 1798122216938960184
     duration:
-      nanoseconds: 4455762859
-    message_count: 9319
+      nanoseconds: 10348964407
+    message_count: 8078
   custom_data: ~
   ros_distro: jazzy

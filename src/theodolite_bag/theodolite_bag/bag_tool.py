@@ -80,13 +80,14 @@ def info(args) -> dict:
         ]
         start, end = bag.start_ns, bag.end_ns
         count = sum(t["count"] for t in topics)
-    _, eps = _episodes(args, require_samples=False)
+    rec, eps = _episodes(args, require_samples=False)
     out = {
         "bag": str(args.bag),
         "messages": count,
         "start_ns": start if count else 0,
         "duration_s": (end - start) * 1e-9 if count else 0.0,
         "topics": topics,
+        "derived": dict(rec.derived),  # role -> the topic whose rows stand in for it
         "episodes": [
             {
                 "index": ep.index,
@@ -112,6 +113,8 @@ def info(args) -> dict:
     for t in topics:
         rate = "" if t["rate_hz"] is None else f"{t['rate_hz']:9.1f} Hz"
         print(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:8d} msgs {rate}")
+    for role, source in rec.derived.items():
+        print(f"  ({role}: no topic; read from the rows of {source})")
     print(f"episodes:  {len(eps)}")
     for e in out["episodes"]:
         print(

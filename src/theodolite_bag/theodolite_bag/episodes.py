@@ -7,7 +7,8 @@ by every plant reset); otherwise the whole bag is one episode.
 Samples are those of the live episode client (pso_tuner.live): the encoder samples of
 one plant episode, de-duplicated by stamp (lockstep republishes a sample while it
 waits), in stamp order, ``t = stamp - stamp[0]``, ``y`` and ``omega`` from the
-encoder, each joined to
+encoder (in a bag without the encoder topic, from the encoder reading each plant_truth
+row repeats: ``streams.encoder_from_truth``), each joined to
 
 - controller_state and plant_truth by the stamp each row carries (nearest within
   1 us: the stamp travels as float64 seconds); plant_truth of bags recorded before
@@ -38,6 +39,9 @@ from .streams import Recording, Stream, node_parameters
 PLANT_KEYS = {"kT", "ra", "J"}
 CONTROLLER_KEYS = {"b0"}
 STAMP_TOLERANCE_NS = 1000
+# an encoder stream read from plant_truth rows is logged when their batch went out: at
+# most diagnostic_batch samples, or 20 ms idle, after the sample (docs/graph.md)
+ROWS_LATE_NS = 1_000_000_000
 # controller_state fields in model angle units or their rates (docs/graph.md; y and
 # ref are already rad); u0 and s stay in model units
 _ANGLE_FIELDS = frozenset({"v1", "v2", "fh", "z1", "z2", "z3"})
@@ -288,10 +292,14 @@ def _sample_limit(ep: Episode) -> int | None:
     return None if limit is None else int(limit)
 
 
-def _encoder_samples(enc: Stream, cs: Stream | None, ep: Episode, limit) -> _Samples | None:
+def _encoder_samples(
+    enc: Stream, cs: Stream | None, ep: Episode, limit, late_ns: int = 0
+) -> _Samples | None:
     """The episode's encoder samples, de-duplicated by stamp, joined to
-    controller_state by stamp; None if the window has none."""
-    mask = (enc.log >= ep.start_ns) & (enc.log <= ep.end_ns)
+    controller_state by stamp; None if the window has none. ``late_ns``: how much
+    later than its window a sample of this episode may be logged (rows of a batch)."""
+    late_ns = late_ns if ep.plant_episode is not None else 0
+    mask = (enc.log >= ep.start_ns) & (enc.log <= ep.end_ns + late_ns)
     if ep.plant_episode is not None:
         mask &= enc.cols["episode"] == ep.plant_episode
     stamps, rows = _first_unique(enc.cols["stamp_ns"], np.flatnonzero(mask))
@@ -393,7 +401,8 @@ def fill(rec: Recording, ep: Episode, prefix: str = "") -> Episode:
     cs = rec.streams.get("controller_state")
     limit = _sample_limit(ep)
     if enc is not None and len(enc):
-        samples = _encoder_samples(enc, cs, ep, limit)
+        late = ROWS_LATE_NS if "encoder" in rec.derived else 0
+        samples = _encoder_samples(enc, cs, ep, limit, late)
     elif cs is not None and len(cs):
         samples = _state_samples(cs, ep, limit)
     else:

@@ -9,6 +9,10 @@ encoder if it is the only one (``prefix`` picks one rig out of several).
 - controller_state, plant_truth (Float64MultiArray): one column per field, rows as
   :func:`theodolite_common.diagnostics.rows` reads them (batched, or one a message in
   older bags)
+  A bag without an encoder topic whose plant_truth rows carry the encoder reading
+  (``position``, ``velocity``, ``episode``; a lockstep recording of the batched
+  streams alone) gets its encoder stream from those rows (:func:`encoder_from_truth`;
+  ``Recording.derived`` says so)
 - reference, motor_voltage, applied_voltage (Float64; applied_voltage only in bags
   recorded before plant_truth carried it alone): ``value``
 - episode markers (String with a JSON object, on ``.../episode``): dicts
@@ -74,6 +78,7 @@ class Recording:
     roles: dict[str, str] = field(default_factory=dict)  # role -> topic
     markers: list[dict] = field(default_factory=list)
     params: list[ParamEvent] = field(default_factory=list)
+    derived: dict[str, str] = field(default_factory=dict)  # role -> topic it was read from
 
 
 def find_roles(topics, prefix: str = "") -> dict[str, str]:
@@ -221,7 +226,38 @@ def load(path, prefix: str = "") -> Recording:
                 np.asarray(log, dtype=np.int64),
                 {"value": np.asarray(values, dtype=float)},
             )
+    if "encoder" not in rec.streams and "plant_truth" in rec.streams:
+        enc = encoder_from_truth(rec.streams["plant_truth"])
+        if enc is not None:
+            rec.streams["encoder"] = enc
+            rec.derived["encoder"] = enc.topic
     return rec
+
+
+#: plant_truth columns that repeat the encoder message of their sample
+ENCODER_COLUMNS = ("stamp", "position", "velocity", "episode", "T_motor")
+
+
+def encoder_from_truth(truth: Stream) -> Stream | None:
+    """The encoder stream as its samples' plant_truth rows repeat it, or None if the
+    rows do not carry it (bags recorded before they did). ``log`` is the receive time
+    of the row's message, up to a batch later than the encoder message's."""
+    if not all(c in truth.cols for c in ENCODER_COLUMNS):
+        return None
+    cols = truth.cols
+    return Stream(
+        truth.topic,
+        truth.log.copy(),
+        {
+            # exact for lockstep's simulated stamps (seconds since 1 s); a wall-clock
+            # stamp in float64 seconds is a few hundred ns off its integer
+            "stamp_ns": np.rint(cols["stamp"] * 1e9).astype(np.int64),
+            "episode": np.rint(cols["episode"]).astype(np.int64),
+            "position": cols["position"].copy(),
+            "velocity": cols["velocity"].copy(),
+            "effort": cols["T_motor"].copy(),
+        },
+    )
 
 
 def node_parameters(rec: Recording, has: set[str], at_ns: int, prefix: str = "") -> dict:

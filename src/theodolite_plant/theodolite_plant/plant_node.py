@@ -131,9 +131,13 @@ MAX_CATCH_UP = 50  # samples one realtime tick may produce before it skips ahead
 LOCKSTEP_EPOCH_NS = 1_000_000_000  # sim time of sample 0: time 0 reads as "no clock yet"
 _I_MOTOR = TRUTH_FIELDS.index("T_motor")
 #: a plant_truth row: the model's truth, then the sample's stamp (s, as controller_state
-#: carries it), by which a reader matches rows to encoder samples exactly
-ROW_FIELDS = (*TRUTH_FIELDS, "stamp")
+#: carries it), by which a reader matches rows to encoder samples exactly, then what the
+#: encoder message of that sample said (its position and velocity, its frame_id as the
+#: episode number; its effort is T_motor): a bag of the rows alone (a lockstep recorder
+#: that leaves out the per-sample topics, BENCHMARKS.md) loses nothing of the encoder
+ROW_FIELDS = (*TRUTH_FIELDS, "stamp", "position", "velocity", "episode")
 _I_STAMP = len(TRUTH_FIELDS)
+_I_POSITION, _I_VELOCITY, _I_EPISODE = _I_STAMP + 1, _I_STAMP + 2, _I_STAMP + 3
 
 
 @dataclass(frozen=True)
@@ -297,6 +301,7 @@ class PlantNode(Node):
         truth = self._truth_rows.next_row() if publish_truth else self._scratch_truth
         self.plant.truth_into(truth[:_I_STAMP])
         truth[_I_STAMP] = stamp_ns * 1e-9
+        truth[_I_POSITION], truth[_I_VELOCITY], truth[_I_EPISODE] = theta, omega, self.episode
         data = self._enc.write(stamp_ns, theta, omega, truth[_I_MOTOR])
         if self.lockstep:
             clock = self._clock_msg.clock
