@@ -11,10 +11,9 @@ its end), everything on ``use_sim_time``.
   (optionally ``theodolite-record`` as a third: ``--record`` records controller_state
   and plant_truth, as a lockstep recording should, ``--record full`` every loop topic),
   in a ROS domain of their own, each in its own process group, always stopped. This
-  script waits for the
-  plant to hold, resets it and watches ``/clock`` (best effort, raw, never deserialised)
-  until the stamp of the episode's last sample; wall time runs from the reset request
-  to that sample.
+  script waits for the plant to hold, resets it and watches ``/clock`` (best effort,
+  raw, never deserialised) until the stamp of the episode's last sample; wall time
+  runs from the reset request to that sample.
 * ``one``: both nodes in one executor in this process; the episode is done when the
   plant has published its last sample (``PlantNode.samples``).
 

@@ -8,8 +8,7 @@ encoder if it is the only one (``prefix`` picks one rig out of several).
   ``velocity``, ``effort`` of the first joint
 - controller_state, plant_truth (Float64MultiArray): one column per field, rows as
   :func:`theodolite_common.diagnostics.rows` reads them (batched, or one a message in
-  older bags)
-  A bag without an encoder topic whose plant_truth rows carry the encoder reading
+  older bags). A bag without an encoder topic whose plant_truth rows carry the encoder reading
   (``position``, ``velocity``, ``episode``; a lockstep recording of the batched
   streams alone) gets its encoder stream from those rows (:func:`encoder_from_truth`;
   ``Recording.derived`` says so)
