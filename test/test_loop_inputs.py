@@ -81,29 +81,44 @@ def _flood(processes, topic: str, wait: float):
         [sys.executable, "-c", FLOOD, topic, str(FLOOD_SECONDS), str(FLOOD_LIMIT), str(wait)]
     )
     assert wait_until(lambda: "flooding" in proc.output(), START), proc.output()
-    return proc, time.monotonic()
+    return proc, time.monotonic(), time.time()
 
 
 def _between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
     return [m for t, m in zip(list(log.times), list(log.messages), strict=False) if t0 <= t < t1]
 
 
-def _flood_the_loop(processes, node, watched: tuple, topic: str, wait: float, read: bool):
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def _stamped_between(log: rosutil.MessageLog, t0: float, t1: float) -> list:
+    """The messages stamped (system time) in [t0, t1), once the probe has read past t1:
+    what the sender produced in that time, however late a loaded machine let this
+    process read it (a window of receive times counts this process's lag too)."""
+    assert wait_until(lambda: log.last is not None and _stamp(log.last) >= t1 * 1e9, 30.0)
+    return [m for m in list(log.messages) if t0 * 1e9 <= _stamp(m) < t1 * 1e9]
+
+
+def _flood_the_loop(
+    processes, node, watched: tuple, topic: str, wait: float, read: bool, stamped=False
+):
     """What a probe got on ``watched`` (type, topic) in WINDOW s of a decoy flood and in
-    WINDOW s of a flood on ``topic`` (each from 0.5 s in), once the loop runs
-    (``node``'s output if it does not); and the second flood's process, finished.
-    ``read``: does a node read ``topic`` (then a sink reads the decoy, so that both
-    floods cost the machine alike)."""
+    WINDOW s of a flood on ``topic`` (each from 0.5 s in; by receive time, or with
+    ``stamped`` by the messages' stamps), once the loop runs (``node``'s output if it
+    does not); and the second flood's process, finished. ``read``: does a node read
+    ``topic`` (then a sink reads the decoy, so that both floods cost the machine
+    alike)."""
     with rosutil.ros_context() as ctx:
         probe = rosutil.Probe("probe", ctx)
         log = probe.log(*watched, qos.LOOP)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             assert wait_until(lambda: len(log) > 2000, START), node.output()
-            return _before_and_during_a_flood(processes, log, topic, wait, read)
+            return _before_and_during_a_flood(processes, log, topic, wait, read, stamped)
 
 
 def _before_and_during_a_flood(
-    processes, log: rosutil.MessageLog, topic: str, wait: float, read: bool
+    processes, log: rosutil.MessageLog, topic: str, wait: float, read: bool, stamped: bool
 ):
     sink = None
     if read:  # the flooded topic has a reader: so has the decoy
@@ -111,9 +126,12 @@ def _before_and_during_a_flood(
         assert wait_until(lambda: "sinking" in sink.output(), START), sink.output()
     windows = []
     for name, reader_wait in ((DECOY, START if read else 0.0), (topic, wait)):
-        flood, t_flood = _flood(processes, name, reader_wait)
+        flood, t_flood, wall = _flood(processes, name, reader_wait)
         time.sleep(0.5 + WINDOW)
-        windows.append(_between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW))
+        if stamped:
+            windows.append(_stamped_between(log, wall + 0.5, wall + 0.5 + WINDOW))
+        else:
+            windows.append(_between(log, t_flood + 0.5, t_flood + 0.5 + WINDOW))
         # a flood process that has ended is done, not dead: only the others must live
         del processes.procs[flood.name]
         try:
@@ -157,16 +175,17 @@ def test_a_command_flood_leaves_the_plant_sampling(processes):
     and keeps its sample rate (working through a queue of commands would halve it)."""
     plant = processes.start([str(BIN / "theodolite-plant")])
     before, during, flood = _flood_the_loop(
-        processes, plant, (JointState, "encoder"), "motor_voltage", wait=30.0, read=True
+        processes,
+        plant,
+        (JointState, "encoder"),
+        "motor_voltage",
+        wait=30.0,
+        read=True,
+        stamped=True,
     )
-
-    def samples(msgs) -> int:
-        # by the plant's own stamps: samples it produced, whether or not this probe
-        # kept up with each one as it came
-        ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs]
-        return len(set(ns))
-
-    n_before, n_during = samples(before), samples(during)
+    # samples the plant produced in each window: its stamps are their due times, and it
+    # catches up a late tick, so what is missing it skipped (a stall of > 50 samples)
+    n_before, n_during = len({_stamp(m) for m in before}), len({_stamp(m) for m in during})
     print(
         f"command flood ({flood.output().strip().splitlines()[-1]}): plant samples under "
         "a decoy flood -> under this one: "
