@@ -81,8 +81,8 @@ def _record(tmp_path: Path) -> tuple[Path, Path]:
     return full_bag, lean_bag
 
 
-def _by_plant_episode(bag: Path) -> dict:
-    eps = episodes(load(bag))
+def _by_plant_episode(rec) -> dict:
+    eps = episodes(rec)
     assert [ep.name for ep in eps] == ["c0", "c1"]  # from the markers
     return {ep.plant_episode: ep for ep in eps}
 
@@ -105,7 +105,7 @@ def test_a_lean_lockstep_bag_reads_as_the_full_one(tmp_path):
             derived.cols[col][rows], enc.cols[col][first][shared], err_msg=col
         )
 
-    full, lean = _by_plant_episode(full_bag), _by_plant_episode(lean_bag)
+    full, lean = _by_plant_episode(full_rec), _by_plant_episode(lean_rec)
     assert set(full) == set(lean) and len(full) == 2
     for k, ep in full.items():
         assert ep.n == lean[k].n == N, (k, ep.n, lean[k].n)
@@ -118,7 +118,6 @@ def test_a_lean_lockstep_bag_reads_as_the_full_one(tmp_path):
 
     # a recorder of its own may log the end marker before the episode's last batch of
     # rows: those rows still belong to the episode (episodes.ROWS_LATE_NS)
-    derived = lean_rec.streams["encoder"]
     for m in lean_rec.markers:
         if m["label"] == "episode_end":
             mine = derived.cols["episode"] == m["plant_episode"]
