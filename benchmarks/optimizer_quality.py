@@ -44,13 +44,13 @@ import time
 
 import numpy as np
 
-from pso_tuner import optimizers, pso, scenario, sim
+from pso_tuner import objective, optimizers, pso, scenario, sim
 
 DEG = 180.0 / math.pi  # rad s^2 -> deg s^2
 WITHIN = 0.01  # "lands on the optimum": within 1 % of the best known
-#: points known from earlier runs: the plain optimum issue 16 quotes, the report's PSO
-#: result (stick friction; it passes the small-signal test) and the best plain point
-#: any run of this script found (de:strategy=best1bin,finish_share=0, seed 0)
+#: points known from earlier runs: the plain optimum the robust-tuning study found,
+#: the report's PSO result (stick friction; it passes the small-signal test) and the
+#: best plain point any run of this script found (de:strategy=best1bin,finish_share=0, seed 0)
 KNOWN = ((197.66, 1.0, 10213.3), (173.6, 505.1, 15482.0), (26.946, 4.2633, 2570.4))
 
 
@@ -118,12 +118,12 @@ class SmallSignalConstraint:
     """The fitness with the small-signal observer test as a constraint: a failing
     candidate scores inf and is stopped after its first sample (bound -inf)."""
 
-    def __init__(self, fit: pso.EpisodeFitness):
+    def __init__(self, fit: objective.EpisodeFitness):
         self.fit = fit
 
     def __call__(self, pos: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
         rows = self.fit.gain_rows(pos)
-        fails = np.array([not pso.observer_check(row)[1] for row in rows])
+        fails = np.array([not objective.observer_check(row)[1] for row in rows])
         b = np.full(len(pos), math.inf) if bound is None else np.array(bound, dtype=float)
         b[fails] = -math.inf
         W = self.fit(pos, b)
@@ -147,7 +147,7 @@ def make_fitness(sc, base, ref, settings, objective: str):
         ref,
         initial_angle=sc.reference.initial,
     )
-    fit = pso.EpisodeFitness(batch, settings.parameters, base, screen=settings.screen)
+    fit = objective.EpisodeFitness(batch, settings.parameters, base, screen=settings.screen)
     return fit if objective == "plain" else SmallSignalConstraint(fit)
 
 

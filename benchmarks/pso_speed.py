@@ -32,7 +32,7 @@ import numpy as np
 from numba import get_num_threads, njit, threading_layer
 
 from adrc_controller.controller import Controller, controller_step
-from pso_tuner import pso, scenario, sim
+from pso_tuner import objective, scenario, sim, tuning
 from theodolite_plant.config import P_H, P_RAD
 from theodolite_plant.model import Plant, encoder_reading, plant_sample
 
@@ -167,7 +167,7 @@ def compare(sc, settings, base, ref, swarms: int = 4):
     global _BATCH
     rng = np.random.default_rng(0)
     lo, hi = np.array(settings.lower), np.array(settings.upper)
-    fit = pso.EpisodeFitness(
+    fit = objective.EpisodeFitness(
         sim.make_batch(sc.plant, np.tile(base.gains(), (settings.particles, 1)), ref),
         settings.parameters,
         base,
@@ -270,14 +270,14 @@ def main(argv=None) -> int:
     )
 
     t0 = time.perf_counter()
-    pso.tune(sc.plant, base, ref, settings.replace(iterations=1, particles=2), progress=False)
+    tuning.tune(sc.plant, base, ref, settings.replace(iterations=1, particles=2), progress=False)
     print(f"JIT warm-up (compile or load the cache): {time.perf_counter() - t0:.2f} s")
     print(f"numba threading layer {threading_layer()}, {get_num_threads()} threads")
 
     runs = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        res = pso.tune(sc.plant, base, ref, settings, progress=True)
+        res = tuning.tune(sc.plant, base, ref, settings, progress=True)
         runs.append((time.perf_counter() - t0, res))
     t_pso, res = min(runs, key=lambda r: r[0])
     share = res.info["samples"] / (n_ep * ref.size)

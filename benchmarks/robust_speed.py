@@ -9,7 +9,7 @@
 One invocation runs, with the same settings (S4_robust's [pso]: NTSM-ADRC, the three
 ESO gains, 250 iterations x 30 particles, 5 s episodes, seed 1, +-9 V, stick friction):
 
-1. nominal tuning, :func:`pso.tune` on S4's plant (as the report does);
+1. nominal tuning, :func:`tuning.tune` on S4's plant (as the report does);
 2. robust tuning, :func:`robust.tune_scenario` over the first ``--samples`` variations
    of S4_robust's [spread] (seed 7), each candidate scored by its worst ITAE;
 3. the check: both tuned gain sets on ``--check`` fresh variations (check_seed 1007,
@@ -35,7 +35,7 @@ import warnings
 
 import numpy as np
 
-from pso_tuner import distribute, pso, robust, scenario
+from pso_tuner import distribute, robust, scenario, tuning
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from pso_speed import load, machine  # noqa: E402
@@ -142,11 +142,11 @@ def main(argv=None) -> int:
           f"aggregate {sc.robust.aggregate}, screening {sc.robust.screening}")  # fmt: skip
 
     tiny = s.replace(iterations=2, particles=2)
-    pso.tune(sc.plant, base, ref, tiny, progress=False)  # compile / load the kernels
+    tuning.tune(sc.plant, base, ref, tiny, progress=False)  # compile / load the kernels
     robust.tune_scenario(sc, tiny, samples=2, progress=False)
     (nominal, t_nom, c_nom), (rob, t_rob, c_rob) = best_of(
         args.repeat,
-        lambda: pso.tune(sc.plant, base, ref, s, progress=False),
+        lambda: tuning.tune(sc.plant, base, ref, s, progress=False),
         lambda: robust.tune_scenario(sc, s, samples=V, progress=False),
     )
     ratio = t_rob / t_nom

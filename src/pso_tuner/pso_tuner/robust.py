@@ -2,7 +2,7 @@
 
 A variation is the same plant model with other parameters (``PlantConfig.replace``,
 drawn by :meth:`scenario.Spread.variations`). :class:`RobustFitness` takes the call of
-:class:`pso.EpisodeFitness` (m x D positions [, bound] -> m scores) and runs the m x V
+:class:`objective.EpisodeFitness` (m x D positions [, bound] -> m scores) and runs the m x V
 episodes of a call as one batch, row ``i*V + v`` candidate ``i`` on variation ``v``,
 then aggregates each candidate's V scores (:class:`scenario.RobustScoring`: worst or
 mean ITAE, an optional penalty on commanded voltage beyond a limit, observer screening
@@ -27,8 +27,9 @@ from numba import njit
 from adrc_controller.config import G_MPR, G_UMAX, ControllerConfig
 from theodolite_plant.config import PlantConfig
 
-from . import distribute, pso, sim
+from . import distribute, objective, optimizers, sim
 from .scenario import RobustScoring, Scenario, ScenarioError, Spread
+from .settings import OptimizerResult, OptimizerSettings
 
 #: A mean-aggregated episode may stop once its own ITAE exceeds V x the candidate's
 #: bound (its ITAE alone then puts the mean over the bound). The margin keeps that
@@ -141,10 +142,10 @@ def score_rows(
     return W, used, E
 
 
-class RobustFitness(pso.EpisodeFitness):
+class RobustFitness(objective.EpisodeFitness):
     """Each candidate's aggregate score over V plant variations, for an optimiser.
 
-    Counts (as :class:`pso.EpisodeFitness`, per episode): ``simulated`` episodes,
+    Counts (as :class:`objective.EpisodeFitness`, per episode): ``simulated`` episodes,
     ``samples``, ``pruned`` episodes stopped early; per candidate: ``candidates``,
     ``screened`` (scored worst without an episode), ``cut`` (found past their bound
     before all variations ran) and ``small_signal_unstable`` (run although their
@@ -186,7 +187,7 @@ class RobustFitness(pso.EpisodeFitness):
         rule = self.scoring.screening
         active = np.ones(G.shape[0], dtype=np.bool_)
         for i in range(G.shape[0]):
-            linear, stable = pso.observer_check(G[i])
+            linear, stable = objective.observer_check(G[i])
             if stable:
                 continue
             if rule == "constraint" or (rule == "linear" and linear):
@@ -284,22 +285,11 @@ def _plants(plant, spread: Spread | None) -> tuple[PlantConfig, ...]:
     return tuple(plant)
 
 
-def _optimize(fitness, settings: pso.PSOSettings, progress: bool, desc: str) -> pso.PSOResult:
-    """Run the optimiser ``settings.method`` names (:func:`optimizers.minimize`), the
-    paper's PSO where it names none or "pso" (optimizers runs that as pso.minimize)."""
-    # getattr: settings from before PSOSettings had a method field still run
-    if getattr(settings, "method", "pso") == "pso":
-        return pso.minimize(fitness, settings, progress=progress, desc=desc)
-    from . import optimizers
-
-    return optimizers.minimize(fitness, settings, progress=progress, desc=desc)
-
-
 def robust_tune(
     plant: PlantConfig | Sequence[PlantConfig],
     base: ControllerConfig,
     reference: np.ndarray,
-    settings: pso.PSOSettings | None = None,
+    settings: OptimizerSettings | None = None,
     spread: Spread | None = None,
     *,
     scoring: RobustScoring | None = None,
@@ -307,16 +297,16 @@ def robust_tune(
     progress: bool = True,
     backend: distribute.InProcess | distribute.DaskCluster | None = None,
     desc: str = "robust PSO",
-) -> pso.PSOResult:
+) -> OptimizerResult:
     """Tune ``settings.parameters`` of ``base`` over plant variations.
 
     ``plant``: the nominal plant with ``spread`` (its :meth:`Spread.variations`), or the
     variations themselves. ``scoring`` defaults to the worst ITAE with the screening
-    ``settings.screen`` asks for. The result's ``info`` holds what :func:`pso.tune`'s
+    ``settings.screen`` asks for. The result's ``info`` holds what :func:`tuning.tune`'s
     does (counts, tuned config and gain row, observer test), plus ``variations`` (V),
     ``scores`` (the best gains' per-variation scores) and the scoring.
     """
-    s = settings or pso.PSOSettings()
+    s = settings or OptimizerSettings()
     if scoring is None:
         scoring = RobustScoring(screening="linear" if s.screen else "warning")
     vs = VariationSet(_plants(plant, spread), reference, base, initial_angle)
@@ -324,8 +314,8 @@ def robust_tune(
     # (the first variation when given variations only)
     nominal = plant if isinstance(plant, PlantConfig) else vs.plants[0]
     fit = RobustFitness(vs, s.parameters, base, scoring, backend, margins=(nominal, s.margins))
-    result = _optimize(fit, s, progress, desc)
-    best_row, _linear, stable, tuned = pso.best_of(fit, result, base, s.parameters)
+    result = optimizers.minimize(fit, s, progress=progress, desc=desc)
+    best_row, _linear, stable, tuned = objective.best_of(fit, result, base, s.parameters)
     scores = evaluate(best_row, vs, scoring=scoring, backend=backend)
     result.info.update(
         simulated=fit.simulated,
@@ -343,12 +333,12 @@ def robust_tune(
         scores=scores,
         aggregate=scoring.aggregate,
         screening=scoring.screening,
-        method=getattr(s, "method", "pso"),
+        method=s.method,
         fitness_unit="rad*s^2",
     )
     if not stable and scoring.screening != "constraint":
         warnings.warn(
-            f"robust tuning's best ESO gains {pso.eso_gains_of(best_row)} fail the observer "
+            f"robust tuning's best ESO gains {objective.eso_gains_of(best_row)} fail the observer "
             "stability test: the observer may limit-cycle or drift in longer episodes",
             RuntimeWarning,
             stacklevel=2,
@@ -387,14 +377,14 @@ def evaluate(
 
 def tune_scenario(
     sc: Scenario,
-    settings: pso.PSOSettings | None = None,
+    settings: OptimizerSettings | None = None,
     *,
     candidate: str | None = None,
     samples: int | None = None,
     seed: int | None = None,
     progress: bool = True,
     backend: distribute.InProcess | distribute.DaskCluster | None = None,
-) -> pso.PSOResult:
+) -> OptimizerResult:
     """:func:`robust_tune` of a scenario's candidate (default its [pso] tune) over its
     [spread] (``samples`` variations from ``seed``: default the file's), scored by its
     [robust] table, with its [pso] settings over its PSO episode."""

@@ -42,8 +42,9 @@ from theodolite_common import metrics, node_main
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 
-from . import optimizers, pso, scenario
+from . import optimizers, pso, scenario, tuning
 from .live import Episode, EpisodeClient, EpisodeError
+from .settings import OptimizerSettings
 
 GRAPH_TIMEOUT = 120.0  # s the tuner waits at start for the plant's and controller's topics
 
@@ -302,7 +303,7 @@ class Tuner(Node):
         base = sc.candidate(key).controller
         n = int(round(p["episode_duration"] / sc.sample_time))
         self._prepare_plant(sc, n)
-        settings = (sc.pso or pso.PSOSettings()).replace(
+        settings = (sc.pso or OptimizerSettings()).replace(
             iterations=p["iterations"], particles=p["particles"], seed=p["seed"]
         )
         if p["method"]:
@@ -357,7 +358,7 @@ class Tuner(Node):
         start = {"initial_angle": sc.reference.initial, "progress": False}
         what = f"{settings.method} {settings.iterations} x {settings.particles}"
         if sc.spread is None:
-            res = pso.tune(sc.plant, base, ref, settings, **start)
+            res = tuning.tune(sc.plant, base, ref, settings, **start)
         else:
             from . import distribute, robust
 

@@ -10,7 +10,7 @@ import pytest
 
 from adrc_controller.config import ControllerConfig
 from adrc_controller.controller import S_V1, S_V2
-from pso_tuner import analysis, sim
+from pso_tuner import analysis, sim, tuning
 from theodolite_plant.config import PlantConfig
 
 W0, WC = 20.0, 5.0
@@ -94,8 +94,8 @@ def test_a_margin_requirement_screens_the_tuner_s_candidates():
     )
     need = analysis.MarginRequirement(phase_margin_deg=40.0, delay=1)
     tied = free.replace(min_phase_margin_deg=40.0)
-    a = pso.tune(sc.plant, base, ref, free, progress=False)
-    b = pso.tune(sc.plant, base, ref, tied, progress=False)
+    a = tuning.tune(sc.plant, base, ref, free, progress=False)
+    b = tuning.tune(sc.plant, base, ref, tied, progress=False)
     assert not need.met(sc.plant, a.info["config"])  # the free optimum is thin
     assert need.met(sc.plant, b.info["config"])
     assert b.info["margin_screened"] > 0
@@ -111,4 +111,4 @@ def test_margins_refuse_a_law_without_a_linear_model():
     s = pso.PSOSettings(iterations=1, particles=2, min_gain_margin_db=6.0)
     ref = sc.reference.series(100, sc.sample_time)
     with pytest.raises(ValueError, match="linearisation"):
-        pso.tune(sc.plant, sc.candidate("proposed").controller, ref, s, progress=False)
+        tuning.tune(sc.plant, sc.candidate("proposed").controller, ref, s, progress=False)

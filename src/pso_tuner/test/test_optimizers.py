@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from adrc_controller.config import ControllerConfig
-from pso_tuner import optimizers, pso, scenario
+from pso_tuner import objective, optimizers, pso, scenario, tuning
 from theodolite_plant.config import PlantConfig
 
 METHODS = list(optimizers.METHODS)
@@ -145,8 +145,8 @@ def test_de_prunes_exactly_against_each_trials_target():
 @pytest.mark.parametrize("method", ["pso", "de"])
 def test_tune_dispatches_and_pruning_changes_only_the_work(method):
     s = SMALL.replace(method=method)
-    a = pso.tune(PlantConfig(), ControllerConfig(law="ntsm"), REF, s, progress=False)
-    full = pso.tune(
+    a = tuning.tune(PlantConfig(), ControllerConfig(law="ntsm"), REF, s, progress=False)
+    full = tuning.tune(
         PlantConfig(), ControllerConfig(law="ntsm"), REF, s.replace(prune=False), progress=False
     )
     np.testing.assert_array_equal(a.positions, full.positions)
@@ -169,7 +169,7 @@ def test_an_episode_fitness_refuses_more_positions_than_its_batch():
 
     base = ControllerConfig(law="ntsm")
     batch = sim.make_batch(PlantConfig(), np.tile(base.gains(), (3, 1)), REF)
-    fit = pso.EpisodeFitness(batch, ("beta1", "beta2", "beta3"), base)
+    fit = objective.EpisodeFitness(batch, ("beta1", "beta2", "beta3"), base)
     with pytest.raises(ValueError, match="4 positions for a batch of 3"):
         fit(np.full((4, 3), 50.0))
 
@@ -187,12 +187,12 @@ def test_the_observer_constraint_scores_a_failing_candidate_inf_and_keeps_the_re
 
     def fitness(constraint):
         batch = sim.make_batch(sc.plant, np.tile(base.gains(), (3, 1)), ref)
-        return pso.EpisodeFitness(batch, pso.PSOSettings().parameters, base,
+        return objective.EpisodeFitness(batch, pso.PSOSettings().parameters, base,
                                   observer_constraint=constraint)  # fmt: skip
 
     free, tied = fitness(False), fitness(True)
     W, Wc = free(pos), tied(pos)
-    fails = np.array([not pso.observer_check(r)[1] for r in free.gain_rows(pos)])
+    fails = np.array([not objective.observer_check(r)[1] for r in free.gain_rows(pos)])
     assert fails.any() and not fails.all()
     assert np.all(np.isinf(Wc[fails])) and np.all(np.isfinite(W))
     assert np.array_equal(Wc[~fails], W[~fails])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from adrc_controller.config import ControllerConfig
-from pso_tuner import pso
+from pso_tuner import pso, tuning
 from theodolite_plant.config import PlantConfig
 
 SMALL = pso.PSOSettings(iterations=6, particles=5, seed=11)
@@ -76,9 +76,9 @@ def test_one_update_is_the_papers_law_with_r1_r2_per_particle_and_dimension():
 @pytest.mark.filterwarnings("ignore:PSO's best ESO gains")
 def test_episode_tuning_is_reproducible_and_pruning_changes_nothing_but_the_work():
     plant = PlantConfig()
-    a = pso.tune(plant, NTSM, REF, SMALL, progress=False)
-    b = pso.tune(plant, NTSM, REF, SMALL, progress=False)
-    full = pso.tune(plant, NTSM, REF, SMALL.replace(prune=False), progress=False)
+    a = tuning.tune(plant, NTSM, REF, SMALL, progress=False)
+    b = tuning.tune(plant, NTSM, REF, SMALL, progress=False)
+    full = tuning.tune(plant, NTSM, REF, SMALL.replace(prune=False), progress=False)
     np.testing.assert_array_equal(a.best, b.best)
     np.testing.assert_array_equal(a.history, b.history)
     np.testing.assert_array_equal(a.positions, full.positions)
@@ -95,7 +95,7 @@ def test_episode_tuning_is_reproducible_and_pruning_changes_nothing_but_the_work
 def test_linear_eso_candidates_failing_routh_hurwitz_score_worst_unsimulated():
     base = ControllerConfig(law="nlsef", eso="linear")
     s = SMALL.replace(parameters=("beta1", "beta2", "beta3"))
-    res = pso.tune(PlantConfig(), base, REF, s, progress=False)
+    res = tuning.tune(PlantConfig(), base, REF, s, progress=False)
     pos = res.positions.reshape(-1, 3)
     unstable = pos[:, 0] * pos[:, 1] <= pos[:, 2]
     assert unstable.any() and (~unstable).any()
@@ -109,7 +109,7 @@ def test_nonlinear_eso_small_signal_failure_only_warns():
     # a box where every candidate fails the small-signal test: b1*b2/sqrt(d) < b3/d^0.75
     s = SMALL.replace(lower=(1.0, 1.0, 15000.0), upper=(5.0, 10.0, 20000.0))
     with pytest.warns(RuntimeWarning, match="small-signal"):
-        res = pso.tune(PlantConfig(), NTSM, REF, s, progress=False)
+        res = tuning.tune(PlantConfig(), NTSM, REF, s, progress=False)
     assert res.info["simulated"] == 30 and res.info["screened"] == 0
     assert res.info["small_signal_unstable"] == 30 and not res.info["observer_stable"]
     assert np.isfinite(res.best_fitness)
@@ -119,7 +119,7 @@ def test_stable_result_gives_no_warning():
     s = SMALL.replace(lower=(100.0, 1000.0, 1.0), upper=(200.0, 5000.0, 100.0))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        res = pso.tune(PlantConfig(), NTSM, REF, s, progress=False)
+        res = tuning.tune(PlantConfig(), NTSM, REF, s, progress=False)
     assert res.info["observer_stable"]
 
 

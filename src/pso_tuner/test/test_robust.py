@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from adrc_controller.config import ControllerConfig
-from pso_tuner import pso, robust, scenario, sim
+from pso_tuner import objective, pso, robust, scenario, sim
 from pso_tuner.scenario import RobustScoring, ScenarioError
 from theodolite_plant.config import PlantConfig
 
@@ -204,7 +204,7 @@ def test_pruned_tuning_moves_the_swarm_as_the_unpruned_one(plants):
 
 def test_screening_as_a_constraint_a_warning_or_models_rule(plants):
     G = fitness(plants).gain_rows(POS)
-    unstable = [not pso.observer_check(g)[1] for g in G]
+    unstable = [not objective.observer_check(g)[1] for g in G]
     assert unstable == [False, False, False, True, True]  # nonlinear ESOs: small signal
     constraint = fitness(plants, RobustScoring(screening="constraint"))
     assert np.all(np.isinf(constraint(POS)[3:])) and constraint.screened == 2

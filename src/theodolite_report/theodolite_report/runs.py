@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from adrc_controller.eso import hurwitz_stable, small_signal_gains
-from pso_tuner import pso, sim
+from pso_tuner import pso, sim, tuning
 from pso_tuner.scenario import Candidate, Scenario
 
 from .study import FRICTIONS, LOAD_STEP, Mode
@@ -89,7 +89,7 @@ def tune(v: Scenario, mode: Mode, progress: bool) -> pso.PSOResult:
     ref = v.reference.series(v.n_samples(duration), v.sample_time)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # reported in the text instead
-        res = pso.tune(
+        res = tuning.tune(
             v.plant,
             v.candidate(v.pso_tune).controller,
             ref,
