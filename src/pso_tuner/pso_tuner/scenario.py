@@ -13,7 +13,9 @@ File layout (see ``scenarios/S1.toml`` .. ``S4.toml``)::
     [controller]  any ControllerConfig field shared by every candidate
     [[candidates]] key, label, and the fields that differ from [controller]
     [sweep]       parameter, values, label ("... {value:g}"): one candidate per value
-    [pso]         PSOSettings fields, plus tune (candidate key), duration, long_duration
+    [tuning]      OptimizerSettings fields (method, budget, bounds, ...), plus tune
+                  (candidate key), duration, long_duration; ``[pso]``, its older
+                  name, is read the same (not both in one file)
     [variants]    lists of model_units, friction, voltage_limit the reproduction runs
     [spread]      the plant's spread: samples, seed, check_samples, check_seed,
                   include_nominal, and one entry per varied parameter (:class:`Spread`)
@@ -38,11 +40,22 @@ import numpy as np
 from adrc_controller.config import SCHEMA as CONTROLLER_SCHEMA
 from adrc_controller.config import ControllerConfig
 from adrc_controller.reference import reference_at
-from theodolite_plant.config import SCHEMA as PLANT_SCHEMA
 from theodolite_plant.config import PlantConfig
 
 from . import sim
-from .pso import PSOSettings
+from .scenario_tables import ScenarioError, check_keys, make, to_si  # noqa: F401
+from .settings import OptimizerSettings
+from .spread import (  # noqa: F401 (importable from here, as before the split)
+    AGGREGATES,
+    NORMAL_CLIP_SD,
+    SCREENINGS,
+    SPREAD_FIELDS,
+    RobustScoring,
+    Spread,
+    SpreadEntry,
+    robust_table,
+    spread_table,
+)
 
 #: Driver limit given to the plant when a variant runs "without a limit" (PlantConfig
 #: needs a finite U0); far above any voltage these laws command.
@@ -62,32 +75,13 @@ _TOP_KEYS = {
     "candidates",
     "sweep",
     "pso",
+    "tuning",
     "variants",
     "spread",
     "robust",
     "extends",
 }
 _PSO_EXTRA = ("tune", "duration", "long_duration")
-
-
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the entry."""
-
-
-def to_si(table: dict, where: str = "") -> dict:
-    """Copy of ``table`` with ``name_deg`` -> ``name`` in rad, ``name_deg_s`` -> rad/s."""
-    out = {}
-    for key, value in table.items():
-        for suffix in ("_deg_s", "_deg"):
-            if key.endswith(suffix):
-                name = key[: -len(suffix)]
-                if name in out or name in table:
-                    raise ScenarioError(f"{where}: both {key} and {name} given")
-                out[name] = math.radians(value)
-                break
-        else:
-            out[key] = value
-    return out
 
 
 @dataclass(frozen=True)
@@ -116,180 +110,6 @@ class Reference:
         )
 
 
-#: Plant fields a spread may vary: every real-valued one but the driver limit U0, which
-#: is the scenario's voltage_limit (varying it would change the problem, not the plant).
-SPREAD_FIELDS = tuple(s.name for s in PLANT_SCHEMA if s.kind is float and s.name != "U0")
-_SPREAD_CONTROL = ("samples", "seed", "check_samples", "check_seed", "include_nominal")
-_ENTRY_KEYS = ("dist", "relative", "low", "high", "mean", "sd", "fields")
-#: A normal draw is clipped to mean +- this many standard deviations, so that every
-#: spread has a finite range that can be checked when the file loads.
-NORMAL_CLIP_SD = 3.0
-
-
-@dataclass(frozen=True)
-class SpreadEntry:
-    """One varied quantity: a number drawn per variation, SI.
-
-    ``relative``: the draw is a factor on each field's nominal value (a group of
-    ``fields`` shares it: fc and fs scaled together keep fs >= fc); otherwise it is the
-    field's value itself. ``uniform`` draws from [low, high]; ``normal`` from
-    N(mean, sd) clipped to [low, high] (mean None: the plant's nominal value).
-    """
-
-    name: str
-    fields: tuple[str, ...]
-    dist: str
-    relative: bool
-    low: float
-    high: float
-    mean: float | None = None
-    sd: float = 0.0
-
-    def draw(self, rng: np.random.Generator, nominal: float) -> float:
-        """One draw (a factor if relative, else a value) from ``rng``."""
-        if self.dist == "uniform":
-            return float(rng.uniform(self.low, self.high))
-        center = self.mean if self.mean is not None else (1.0 if self.relative else nominal)
-        return float(np.clip(rng.normal(center, self.sd), *self.bounds(nominal)))
-
-    def bounds(self, nominal: float) -> tuple[float, float]:
-        """The draw's range (factor or value) around ``nominal``."""
-        if self.dist == "uniform":
-            return self.low, self.high
-        center = self.mean if self.mean is not None else (1.0 if self.relative else nominal)
-        lo = max(center - NORMAL_CLIP_SD * self.sd, self.low)
-        return lo, min(center + NORMAL_CLIP_SD * self.sd, self.high)
-
-    def value_range(self, field_name: str, plant: PlantConfig) -> tuple[float, float]:
-        """Smallest and largest value of ``field_name`` this entry can give ``plant``."""
-        nominal = getattr(plant, field_name)
-        lo, hi = self.bounds(nominal)
-        if not self.relative:
-            return lo, hi
-        return tuple(sorted((nominal * lo, nominal * hi)))
-
-
-@dataclass(frozen=True)
-class Spread:
-    """A plant's spread: ``samples`` variations drawn from ``entries`` with ``seed``.
-
-    Variation ``v`` has a generator of its own (``SeedSequence(seed, spawn_key=(v,))``)
-    that draws the entries in name order, then the variation's encoder noise seed: the
-    first 16 of 64 variations are the 16 variations, whatever the count. With
-    ``include_nominal`` variation 0 is the nominal plant. ``check_samples`` and
-    ``check_seed`` give the fresh set tuned gains are checked on.
-    """
-
-    entries: tuple[SpreadEntry, ...]
-    samples: int = 16
-    seed: int = 0
-    check_samples: int = 64
-    check_seed: int = 1
-    include_nominal: bool = False
-
-    def __post_init__(self):
-        object.__setattr__(self, "entries", tuple(sorted(self.entries, key=lambda e: e.name)))
-        if self.samples < 1 or self.check_samples < 1:
-            raise ScenarioError("spread: samples and check_samples must be >= 1")
-        if self.check_seed == self.seed:
-            raise ScenarioError("spread: check_seed must differ from seed (a fresh set)")
-        fields = [f for e in self.entries for f in e.fields]
-        twice = sorted({f for f in fields if fields.count(f) > 1})
-        if twice:
-            raise ScenarioError(f"spread: {twice} varied by more than one entry")
-
-    def check(self, plant: PlantConfig, where: str = "spread") -> None:
-        """ScenarioError unless every draw gives a valid plant: each field's extremes
-        are tried, and fs >= fc must hold whatever fc and fs are drawn."""
-        for e in self.entries:
-            zero = [f for f in e.fields if e.relative and getattr(plant, f) == 0.0]
-            if zero:
-                raise ScenarioError(
-                    f"{where}: {e.name}: {zero} is 0 on the nominal plant, so a relative "
-                    "spread varies nothing (give low and high)"
-                )
-        ranges = {f: e.value_range(f, plant) for e in self.entries for f in e.fields}
-        group = {f: e.name for e in self.entries if e.relative for f in e.fields}
-        together = "fc" in group and group.get("fc") == group.get("fs")
-        fc_hi = ranges.get("fc", (plant.fc, plant.fc))[1]
-        fs_lo = ranges.get("fs", (plant.fs, plant.fs))[0]
-        if not together and fs_lo < fc_hi:
-            raise ScenarioError(
-                f"{where}: fs can be drawn below fc ({fs_lo:g} < {fc_hi:g} N*m): narrow "
-                'them or vary both in one relative entry (fields = ["fc", "fs"])'
-            )
-        for name, (lo, hi) in ranges.items():
-            for value in (lo, hi):
-                try:
-                    plant.replace(**{name: value})
-                except ValueError as err:
-                    raise ScenarioError(
-                        f"{where}: {name} = {value:g} can be drawn: {err}"
-                    ) from None
-
-    def variations(
-        self, plant: PlantConfig, samples: int | None = None, seed: int | None = None
-    ) -> tuple[PlantConfig, ...]:
-        """The plant's variations (``samples``, ``seed``: default the spread's own)."""
-        n = self.samples if samples is None else int(samples)
-        seed = self.seed if seed is None else int(seed)
-        self.check(plant)
-        out = []
-        for v in range(n):
-            if v == 0 and self.include_nominal:
-                out.append(plant)
-                continue
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(v,)))
-            values = {}
-            for e in self.entries:
-                draw = e.draw(rng, getattr(plant, e.fields[0]))  # a group shares one
-                for f in e.fields:
-                    values[f] = getattr(plant, f) * draw if e.relative else draw
-            values["noise_seed"] = int(rng.integers(0, 2**31))
-            try:
-                out.append(plant.replace(**values))
-            except ValueError as err:
-                raise ScenarioError(f"spread: variation {v} (seed {seed}): {err}") from None
-        return tuple(out)
-
-
-AGGREGATES = ("worst", "mean")
-#: ``linear``: model.md's rule (a linear ESO failing Routh-Hurwitz scores worst, a
-#: nonlinear one failing the small-signal test runs and is counted); ``constraint``:
-#: every ESO failing its test scores worst; ``warning``: none is screened.
-SCREENINGS = ("linear", "constraint", "warning")
-
-
-@dataclass(frozen=True)
-class RobustScoring:
-    """How a candidate is scored over a set of plant variations.
-
-    Per variation: ITAE (rad s^2) plus ``voltage_penalty`` (rad s^2 per V s) times the
-    integral of the commanded voltage beyond ``penalty_above`` (V; None: the tuned
-    controller's voltage_limit), ``max(|u_cmd| - penalty_above, 0)`` over the episode.
-    ``aggregate`` takes the worst or the mean of the variations' scores.
-    """
-
-    aggregate: str = "worst"
-    screening: str = "linear"
-    voltage_penalty: float = 0.0
-    penalty_above: float | None = None
-
-    def __post_init__(self):
-        if self.aggregate not in AGGREGATES:
-            raise ScenarioError(
-                f"robust: aggregate must be one of {AGGREGATES}, got {self.aggregate!r}"
-            )
-        if self.screening not in SCREENINGS:
-            raise ScenarioError(
-                f"robust: screening must be one of {SCREENINGS}, got {self.screening!r}"
-            )
-        if not (math.isfinite(self.voltage_penalty) and self.voltage_penalty >= 0):
-            raise ScenarioError(f"robust: voltage_penalty must be >= 0, got {self.voltage_penalty}")
-        if self.penalty_above is not None and not self.penalty_above >= 0:
-            raise ScenarioError(f"robust: penalty_above must be >= 0 V, got {self.penalty_above}")
-
-
 @dataclass(frozen=True)
 class Candidate:
     key: str
@@ -310,7 +130,7 @@ class Scenario:
     figure: str = ""
     description: str = ""
     variants: dict = field(default_factory=dict)
-    pso: PSOSettings | None = None
+    pso: OptimizerSettings | None = None
     pso_tune: str = ""
     pso_duration: float = 0.0
     long_duration: float = 0.0
@@ -404,24 +224,10 @@ class Scenario:
         )
 
 
-def _check_keys(table: dict, allowed, where: str):
-    unknown = set(table) - set(allowed)
-    if unknown:
-        raise ScenarioError(f"{where}: unknown entries {sorted(unknown)}")
-
-
-def _make(cls, values: dict, where: str):
-    """``cls(**values)``, its refusal a ScenarioError naming ``where``."""
-    try:
-        return cls(**values)
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(f"{where}: {err}") from None
-
-
 def _reference(table: dict, source: str) -> Reference:
     where = f"{source} [reference]"
     ref = to_si(table, where)
-    _check_keys(ref, {"mode", "target", "rate", "initial"}, where)
+    check_keys(ref, {"mode", "target", "rate", "initial"}, where)
     return Reference(**ref)
 
 
@@ -431,7 +237,7 @@ def _plant(table: dict, units: str, limit: float, source: str) -> PlantConfig:
     values = to_si(table, f"{source} [plant]")
     values["model_units"] = units
     values.setdefault("U0", limit if math.isfinite(limit) else NO_LIMIT_U0)
-    return _make(PlantConfig, values, f"{source} [plant]")
+    return make(PlantConfig, values, f"{source} [plant]")
 
 
 def _candidates(data: dict, base: dict, source: str) -> tuple[Candidate, ...]:
@@ -442,18 +248,18 @@ def _candidates(data: dict, base: dict, source: str) -> tuple[Candidate, ...]:
         entry = to_si(entry, where)
         key = entry.pop("key", f"c{j + 1}")
         label = entry.pop("label", key)
-        cands.append(Candidate(key, label, _make(ControllerConfig, {**base, **entry}, where)))
+        cands.append(Candidate(key, label, make(ControllerConfig, {**base, **entry}, where)))
     if "sweep" in data:
         sw = data["sweep"]
-        _check_keys(sw, {"parameter", "values", "label"}, f"{source} [sweep]")
+        check_keys(sw, {"parameter", "values", "label"}, f"{source} [sweep]")
         name = sw["parameter"]
         fmt = sw.get("label", name + " = {value:g}")
         for value in sw["values"]:
             where = f"{source} [sweep] {name}={value}"
-            cfg = _make(ControllerConfig, {**base, name: value}, where)
+            cfg = make(ControllerConfig, {**base, name: value}, where)
             cands.append(Candidate(f"{name}={value:g}", fmt.format(value=value), cfg))
     if not cands:
-        cfg = _make(ControllerConfig, base, f"{source} [controller]")
+        cfg = make(ControllerConfig, base, f"{source} [controller]")
         cands.append(Candidate("base", "controller", cfg))
     keys = [c.key for c in cands]
     if len(set(keys)) != len(keys):
@@ -462,106 +268,30 @@ def _candidates(data: dict, base: dict, source: str) -> tuple[Candidate, ...]:
 
 
 def _pso(table: dict | None, cands: tuple[Candidate, ...], source: str):
-    """(PSOSettings or None, the scenario's own [pso] entries: tune, durations)."""
+    """(OptimizerSettings or None, the scenario's own [pso] entries: tune, durations)."""
     if table is None:
         return None, {}
     table = dict(table)
     extra = {k: table.pop(k) for k in _PSO_EXTRA if k in table}
-    _check_keys(table, {f.name for f in dataclasses.fields(PSOSettings)}, f"{source} [pso]")
-    pso = _make(PSOSettings, table, f"{source} [pso]")
+    fields = {f.name for f in dataclasses.fields(OptimizerSettings)}
+    check_keys(table, fields, f"{source} [pso]")
+    pso = make(OptimizerSettings, table, f"{source} [pso]")
     extra.setdefault("tune", cands[-1].key)
     if extra["tune"] not in [c.key for c in cands]:
         raise ScenarioError(f"{source} [pso]: tune = {extra['tune']!r} is no candidate")
     return pso, extra
 
 
-def _number(value, where: str, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: {name} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _spread_entry(name: str, spec, where: str) -> SpreadEntry:
-    """One [spread] entry: ``name = { relative = r }``, ``{ low = a, high = b }``, or
-    ``dist = "normal"`` with ``relative`` (sd as a share) or ``sd`` [, mean, low, high].
-    A ``_deg``/``_deg_s`` name converts its absolute numbers to rad, rad/s."""
-    where = f"{where} {name}"
-    if not isinstance(spec, dict):
-        raise ScenarioError(f"{where}: expected a table such as {{ relative = 0.2 }}, got {spec!r}")
-    _check_keys(spec, _ENTRY_KEYS, where)
-    dist = spec.get("dist", "uniform")
-    if dist not in ("uniform", "normal"):
-        raise ScenarioError(f"{where}: dist must be uniform or normal, got {dist!r}")
-    convert, field_name = float, name
-    for suffix in ("_deg_s", "_deg"):
-        if name.endswith(suffix):
-            convert, field_name = math.radians, name[: -len(suffix)]
-            break
-    fields = spec.get("fields", [field_name])
-    if not isinstance(fields, list) or not fields or not all(isinstance(f, str) for f in fields):
-        raise ScenarioError(f"{where}: fields must be a non-empty list of plant parameter names")
-    for f in fields:
-        if f not in SPREAD_FIELDS:
-            known = ", ".join(SPREAD_FIELDS)
-            raise ScenarioError(f"{where}: {f!r} is no plant parameter to vary (one of {known})")
-    numbers = ("relative", "low", "high", "mean", "sd")
-    num = {k: _number(spec[k], where, k) for k in numbers if k in spec}
-    if "relative" in num:
-        if set(num) - {"relative"}:
-            raise ScenarioError(f"{where}: relative takes no low, high, mean or sd")
-        r = num["relative"]
-        if not r > 0:
-            raise ScenarioError(f"{where}: relative must be > 0, got {r:g}")
-        if dist == "uniform":
-            return SpreadEntry(name, tuple(fields), dist, True, 1.0 - r, 1.0 + r)
-        return SpreadEntry(name, tuple(fields), dist, True, -math.inf, math.inf, None, r)
-    if len(fields) > 1:
-        raise ScenarioError(f"{where}: a group of fields is scaled together: give relative")
-    num = {k: convert(v) for k, v in num.items()}
-    if dist == "uniform":
-        if "low" not in num or "high" not in num or set(num) - {"low", "high"}:
-            raise ScenarioError(f"{where}: a uniform spread takes relative, or low and high")
-        low, high, sd = num["low"], num["high"], 0.0
-    else:
-        if "sd" not in num or not num["sd"] > 0:
-            raise ScenarioError(f"{where}: a normal spread takes relative, or sd > 0")
-        low, high, sd = num.get("low", -math.inf), num.get("high", math.inf), num["sd"]
-    if not low < high:
-        raise ScenarioError(f"{where}: low ({low:g}) must be below high ({high:g})")
-    return SpreadEntry(name, tuple(fields), dist, False, low, high, num.get("mean"), sd)
-
-
-def _spread(table: dict | None, plant: PlantConfig, source: str) -> Spread | None:
-    """The [spread] table, checked against the scenario's plant (every draw is valid)."""
-    if table is None:
-        return None
-    where = f"{source} [spread]"
-    control = {k: table[k] for k in _SPREAD_CONTROL if k in table}
-    for key, value in control.items():
-        flag = key == "include_nominal"
-        if isinstance(value, bool) != flag or not isinstance(value, int):
-            kind = "true or false" if flag else "an integer"
-            raise ScenarioError(f"{where}: {key} must be {kind}, got {value!r}")
-    if "seed" in control and "check_seed" not in control:
-        control["check_seed"] = control["seed"] + 1  # a fresh set unless told otherwise
-    entries = [_spread_entry(k, v, where) for k, v in table.items() if k not in _SPREAD_CONTROL]
-    if not entries:
-        raise ScenarioError(f"{where}: no parameter to vary")
-    spread = _make(Spread, {"entries": tuple(entries), **control}, where)
-    spread.check(plant, where)
-    return spread
-
-
-def _robust(table: dict | None, spread: Spread | None, source: str) -> RobustScoring | None:
-    """The [robust] table (defaults where a [spread] has none); it needs a [spread]."""
-    where = f"{source} [robust]"
-    if table is None:
-        return None if spread is None else RobustScoring()
-    if spread is None:
-        raise ScenarioError(f"{where}: scores over variations, but the file has no [spread]")
-    values = to_si(table, where)
-    _check_keys(values, {f.name for f in dataclasses.fields(RobustScoring)}, where)
-    return _make(RobustScoring, values, where)
+def _tuning_as_pso(data: dict, source: str) -> dict:
+    """``data`` with its [tuning] table under the older name [pso], which the rest of
+    this module reads; a file may give one of them, not both."""
+    if "tuning" not in data:
+        return data
+    if "pso" in data:
+        raise ScenarioError(f"{source}: give [tuning] or its older name [pso], not both")
+    data = dict(data)
+    data["pso"] = data.pop("tuning")
+    return data
 
 
 def _extended(data: dict, source: str, folder: Path | None, seen: tuple = ()) -> dict:
@@ -573,6 +303,7 @@ def _extended(data: dict, source: str, folder: Path | None, seen: tuple = ()) ->
     if name in seen:
         raise ScenarioError(f"{source}: extends goes round in a circle: {[*seen, name]}")
     base, base_source, base_folder = _read(name, folder)
+    base = _tuning_as_pso(base, base_source)
     if "extends" in base:
         base = _extended(base, base_source, base_folder, (*seen, name))
     merged = dict(base)
@@ -591,10 +322,11 @@ def from_dict(data: dict, source: str = "<dict>", folder: Path | None = None) ->
 
     ``folder``: where a relative ``extends`` path is looked for (the file's folder).
     """
-    _check_keys(data, _TOP_KEYS, source)
+    check_keys(data, _TOP_KEYS, source)
+    data = _tuning_as_pso(data, source)
     if "extends" in data:
         data = _extended(data, source, folder)
-        _check_keys(data, _TOP_KEYS, source)
+        check_keys(data, _TOP_KEYS, source)
     for key in ("id", "duration", "reference"):
         if key not in data:
             raise ScenarioError(f"{source}: missing {key!r}")
@@ -607,10 +339,10 @@ def from_dict(data: dict, source: str = "<dict>", folder: Path | None = None) ->
     base.update(model_units=units, voltage_limit=limit, sample_time=plant.sample_time)
     cands = _candidates(data, base, source)
     pso, extra = _pso(data.get("pso"), cands, source)
-    spread = _spread(data.get("spread"), plant, source)
-    robust = _robust(data.get("robust"), spread, source)
+    spread = spread_table(data.get("spread"), plant, source)
+    robust = robust_table(data.get("robust"), spread, source)
     variants = {k: tuple(v) for k, v in data.get("variants", {}).items()}
-    _check_keys(variants, VARIANT_KEYS, f"{source} [variants]")
+    check_keys(variants, VARIANT_KEYS, f"{source} [variants]")
     duration = float(data["duration"])
     if not duration > 0:
         raise ScenarioError(f"{source}: duration must be > 0")
