@@ -19,7 +19,7 @@ from theodolite_common.schema import (
 )
 from theodolite_common.units import ANGLE_LIMIT, MODEL_UNITS, model_per_rad
 
-from . import eso, nlsef, ntsm
+from . import eso, excitation, nlsef, ntsm
 
 LAWS = ("nlsef", "ntsm")
 REFERENCE_MODES = ("topic", "step", "ramp", "identify")
@@ -144,6 +144,7 @@ SCHEMA = Schema(
             lo=0.1,
             hi=10.0,
         ),
+        *excitation.SPECS,
     ]
 )
 
@@ -181,6 +182,7 @@ class ControllerConfig(SchemaConfig):
             )
         if self.reference_mode == "ramp" and self.reference_rate <= 0:
             raise ParameterError("reference_rate must be > 0 in ramp mode")
+        excitation.check(self)
         # each value may be finite and in range and the gains they make still not:
         # omega_c**2 overflows, r*h0^2 (fhan's d) underflows to 0
         try:

@@ -3,6 +3,12 @@ operations"). The node and the batch simulator both call :func:`controller_step`
 it is the only place where the blocks are put together.
 
 Interfaces are SI (rad, V); the blocks work in model units, converted here.
+
+An excitation ``d`` (adrc_controller.excitation) is added to the law's output before
+the limit; the ESO takes the voltage the controller itself put out (the one sent less
+the excitation), so that the excitation enters the loop where a load disturbance does,
+and the loop measured at the injection point is the one pso_tuner.analysis breaks at
+the plant input (``L = -C P``). With ``d = 0`` this is the plain step.
 """
 
 from __future__ import annotations
@@ -42,8 +48,10 @@ from .ntsm import ntsm_law
 from .td import td_update
 
 #: Layout of the controller state vector (also the state topic's fields).
-STATE_FIELDS = ("v1", "v2", "fh", "z1", "z2", "z3", "u0", "s", "u_cmd", "u")
-(S_V1, S_V2, S_FH, S_Z1, S_Z2, S_Z3, S_U0, S_S, S_UCMD, S_U) = range(len(STATE_FIELDS))
+#: ``u_cmd`` is before the limit (excitation included), ``u`` the voltage sent,
+#: ``excitation`` the excitation added in this sample (V).
+STATE_FIELDS = ("v1", "v2", "fh", "z1", "z2", "z3", "u0", "s", "u_cmd", "u", "excitation")
+(S_V1, S_V2, S_FH, S_Z1, S_Z2, S_Z3, S_U0, S_S, S_UCMD, S_U, S_EXC) = range(len(STATE_FIELDS))
 N_STATE = len(STATE_FIELDS)
 
 
@@ -62,9 +70,16 @@ def controller_step(S, g, y, v):
     ``y``: encoder angle (rad); ``v``: reference (rad). Returns the limited voltage,
     which is also what the ESO takes as the applied input next sample.
     """
+    return controller_step_excited(S, g, y, v, 0.0)
+
+
+@njit(cache=True)
+def controller_step_excited(S, g, y, v, d):
+    """:func:`controller_step` with the excitation ``d`` (V) added before the limit."""
     k = g[G_MPR]
     h = g[G_H]
-    z1, z2, z3 = eso_update(S[S_Z1], S[S_Z2], S[S_Z3], y * k, S[S_U], g[G_B1], g[G_B2],
+    u_own = S[S_U] - S[S_EXC]  # what the controller put out last sample
+    z1, z2, z3 = eso_update(S[S_Z1], S[S_Z2], S[S_Z3], y * k, u_own, g[G_B1], g[G_B2],
                             g[G_B3], g[G_DELTA], g[G_B0], h, g[G_LINEAR] != 0.0)  # fmt: skip
     v1, v2, fh = td_update(S[S_V1], S[S_V2], v * k, g[G_R], g[G_H0], h)
     if g[G_LAW] == 1.0:
@@ -75,10 +90,11 @@ def controller_step(S, g, y, v):
         u, u0 = nlsef_law(v1, v2, z1, z2, z3, g[G_KP], g[G_KD], g[G_A1], g[G_A2], g[G_DELTA],
                           g[G_B0])  # fmt: skip
         s = 0.0
+    u += d
     ul = limit(u, g[G_UMAX])
     S[S_V1], S[S_V2], S[S_FH] = v1, v2, fh
     S[S_Z1], S[S_Z2], S[S_Z3] = z1, z2, z3
-    S[S_U0], S[S_S], S[S_UCMD], S[S_U] = u0, s, u, ul
+    S[S_U0], S[S_S], S[S_UCMD], S[S_U], S[S_EXC] = u0, s, u, ul, d
     return ul
 
 

@@ -24,8 +24,9 @@ and equals the offline simulator's. ``ramp`` starts from the angle
 measured at that first sample, and ``identify`` (the plant identification experiment,
 ``reference_scale`` times its nominal length) is laid on it: no message crosses
 processes in time with the samples, so in lockstep the experiment is exactly
-repeatable. ``topic`` uses the latest ``reference`` message, and holds the start angle
-until one has arrived.
+repeatable. ``topic`` uses the latest ``reference`` message (reference_source).
+The ``excitation`` (adrc_controller.excitation), when on, is played on the same sample
+index, from the episode's first sample, and recorded in each row.
 
 Reconfiguration. Parameters come from :data:`config.SCHEMA` through ParameterGuard:
 a change (one or an atomic set) is checked as a whole and refused with the reason,
@@ -35,8 +36,10 @@ applied. ``sample_time`` is read-only: the period is the plant's and is set at s
 
 Safety. A sample older than ``feedback_timeout`` (clock now - stamp) makes the output
 0 V, with one log line (at most one a second, with the running count), at every tick
-until fresh samples return. The controller is frozen meanwhile: the ESO does not step
-with stale data and the TD waits with it.
+until fresh samples return. Before the loop has run (the node started after the
+plant: the first sample it gets can be one DDS held from before) that is the start-up
+wait, logged as info and not counted as an outage. The controller is frozen meanwhile:
+the ESO does not step with stale data and the TD waits with it.
 The ESO's input is set to the 0 V actually sent, and on resumption z1 and z2 are
 re-seeded from the returning sample (angle, and velocity if the encoder reports it),
 because the shaft may have coasted while nobody watched; z3 (the load estimate) is
@@ -56,7 +59,6 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -67,7 +69,7 @@ from std_srvs.srv import Trigger
 from theodolite_common import qos
 from theodolite_common.backpressure import WaitingPublisher
 from theodolite_common.diagnostics import RowBatcher, batch_spec
-from theodolite_common.intake import Intake, take_pending
+from theodolite_common.intake import take_pending
 from theodolite_common.joint_cdr import JointReader, float64_cdr
 from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
@@ -76,9 +78,11 @@ from theodolite_common.schema import Schema
 from theodolite_common.units import ANGLE_LIMIT
 from theodolite_common.watch import SourceWatch, Throttle
 
+from . import excitation
 from .config import G_MPR, LAW_CODE, SCHEMA, ControllerConfig
 from .controller import (
     N_STATE,
+    S_EXC,
     S_U,
     S_UCMD,
     S_V1,
@@ -88,9 +92,9 @@ from .controller import (
     S_Z3,
     STATE_FIELDS,
     Controller,
-    controller_step,
+    controller_step_excited,
 )
-from .reference import identification_profile, reference_at
+from .reference_source import ReferenceSource
 
 JOINT = "vertical_axis"
 #: controller_state row layout (docs/graph.md, theodolite_common.diagnostics): row[i] is FIELDS[i]
@@ -118,7 +122,6 @@ class ControllerNode(Node):
         self._guard = ParameterGuard(self, SCHEMA, ControllerConfig.from_values, self._accepted)
         # the node's own settings, read-only: beside the control schema, not in it
         own = ParameterGuard(self, NODE_SCHEMA, dict, lambda *_: None).built
-        batch = own["diagnostic_batch"]
         self._config: ControllerConfig = self._guard.built
         self._ctl = Controller(self._config)
         self._S = self._ctl.S[0]  # a view: the state controller_step updates in place
@@ -139,47 +142,25 @@ class ControllerNode(Node):
         self._restart = True  # begin an episode at the next sample
         self._t0 = 0
         self._y0 = 0.0
-        self._ref_topic: float | None = None
-        self._profile: np.ndarray | None = None  # identify mode, built when first used
-        self._profile_key: tuple[float, float] | None = None
+        self._reference = ReferenceSource(self)
+        self._excitation = excitation.design(self._config)
 
         self._outage = False
+        self._ran = False  # a sample has been controlled: a stale one now is an outage
         self._outage_since = 0
         self.outages = 0  # how many times the feedback timed out (for tests and status)
         self.bad_samples = Throttle()  # encoder samples without a usable angle
-        self.bad_references = Throttle()  # reference messages ignored
         self.reseeds = Throttle()  # times the state went non-finite and was re-seeded
         self.backward_stamps = Throttle()  # samples stamped before the one before them
 
         self._sim_time = self.get_parameter("use_sim_time").value
-        # on the wall clock a reader that falls behind is left behind; on simulated
-        # time (lockstep) the loop waits for it (theodolite_common.backpressure)
-        loop_qos, diagnostic_qos = (
-            (qos.LOCKSTEP, qos.LOCKSTEP) if self._sim_time else (qos.LOOP, qos.DIAGNOSTIC)
-        )
-        self._pub_u = self.create_publisher(Float64, "motor_voltage", loop_qos)
-        self._pub_state = self.create_publisher(
-            Float64MultiArray, "controller_state", diagnostic_qos
-        )
-        if self._sim_time:
-            self._u_out = WaitingPublisher(self, self._pub_u)
-            state_out = WaitingPublisher(self, self._pub_state)
-        else:
-            self._u_out, state_out = self._pub_u, self._pub_state
-        self._state_rows = RowBatcher(FIELDS, state_out.publish, batch)
-        # rows committed, now and when the idle flush last looked
-        self._rows_seen = self._last_rows_seen = 0
+        self._make_outputs(own["diagnostic_batch"])
         # raw: the samples are read from their CDR (joint_cdr.JointReader)
         self._reader = JointReader(JOINT)
         self._enc_sub = self.create_subscription(
             JointState, "encoder", self._on_encoder, qos.LOOP, raw=True
         )
-        # read when a sample is answered, the newest only (depth 1): a flood of references
-        # costs the loop one take per sample, not an executor wake per message; and only
-        # subscribed in reference_mode topic, so that in the other modes a flood on it
-        # costs this process nothing at all (DDS would still receive every message)
-        self._ref_in: Intake | None = None
-        self._follow_reference_mode()
+        self._reference.follow(self._config)
         self.sources = SourceWatch(
             self,
             {
@@ -199,6 +180,26 @@ class ControllerNode(Node):
             self._config.sample_time, self._on_tick, clock=steady if self._sim_time else None
         )
         self._flush_timer = self.create_timer(FLUSH_PERIOD, self._flush_idle, clock=steady)
+
+    def _make_outputs(self, batch: int):
+        """motor_voltage and controller_state: on the wall clock a reader that falls
+        behind is left behind; on simulated time (lockstep) the loop waits for it
+        (theodolite_common.backpressure)."""
+        loop_qos, diagnostic_qos = (
+            (qos.LOCKSTEP, qos.LOCKSTEP) if self._sim_time else (qos.LOOP, qos.DIAGNOSTIC)
+        )
+        self._pub_u = self.create_publisher(Float64, "motor_voltage", loop_qos)
+        self._pub_state = self.create_publisher(
+            Float64MultiArray, "controller_state", diagnostic_qos
+        )
+        if self._sim_time:
+            self._u_out = WaitingPublisher(self, self._pub_u)
+            state_out = WaitingPublisher(self, self._pub_state)
+        else:
+            self._u_out, state_out = self._pub_u, self._pub_state
+        self._state_rows = RowBatcher(FIELDS, state_out.publish, batch)
+        # rows committed, now and when the idle flush last looked
+        self._rows_seen = self._last_rows_seen = 0
 
     def started(self) -> str:
         """node_main.run logs this once the start-up checks have passed."""
@@ -221,26 +222,14 @@ class ControllerNode(Node):
 
     # ---------------------------------------------------------------- inputs
 
-    def _follow_reference_mode(self):
-        topic = self._config.reference_mode == "topic"
-        if topic and self._ref_in is None:
-            self._ref_in = Intake(self, Float64, "reference", qos.LATCHED)
-        elif not topic and self._ref_in is not None:
-            self._ref_in.destroy()
-            self._ref_in = None
+    @property
+    def bad_references(self) -> Throttle:
+        """Reference messages ignored."""
+        return self._reference.bad
 
-    def _take_reference(self):
-        for msg, _info in self._ref_in.take(1):
-            self._on_reference(msg.data)
-
-    def _on_reference(self, ref: float):
-        if -ANGLE_LIMIT <= ref <= ANGLE_LIMIT:  # (NaN compares false)
-            self._ref_topic = ref
-        elif self.bad_references():
-            self.get_logger().warning(
-                f"ignored reference {ref} rad (usable: finite, |ref| <= {ANGLE_LIMIT:g} rad); "
-                f"{self.bad_references.count} ignored so far"
-            )
+    @property
+    def _ref_in(self):
+        return self._reference.intake
 
     def _on_reset(self, request, response):
         self._restart = True
@@ -329,7 +318,8 @@ class ControllerNode(Node):
             self._ctl.configure(built)
             self._config = built
             self._gains = self._ctl.G[0]
-            self._follow_reference_mode()
+            self._reference.follow(built)
+            self._excitation = excitation.design(built)
         if self._stale():
             self._enter_outage()
             return
@@ -351,18 +341,10 @@ class ControllerNode(Node):
         k = round((self._stamp - self._t0) / self._period_ns)
         t = k * cfg.sample_time
         y = self._y
-        if cfg.reference_mode == "topic":
-            self._take_reference()
-            ref = self._y0 if self._ref_topic is None else self._ref_topic
-        elif cfg.reference_mode == "identify":
-            p = self._identification()
-            ref = self._y0 + float(p[min(max(k, 0), len(p) - 1)])
-        else:
-            ref = reference_at(
-                cfg.reference_mode, t, cfg.reference_target, cfg.reference_rate, self._y0
-            )
+        ref = self._reference.at(cfg, k, t, self._y0)
+        d = 0.0 if self._excitation is None else self._excitation.at(k)
         S = self._S
-        u = controller_step(S, self._gains, y, ref)
+        u = controller_step_excited(S, self._gains, y, ref, d)
         if not math.isfinite(S[S_V1] + S[S_V2] + S[S_Z1] + S[S_Z2] + S[S_Z3] + S[S_UCMD]):
             # the limiter made it 0 V, and a NaN state stays NaN: start again from here
             self._reseed(y)
@@ -375,6 +357,7 @@ class ControllerNode(Node):
         d[_F_STAMP] = self._stamp * 1e-9
         self._state_rows.commit()
         self._rows_seen += 1
+        self._ran = True
 
     def _flush_idle(self):
         """Send the rows of a batch that is not filling: an episode or the feedback ended."""
@@ -390,15 +373,6 @@ class ControllerNode(Node):
         self._y0 = self._y
         self._ctl.reset(self._y)
 
-    def _identification(self) -> np.ndarray:
-        """The experiment's samples for the current period and scale (built once each)."""
-        cfg = self._config
-        key = (cfg.sample_time, cfg.reference_scale)
-        if self._profile is None or self._profile_key != key:
-            self._profile = identification_profile(*key)
-            self._profile_key = key
-        return self._profile
-
     def _reseed(self, y: float):
         if self.reseeds():
             state = ", ".join(f"{k} {v:g}" for k, v in zip(STATE_FIELDS, self._S, strict=True))
@@ -409,25 +383,35 @@ class ControllerNode(Node):
         self._ctl.reset(y)
 
     def _send_zero(self):
-        self._S[S_U] = 0.0  # what the ESO will see as applied when control resumes
+        self._S[S_U] = self._S[S_EXC] = 0.0  # what the ESO will see as applied on resuming
         self._u_out.publish(_ZERO_V)
 
     def _enter_outage(self):
         self._send_zero()
-        if not self._outage:
-            self._outage = True
-            self.outages += 1
-            self._outage_since = self._stamp
-            age = (self.get_clock().now().nanoseconds - self._stamp) * 1e-9
-            self.get_logger().error(
-                f"encoder sample is {age * 1e3:.1f} ms old (feedback_timeout "
-                f"{self._config.feedback_timeout * 1e3:g} ms): output 0 V, controller frozen "
-                f"(outage {self.outages})",
-                throttle_duration_sec=1.0,
+        if self._outage:
+            return
+        self._outage = True
+        self._outage_since = self._stamp
+        age = (self.get_clock().now().nanoseconds - self._stamp) * 1e-9
+        timeout = f"feedback_timeout {self._config.feedback_timeout * 1e3:g} ms"
+        if not self._ran:  # the start-up wait: nothing was lost
+            self.get_logger().info(
+                f"waiting for a fresh encoder sample (the newest is {age * 1e3:.1f} ms old, "
+                f"{timeout}): output 0 V until one comes"
             )
+            return
+        self.outages += 1
+        self.get_logger().error(
+            f"encoder sample is {age * 1e3:.1f} ms old ({timeout}): output 0 V, controller "
+            f"frozen (outage {self.outages})",
+            throttle_duration_sec=1.0,
+        )
 
     def _leave_outage(self):
         self._outage = False
+        if not self._ran:
+            self.get_logger().info("fresh encoder samples: control starts")
+            return
         k = self._gains[G_MPR]
         self._S[S_Z1] = self._y * k
         self._S[S_Z2] = self._w * k if math.isfinite(self._w) else 0.0
@@ -438,8 +422,7 @@ class ControllerNode(Node):
         )
 
     def destroy_node(self):
-        if self._ref_in is not None:
-            self._ref_in.destroy()
+        self._reference.destroy()
         super().destroy_node()
 
     def shutdown(self):

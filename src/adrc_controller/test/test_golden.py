@@ -92,6 +92,9 @@ def test_golden_trajectory(law):
     assert meta["laws"][law] == LAWS[law] and meta["plant"] == PLANT, "regenerate the file"
     run = simulate(law)
     for f in FIELDS:
+        if f"{law}/{f}" not in golden and f == "excitation":
+            assert not run[f].any()  # none played: the file predates the field
+            continue
         ref = golden[f"{law}/{f}"]
         scale = max(np.max(np.abs(ref)), 1e-300)
         np.testing.assert_allclose(run[f], ref, rtol=1e-9, atol=1e-12 * scale, err_msg=f)
