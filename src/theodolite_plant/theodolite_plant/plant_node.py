@@ -9,24 +9,11 @@ Subscribes ``motor_voltage`` (Float64, V), held until the next one; in realtime 
 read at each tick (an :class:`~theodolite_common.intake.Intake`). Service ``~/reset``.
 QoS per topic from :mod:`theodolite_common.qos`.
 
-Clock modes (parameter ``clock_mode``, fixed at start):
-
-* ``realtime``: sample g is due at t0 + g*T on the node clock (system time, or /clock
-  with use_sim_time). A thread of its own (:class:`~theodolite_common.sampler.Sampler`;
-  on use_sim_time a 1 ms timer) produces every sample that is due, so a late tick
-  catches up instead of shifting the schedule; stamps are the due times. More than
-  ``MAX_CATCH_UP`` samples behind (a stall), it skips ahead and says so. The command
-  watchdog applies 0 V after ``command_timeout`` without a valid command.
-* ``lockstep``: the plant is the time source. It publishes /clock and sample g (sim
-  time ``LOCKSTEP_EPOCH_NS`` + g*T, monotonic across resets), then integrates sample
-  g+1 only when the next command arrives; while it waits it publishes /clock and the
-  encoder sample again (same stamp; its plant_truth row is not repeated)
-  every ``RESEND_PERIOD`` of wall time. A reset publishes the new episode's first
-  sample at once, with a new stamp, and discards the next command: the answer to the
-  sample before the reset (not when nothing publishes motor_voltage). Should nothing
-  follow the discarded command for ``GIVE_UP_DISCARD``, it was the answer to the new
-  sample after all and is applied, so a reset never deadlocks the loop. There is no
-  watchdog: time does not pass without commands.
+The node's settings are :mod:`.node_settings`; its clock modes (parameter
+``clock_mode``, fixed at start) each have a module: :mod:`.realtime` (the node clock's
+schedule, with a command watchdog) and :mod:`.lockstep` (the plant is the time source,
+one sample per command). This module holds what both share: the model, the messages,
+the held command, parameters and reset.
 
 Invalid commands: NaN/inf are dropped with a throttled warning and the held voltage
 stays (in lockstep the dropped command still answers its sample); values beyond
@@ -37,10 +24,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -50,85 +35,34 @@ from std_srvs.srv import Trigger
 
 from theodolite_common import qos
 from theodolite_common.backpressure import WaitingPublisher
-from theodolite_common.diagnostics import RowBatcher, batch_spec
-from theodolite_common.intake import Intake
-from theodolite_common.joint_cdr import JointSample, read_float64
-from theodolite_common.node_main import STOP, EventsLoop, run
+from theodolite_common.diagnostics import RowBatcher
+from theodolite_common.joint_cdr import JointSample
+from theodolite_common.node_main import EventsLoop, run
 from theodolite_common.ros_params import ParameterGuard
-from theodolite_common.sampler import Sampler
-from theodolite_common.scheduling import priority_spec
-from theodolite_common.schema import ParamSpec, Schema
-from theodolite_common.units import ANGLE_LIMIT
 from theodolite_common.watch import SourceWatch, Throttle
 
-from .config import SCHEMA, PlantConfig
+from .config import PlantConfig
+from .lockstep import GIVE_UP_DISCARD, LOCKSTEP_EPOCH_NS, RESEND_PERIOD, LockstepClock
 from .model import TRUTH_FIELDS, Plant
+from .node_settings import CLOCK_MODES, FULL_SCHEMA, NODE_SCHEMA, NodeSettings, build
+from .realtime import MAX_CATCH_UP, RealtimeClock
 
-CLOCK_MODES = ("realtime", "lockstep")
-
-NODE_SCHEMA = Schema(
-    [
-        ParamSpec(
-            "clock_mode",
-            "realtime",
-            "realtime: 1 kHz on the node clock, deadline-scheduled; lockstep: the plant "
-            "publishes /clock and advances one sample per motor_voltage command",
-            "",
-            choices=CLOCK_MODES,
-            read_only=True,
-        ),
-        ParamSpec(
-            "command_timeout",
-            0.05,
-            "realtime: with no valid motor_voltage command for this long the driver "
-            "applies 0 V until the next one",
-            "s",
-            # from two periods (one late command is no outage) to what a servo may run
-            # unwatched at full voltage; a bigger value would switch the watchdog off
-            lo=0.002,
-            hi=2.0,
-        ),
-        ParamSpec(
-            "initial_angle",
-            0.0,
-            "angle the plant starts at, and returns to at rest on ~/reset",
-            "rad",
-            lo=-ANGLE_LIMIT,
-            hi=ANGLE_LIMIT,
-        ),
-        ParamSpec("publish_truth", True, "publish plant_truth every sample", ""),
-        batch_spec("plant_truth"),
-        ParamSpec(
-            "clock_period",
-            0.01,
-            "lockstep: /clock is published for the samples whose episode time is a "
-            "multiple of this, for an episode's last sample and with every resend; the "
-            "loop nodes take time from the samples' stamps, so /clock need not wake "
-            "every node at every sample",
-            "s",
-            lo=0.0,
-            hi=1.0,
-        ),
-        ParamSpec(
-            "episode_samples",
-            0,
-            "lockstep: after this many samples of an episode the plant holds (time stops, "
-            "nothing is published) until the next ~/reset; 0 runs on",
-            "",
-            lo=0,
-            hi=10**9,
-            integer=True,
-        ),
-        priority_spec(),
-    ]
-)
-FULL_SCHEMA = Schema([*SCHEMA, *NODE_SCHEMA])
+__all__ = [
+    "CLOCK_MODES",
+    "FULL_SCHEMA",
+    "GIVE_UP_DISCARD",
+    "LOCKSTEP_EPOCH_NS",
+    "MAX_CATCH_UP",
+    "NODE_SCHEMA",
+    "RESEND_PERIOD",
+    "ROW_FIELDS",
+    "NodeSettings",
+    "PlantNode",
+    "build",
+    "main",
+]
 
 JOINT = "vertical_axis"
-RESEND_PERIOD = 0.1  # s wall: a lockstep sample nobody answered goes out again
-GIVE_UP_DISCARD = 1.0  # s wall: a command discarded after a reset was the real answer
-MAX_CATCH_UP = 50  # samples one realtime tick may produce before it skips ahead
-LOCKSTEP_EPOCH_NS = 1_000_000_000  # sim time of sample 0: time 0 reads as "no clock yet"
 _I_MOTOR = TRUTH_FIELDS.index("T_motor")
 #: a plant_truth row: the model's truth, then the sample's stamp (s, as controller_state
 #: carries it), by which a reader matches rows to encoder samples exactly, then what the
@@ -140,25 +74,6 @@ _I_STAMP = len(TRUTH_FIELDS)
 _I_POSITION, _I_VELOCITY, _I_EPISODE = _I_STAMP + 1, _I_STAMP + 2, _I_STAMP + 3
 
 
-@dataclass(frozen=True)
-class NodeSettings:
-    clock_mode: str
-    command_timeout: float
-    initial_angle: float
-    publish_truth: bool
-    clock_period: float
-    episode_samples: int
-    diagnostic_batch: int
-    thread_priority: int
-
-
-def build(values: dict) -> tuple[PlantConfig, NodeSettings]:
-    """The plant config and node settings of a full, schema-checked parameter set."""
-    plant = {k: v for k, v in values.items() if k in SCHEMA}
-    node = {k: v for k, v in values.items() if k in NODE_SCHEMA}
-    return PlantConfig.from_values(plant), NodeSettings(**node)
-
-
 def _warm_up(config: PlantConfig):
     """Load the JIT-compiled functions now: the first call takes ~0.2 s, a stall the
     realtime schedule would then have to skip."""
@@ -168,7 +83,7 @@ def _warm_up(config: PlantConfig):
     scratch.truth_into(np.empty(len(TRUTH_FIELDS)))
 
 
-class PlantNode(Node):
+class PlantNode(RealtimeClock, LockstepClock, Node):
     """The plant; keyword arguments go to :class:`rclpy.node.Node` (context, overrides)."""
 
     def __init__(self, **node_kwargs):
@@ -194,11 +109,29 @@ class PlantNode(Node):
         self.skipped_samples = 0  # realtime samples never produced: the node fell behind
         self.discarded_commands = 0
         self._dropped = Throttle()  # non-finite commands, counted and logged
+        self._undecodable = Throttle()  # commands whose bytes are no Float64
         self._u_hold = 0.0
         self._published_wall = time.monotonic()
         self._destroyed = False
         self._build_messages()
+        self._create_outputs()
+        if self.lockstep:
+            self._start_lockstep()
+        else:
+            self._start_realtime()
+        self.sources = SourceWatch(
+            self,
+            {
+                self._cmd_sub.topic: self._cmd_sub.get_publisher_count,
+                self._enc_pub.topic_name: lambda: self.count_publishers(self._enc_pub.topic_name),
+            },
+        )
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        if self.lockstep:
+            self._publish_sample()  # the first sample: the loop starts by answering it
 
+    def _create_outputs(self):
+        """The encoder and plant_truth publishers, and the batcher of the truth rows."""
         # realtime leaves a reader that falls behind behind; lockstep waits for it
         # (theodolite_common.backpressure)
         loop_qos, diagnostic_qos = (
@@ -214,65 +147,6 @@ class PlantNode(Node):
         self._truth_rows = RowBatcher(
             ROW_FIELDS, truth_out.publish, self._settings.diagnostic_batch
         )
-        self._undecodable = Throttle()  # commands whose bytes are no Float64
-        if self.lockstep:
-            # lockstep answers each command as it arrives; raw, as the realtime take
-            self._cmd_sub = self.create_subscription(
-                Float64, "motor_voltage", self._on_lockstep_command, qos.LOOP, raw=True
-            )
-        else:
-            # realtime reads the command once per sample, at its tick: an Intake costs
-            # no executor wake per command (half the wakes of the node), and its depth
-            # of one keeps only the newest, the one a zero-order hold applies: a flood
-            # of commands costs the tick one take
-            self._cmd_sub = Intake(self, Float64, "motor_voltage", qos.NEWEST, raw=True)
-        self.sources = SourceWatch(
-            self,
-            {
-                self._cmd_sub.topic: self._cmd_sub.get_publisher_count,
-                self._enc_pub.topic_name: lambda: self.count_publishers(self._enc_pub.topic_name),
-            },
-        )
-        self.create_service(Trigger, "~/reset", self._on_reset)
-
-        if self.lockstep:
-            self._clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
-            # the plant is the clock: on use_sim_time its own /clock subscription would
-            # wake it every sample to read back what it has just sent (measured: the
-            # loop across processes 2.5-2.9x real time with it, 3.6-4.1x without); its
-            # clock is set from each sample instead (a clock of the TimeSource follows
-            # it after detach_node, without a subscription)
-            self._own_clock = self._sim_time
-            if self._own_clock:
-                self._time_source.detach_node()
-            self._clock_every = self._samples_per_clock()
-            self._discard = False
-            self._discarded: float | None = None  # the command discarded at the last reset
-            self._discarded_at = 0.0
-            self._held = False  # episode_samples reached: wait for a reset
-            self._episode_index = 0  # index within the episode of the sample published last
-            # wall time: the node clock may be the /clock this node itself drives
-            wall = Clock(clock_type=ClockType.STEADY_TIME)
-            self._timer = self.create_timer(RESEND_PERIOD / 5, self._on_resend, clock=wall)
-            self._publish_sample()
-        else:
-            self._t0: int | None = None
-            self._next = 0  # index of the next sample to produce
-            self._fresh = True  # the next sample starts an episode: publish, don't integrate
-            self._last_cmd_ns: int | None = None
-            self._tripped = False
-            self._sampler = None
-            if self._sim_time:
-                self._timer = self.create_timer(self._config.sample_time, self._on_tick)
-            else:
-                # on the system clock a thread of its own wakes at the due times, two
-                # thread wakes sooner than a timer's callback (theodolite_common.sampler);
-                # it starts once the node is spun, as a timer would
-                self._sampler = Sampler(self._period_ns, self._on_tick, self._sampler_failed)
-                self._timer = self.create_timer(self._config.sample_time, self._start_sampling)
-                # a timer ends with the spin; the thread ends with the context at the
-                # latest, should nobody stop the node first (a test that drops it)
-                self.context.on_shutdown(self._sampler.stop)
 
     def started(self) -> str:
         """node_main.run logs this once the start-up checks have passed."""
@@ -304,11 +178,7 @@ class PlantNode(Node):
         truth[_I_POSITION], truth[_I_VELOCITY], truth[_I_EPISODE] = theta, omega, self.episode
         data = self._enc.write(stamp_ns, theta, omega, truth[_I_MOTOR])
         if self.lockstep:
-            clock = self._clock_msg.clock
-            clock.sec, clock.nanosec = divmod(stamp_ns, 1_000_000_000)
-            i, last = self._episode_index, self._settings.episode_samples - 1
-            if i % self._clock_every == 0 or i == last:
-                self._clock_pub.publish(self._clock_msg)
+            self._tick_clock(stamp_ns)
         self._enc_out.publish(data)
         if self.lockstep and self._own_clock:
             self._time_source.clock_callback(self._clock_msg)  # after: off the loop's path
@@ -329,17 +199,7 @@ class PlantNode(Node):
             if self.lockstep:
                 self._clock_every = self._samples_per_clock()
 
-    def _samples_per_clock(self) -> int:
-        return max(1, round(self._settings.clock_period / self._config.sample_time))
-
     # --- commands ---------------------------------------------------------------------
-
-    def _on_lockstep_command(self, data: bytes):
-        u = read_float64(data)  # raw: a take as a message cost twice as much (BENCHMARKS.md)
-        if u is None:
-            u = self._decode_command(data)
-        if u is not None:  # bytes that are no command answer nothing: the sample waits
-            self._lockstep_command(u)
 
     def _decode_command(self, data: bytes) -> float | None:
         """A command in a layout other than the little-endian one every rmw here
@@ -353,26 +213,6 @@ class PlantNode(Node):
                     f"{self._undecodable.count} so far"
                 )
             return None
-
-    def _on_command(self, u: float, info, now: int):
-        if not self._hold(u):
-            return
-        # the watchdog ages a command from when it was sent, not from when this node
-        # got round to it: after a stall of the plant itself, a command that waited in
-        # the queue is as old as the dead controller that sent it (``now``: the tick's
-        # clock reading, taken once for all the commands it takes)
-        if self._sim_time:
-            sent = now
-        else:
-            # without a send time, DDS's receive time: also from before the queue
-            sent = info["source_timestamp"] or info["received_timestamp"] or now
-        self._last_cmd_ns = min(sent, now)
-        if self._tripped:
-            self._tripped = False
-            self.get_logger().info(
-                f"motor_voltage commands are back: driver on (trip {self.watchdog_trips})",
-                throttle_duration_sec=1.0,
-            )
 
     def _hold(self, u: float) -> bool:
         """Take ``u`` as the held command; False (and the old one kept) if it is not finite."""
@@ -389,138 +229,6 @@ class PlantNode(Node):
             u = math.copysign(limit, u)
         self._u_hold = u
         return True
-
-    # --- realtime -----------------------------------------------------------------------
-
-    def _on_tick(self):
-        now = self.get_clock().now().nanoseconds
-        if now == 0:
-            return  # use_sim_time and no /clock yet
-        # the newest command is the one to apply (the intake keeps no other)
-        for data, info in self._cmd_sub.take(1):
-            u = read_float64(data)  # taken raw: a take as a message cost 10 us of the tick
-            if u is None:
-                u = self._decode_command(data)
-            if u is not None:
-                self._on_command(u, info, now)
-        if self._t0 is None:
-            self._t0 = self._scheduled_call(now)
-        elif now < self._t0 + (self._next - 1) * self._period_ns:
-            self.get_logger().warning("clock went backwards: restarting the sample schedule")
-            self._t0 = now - (self._next - 1) * self._period_ns
-        todo = (now - self._t0) // self._period_ns + 1 - self._next
-        if todo > MAX_CATCH_UP:
-            self.get_logger().warning(
-                f"{todo} samples behind the clock: skipping {todo - 1}",
-                throttle_duration_sec=1.0,
-            )
-            self._t0 += (todo - 1) * self._period_ns
-            self.skipped_samples += todo - 1
-            todo = 1
-        for _ in range(todo):
-            stamp = self._t0 + self._next * self._period_ns
-            if self._fresh:
-                self._fresh = False
-            else:
-                self._integrate(self._driver_voltage(stamp))
-            self.samples = self._next
-            self._next += 1
-            self._publish_sample(stamp)
-
-    def _start_sampling(self):
-        self._timer.cancel()
-        if not self._sampler.running:
-            self._sampler.start()
-
-    def _sampler_failed(self, exc: BaseException):
-        try:
-            alive = self.context.ok()
-        except Exception:  # noqa: BLE001 - the context is destroyed already
-            alive = False
-        if not alive:
-            # the context was shut down under a sampling plant (by whoever owns it, before
-            # the node's shutdown): its publish fails, and that is a stop, not a failure
-            return
-        # the executor would have ended the node's spin with this exception: so does
-        # this, and the process exits non-zero (node_main.run reads exit_status)
-        self.exit_status = 1
-        self.get_logger().fatal(
-            f"plant sampling stopped: {type(exc).__name__}: {exc}; driver at 0 V"
-        )
-        self._u_hold = 0.0
-        STOP.set()
-
-    def _scheduled_call(self, now: int) -> int:
-        """When the timer call running now was due. The sample schedule starts there,
-        not at ``now``: the first call is often late (start-up), and a schedule anchored
-        on it would put every later due time up to a period after the timer's own
-        phase, each sample then leaving almost a period old (measured: p50 0.95 ms
-        after its due time, against 0.2-0.5 ms on the timer's phase)."""
-        if self._sampler is not None and self._sampler.first_due is not None:
-            return self._sampler.first_due
-        until = self._timer.time_until_next_call()
-        if until is None or not 0 < until <= self._period_ns:
-            return now
-        return now + until - self._period_ns
-
-    def _driver_voltage(self, stamp_ns: int) -> float:
-        """The held command, or 0 V once it is older than command_timeout (watchdog)."""
-        last = self._last_cmd_ns
-        if last is not None and stamp_ns - last <= self._settings.command_timeout * 1e9:
-            return self._u_hold
-        if not self._tripped:
-            self._tripped = True
-            self.watchdog_trips += 1
-            if last is None:
-                why = "no motor_voltage command yet"
-            else:
-                why = f"no motor_voltage command for {self._settings.command_timeout:g} s"
-            # throttled: a flapping watchdog must not flood the log (and /rosout) too
-            self.get_logger().warning(
-                f"{why}: driver applies 0 V until the next one (trip {self.watchdog_trips})",
-                throttle_duration_sec=1.0,
-            )
-        return 0.0
-
-    # --- lockstep -----------------------------------------------------------------------
-
-    def _lockstep_command(self, u: float):
-        if self._held:
-            return  # the episode is over; nothing is owed
-        if self._discard:
-            self._discard = False
-            self._discarded, self._discarded_at = u, time.monotonic()
-            self.discarded_commands += 1
-            return
-        self._discarded = None
-        self._hold(u)  # a dropped command still answers its sample: the old one is held
-        self._integrate(self._u_hold)
-        self.samples += 1
-        self._episode_index += 1
-        limit = self._settings.episode_samples
-        if limit and self._episode_index >= limit:
-            # an episode of exactly `limit` samples: no more load on the machine or
-            # the recorder between episodes, and a bag that ends where the episode does
-            self._held = True
-            self._truth_rows.flush()
-            return
-        self._publish_sample()
-
-    def _on_resend(self):
-        now = time.monotonic()
-        if self._discarded is not None and now - self._discarded_at >= GIVE_UP_DISCARD:
-            # nothing followed the discarded command: it was the answer to the new sample
-            # (the old one was never answered), so apply it rather than wait forever
-            self.get_logger().warning("no command followed the one discarded at reset: using it")
-            u, self._discarded = self._discarded, None
-            self._lockstep_command(u)
-            return
-        if now - self._published_wall >= RESEND_PERIOD / 5:
-            self._truth_rows.flush()  # nobody answers: the rows so far need not wait
-        if not self._held and now - self._published_wall >= RESEND_PERIOD:
-            self._clock_pub.publish(self._clock_msg)
-            self._enc_out.publish(self._enc.data)
-            self._published_wall = time.monotonic()
 
     # --- parameters, reset, shutdown ------------------------------------------------------
 
@@ -542,14 +250,7 @@ class PlantNode(Node):
         self._enc.set_frame(str(self.episode))
         self._u_hold = 0.0
         if self.lockstep:
-            # the answer to the sample published last may still be on its way
-            # (nothing is owed once an episode has ended on episode_samples)
-            self._discard = self._cmd_sub.get_publisher_count() > 0 and not self._held
-            self._discarded = None
-            self._held = False
-            self._episode_index = 0
-            self.samples += 1  # a new stamp, so that a controller sees a new sample
-            self._publish_sample()
+            self._restart_lockstep()
         else:
             self._fresh = True
         response.success = True
