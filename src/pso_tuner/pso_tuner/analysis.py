@@ -174,6 +174,11 @@ def _response(L, w):
     return (np.asarray(L.C)[:1] @ x)[:, 0, 0] + np.asarray(L.D)[0, 0]
 
 
+def frequency_response(sys, w) -> np.ndarray:
+    """The SISO discrete system ``sys`` at the frequencies ``w`` (rad/s), complex."""
+    return _response(sys, w)
+
+
 def _refine(f, lo, hi, steps=60):
     """Bisection on a sign change of ``f`` between ``lo`` and ``hi`` (log frequency)."""
     flo = f(lo)

@@ -3,11 +3,14 @@
     theodolite-analyze                                   # S1's controller, each sweep value
     theodolite-analyze --scenario S2 --delay 1 -o s2     # + a sample of computation delay
     theodolite-analyze -p omega_o=30 -p omega_c=8        # any controller parameters
+    theodolite-analyze measure -o bags/fr                # measured on the live graph
 
 Prints gain and phase margin, crossover, closed-loop bandwidth and sensitivity peak per
 gain set (pso_tuner.analysis says how they are computed and when they are exact), and
 writes a Bode plot of the loop gain and the linear model's step response beside the
-batch simulator's on the frictionless plant.
+batch simulator's on the frictionless plant. ``measure`` measures the loop's frequency
+response on the running graph, or from a bag, beside this prediction
+(``theodolite-analyze measure --help``; pso_tuner.measure_tool).
 """
 
 from __future__ import annotations
@@ -29,6 +32,17 @@ def gain_sets(sc, overrides: dict) -> list[tuple[str, object]]:
     for cand in sc.candidates:
         cfg = cand.controller.replace(**overrides) if overrides else cand.controller
         out.append((cand.label, cfg))
+    return out
+
+
+def overrides(items) -> dict:
+    """``NAME=VALUE`` items as a dict of values (numbers where they read as numbers)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"-p {item!r}: expected NAME=VALUE")
+        out[name.strip()] = _value(value.strip())
     return out
 
 
@@ -86,6 +100,12 @@ def plot(rows, plant, out: Path, delay: int) -> None:
 def main(argv=None) -> int:
     from theodolite_common.outputs import OutputError, check_file
 
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["measure"]:
+        from . import measure_tool
+
+        return measure_tool.main(argv[1:])
+
     ap = doc_parser("theodolite-analyze", __doc__, epilog=False)
     ap.add_argument("--scenario", default="S1", help="scenario name or TOML (default S1)")
     ap.add_argument("--delay", type=int, choices=(0, 1), default=0, help="computation delay")
@@ -94,14 +114,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         sc = scenario.load(args.scenario)
-        overrides = {}
-        for item in args.p:
-            name, sep, value = item.partition("=")
-            if not sep:
-                raise ValueError(f"-p {item!r}: expected NAME=VALUE")
-            overrides[name.strip()] = _value(value.strip())
         out = check_file(args.output or Path(f"analysis-{sc.id}.png"))
-        sets = gain_sets(sc, overrides)  # a sweep's values are its candidates
+        sets = gain_sets(sc, overrides(args.p))  # a sweep's values are its candidates
         rows = []
         for label, cfg in sets:
             try:

@@ -1,0 +1,427 @@
+"""``theodolite-analyze measure``: the loop's frequency response, measured on the graph.
+
+    theodolite-analyze measure -o bags/fr                 # run it live, record, estimate
+    theodolite-analyze measure -o bags/fr --amplitude 0.5 --low 5 --high 100 --lines 12
+    theodolite-analyze measure --bag bags/fr              # estimate from a recording
+    theodolite-analyze measure --bag axis.mcap --scenario S2 -p omega_c=20   # a foreign bag
+
+Live, it switches the controller's excitation on (``excitation`` multisine or chirp,
+its band, lines and peak voltage; the controller adds it to its output before the
+limit and records it in controller_state), resets the plant so that an episode starts
+with the excitation's first period, records ``--settle`` + ``--periods`` periods and
+switches the excitation off again (also on failure). In lockstep (the graph on
+use_sim_time) every command answers its sample within the sample: the analysis's
+delay 0. In realtime a command that arrives late slips a sample; the share of late
+commands is measured from plant_truth and the prediction is drawn for delay 0, 1 and
+that share.
+
+From a bag (``--bag``; the one just recorded, or one from a real axis holding the
+encoder, the commanded or applied voltage and the excitation, per sample) it
+estimates P (angle over applied voltage), L, S and T with their coherence
+(pso_tuner.frequency_response says how), the measured margins and crossover, and
+prints them beside the analysis's prediction for the recorded plant and controller
+(or ``--scenario``/``-p`` for a bag without them), and writes a Bode plot and, with
+``--json``, the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from theodolite_common.cli import doc_parser
+
+from . import frequency_response as fr
+
+EXCITATION = (
+    "excitation",
+    "excitation_amplitude",
+    "excitation_low",
+    "excitation_high",
+    "excitation_lines",
+    "excitation_period",
+)
+
+
+class _NONE:
+    count = 0
+
+
+def _wait_until(predicate, timeout: float) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        time.sleep(0.05)
+    return bool(predicate())
+
+
+def excitation_values(args) -> dict:
+    return {
+        "excitation": args.kind,
+        "excitation_amplitude": float(args.amplitude),
+        "excitation_low": float(args.low),
+        "excitation_high": float(args.high),
+        "excitation_lines": int(args.lines),
+        "excitation_period": float(args.period_s),
+    }
+
+
+def _samples_needed(values: dict, sample_time: float, periods: int) -> int:
+    from adrc_controller import excitation
+    from adrc_controller.config import ControllerConfig
+
+    cfg = ControllerConfig(sample_time=sample_time, voltage_limit=math.inf, **values)
+    return excitation.design(cfg).period * periods
+
+
+def _wait_recording(node, recorder, topics) -> None:
+    """Until the loop's parameters and a message of each topic are in the bag: the
+    prediction needs the former, and the episode's first samples the recorder's
+    subscriptions (found on a timer)."""
+    from theodolite_bag.recorder import SNAPSHOT_TOPIC
+
+    from .live import EpisodeError
+
+    recorder.snapshot_parameters()
+    wait = recorder.SNAPSHOT_TIMEOUT + 2.0
+    if not _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
+        raise EpisodeError(
+            f"the parameters of the loop's nodes did not reach the bag in {wait:g} s"
+        )
+    loop = [node.resolve_topic_name(t) for t in topics]
+    if not _wait_until(lambda: all(recorder.stats.get(t, _NONE).count for t in loop), 30.0):
+        missing = [t for t in loop if not recorder.stats.get(t, _NONE).count]
+        raise EpisodeError(f"the recorder got nothing on {', '.join(missing)} in 30 s")
+
+
+def run_live(args) -> Path:
+    """Run the excitation on the live graph and record it into ``args.output``."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from theodolite_bag.recorder import Recorder
+    from theodolite_common.outputs import check_new_dir
+
+    from .live import EpisodeClient, EpisodeError
+
+    out = check_new_dir(args.output)
+    values = excitation_values(args)
+    rclpy.init(args=args.ros_args)
+    node = rclpy.create_node("measure")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    halt = threading.Event()
+
+    def spin_until_halted():
+        while not halt.is_set():
+            executor.spin_once(timeout_sec=0.02)
+
+    spin = threading.Thread(target=spin_until_halted, daemon=True)
+    client = EpisodeClient(node, args.controller, args.plant, timeout=30.0)
+    spin.start()
+    recorder = None
+    restore: dict = {}
+    try:
+        client.wait_ready(60.0)
+        own = client.get_values("controller", [*EXCITATION, "sample_time", "use_sim_time"])
+        if own["excitation"] is None:
+            raise EpisodeError("the controller has no excitation parameter (not this project's)")
+        lockstep = bool(own.pop("use_sim_time"))
+        sample_time = float(own.pop("sample_time"))
+        # and a few more: a period with the episode's first or last sample missing
+        # from the bag is not whole
+        n = _samples_needed(values, sample_time, args.settle + args.periods) + 20
+        # lockstep: the batched rows hold every per-sample value (docs/graph.md), and a
+        # reader of the per-sample topics would cost the loop a wake per sample
+        topics = ["controller_state", "plant_truth"]
+        if not lockstep:
+            topics += ["encoder", "motor_voltage"]
+        recorder = Recorder(node, out, topics)
+        ok, why = client.set_values("controller", values)
+        if not ok:
+            raise EpisodeError(f"the controller refused the excitation: {why}")
+        restore = own
+        _wait_recording(node, recorder, topics)
+        mode = "lockstep" if lockstep else "realtime"
+        print(f"measuring: {n} samples ({n * sample_time:.1f} s of loop time, {mode})", flush=True)
+        recorder.start_episode(candidate="frequency response", gains=values)
+        ep = client.run(
+            n,
+            timeout=args.timeout,
+            min_fraction=1.0 if lockstep else 0.9,
+            sample_time=None if lockstep else sample_time,
+        )
+        recorder.end_episode(candidate="frequency response", samples=len(ep.y))
+    finally:
+        if restore:
+            try:
+                client.set_values("controller", restore, timeout=30.0)
+            except EpisodeError as err:
+                print(
+                    f"theodolite-analyze: could not switch the excitation off: {err}",
+                    file=sys.stderr,
+                )
+        halt.set()
+        spin.join(10.0)
+        if recorder is not None:
+            recorder.close()
+        executor.shutdown(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return out
+
+
+# -- from a bag ------------------------------------------------------------------
+
+
+def _by_sample(data: dict, h: float, names) -> dict:
+    """The columns ``names`` indexed by sample k of the episode (NaN where a sample is
+    missing): from the controller's own episode time, which counts the samples the
+    excitation is played on."""
+    own = data.get("controller_t")
+    t = data["t"] if own is None else np.where(np.isfinite(own), own, data["t"])
+    k = np.rint(t / h).astype(np.int64)
+    k -= 0 if own is not None and k.min() >= 0 else k.min()
+    out = {}
+    for name in names:
+        col = np.full(int(k.max()) + 1, np.nan)
+        col[k] = data[name]
+        out[name] = col
+    return out
+
+
+def _configs(ep, args):
+    """(PlantConfig, ControllerConfig) for the prediction: the bag's, or the scenario's
+    with ``-p`` where the bag has no controller parameters; (None, None) if neither."""
+    from adrc_controller.config import SCHEMA, ControllerConfig
+    from theodolite_bag.episodes import plant_config
+
+    from . import analyze_tool, scenario
+
+    ctrl = {k: v for k, v in ep.controller_params.items() if k in SCHEMA}
+    overrides = analyze_tool.overrides(args.p)
+    if args.scenario or not ctrl:
+        if not args.scenario:
+            return None, None
+        sc = scenario.load(args.scenario)
+        cands = analyze_tool.gain_sets(sc, overrides)
+        plant = sc.plant if not ep.plant_params else plant_config(ep.plant_params)
+        return plant, cands[-1][1]
+    cfg = ControllerConfig.from_values({**SCHEMA.defaults(), **ctrl, **overrides})
+    return plant_config(ep.plant_params), cfg
+
+
+def from_bag(path, args) -> dict:
+    """Everything the report shows, estimated from the bag at ``path``."""
+    from theodolite_bag.episodes import episodes, sample_time
+    from theodolite_bag.reader import BagError
+    from theodolite_bag.streams import load
+
+    rec = load(path)
+    eps = [
+        e
+        for e in episodes(rec)
+        if "excitation" in e.data and np.nanmax(np.abs(e.data["excitation"])) > 0
+    ]
+    if args.episode is not None:
+        eps = [e for e in eps if str(e.index) == args.episode or e.name == args.episode]
+    if not eps:
+        raise BagError(f"{path}: no episode with an excitation in controller_state")
+    ep = max(eps, key=lambda e: len(e.data["t"]))
+    d = ep.data
+    h = sample_time(ep)
+    if "u" not in d or "y" not in d:
+        raise BagError(f"{path}: no voltage or angle per sample")
+    if "u_cmd" not in d:
+        d["u_cmd"] = d["u"]  # no record before the limit: the voltage sent is it
+    truth = "true_u_applied" in d
+    names = ["excitation", "y", "u", "u_cmd"] + ["true_u_applied"] * truth
+    names += [n for n in ("v1", "v2", "z1", "z2") if n in d]
+    s = _by_sample(d, h, names)
+    # plant_truth of sample k+1 holds the voltage applied from k to k+1
+    ua = np.append(s["true_u_applied"][1:], np.nan) if truth else None
+    plant, cfg = _configs(ep, args)
+    period = args.period_samples
+    if period is None and cfg is not None and cfg.excitation != "off":
+        from adrc_controller import excitation
+
+        period = excitation.design(cfg).period
+    if period is None:
+        period = fr.find_period(s["excitation"][np.isfinite(s["excitation"])])
+    u_fb = s["u_cmd"] - s["excitation"]
+    m = fr.estimate(s["excitation"], s["y"], s["u"], u_fb, period, h, ua, skip=args.settle)
+    late, judged = fr.late_share(s["u"], ua) if truth else (math.nan, 0)
+    return {
+        "measurement": m,
+        "plant": plant,
+        "controller": cfg,
+        "late": late,
+        "judged": judged,
+        "sample_time": h,
+        "zone": _fal_zone(s, cfg, plant, args.settle * period),
+    }
+
+
+def _fal_zone(s: dict, cfg, plant, start: int) -> tuple[float, float] | None:
+    """The largest |e1|, |e2| of NLSEF over the measured periods, as shares of fal's
+    linear zone delta (above 1: the loop left its small-signal model)."""
+    if cfg is None or plant is None or cfg.law != "nlsef" or not {"v1", "z1"} <= s.keys():
+        return None
+    mpr = plant.model_per_rad
+    e1 = np.nanmax(np.abs(s["v1"][start:] - s["z1"][start:])) * mpr
+    e2 = np.nanmax(np.abs(s["v2"][start:] - s["z2"][start:])) * mpr
+    return float(e1 / cfg.delta), float(e2 / cfg.delta)
+
+
+def summary(res: dict) -> dict:
+    """The figures: per response the deviation from the prediction, the margins."""
+    m = res["measurement"]
+    w = m.L.w
+    out = {
+        "lines": len(w),
+        "band_rad_s": [float(w[0]), float(w[-1])],
+        "periods_averaged": m.periods,
+        "period_samples": m.period,
+        "coherence_min": {k: float(r.coherence.min()) for k, r in m.responses().items()},
+        "measured_margins": fr.margins(m.L).__dict__,
+        "late_share": res["late"],
+        "fal_zone_use": res["zone"],
+    }
+    if res["controller"] is None:
+        return out
+    from . import analysis
+
+    plant, cfg = res["plant"], res["controller"]
+    pred = {"delay 0": fr.prediction(plant, cfg, w)}
+    if res["late"] > 0:  # realtime: commands that slipped a sample
+        pred["delay 1"] = fr.prediction(plant, cfg, w, late=1.0)
+        pred["late share"] = fr.prediction(plant, cfg, w, late=res["late"])
+    res["predictions"] = pred
+    out["deviation"] = {name: fr.deviations(m, p) for name, p in pred.items()}
+    out["deviation_below_100"] = {
+        name: fr.deviations(m, p, (0.0, 100.0)) for name, p in pred.items()
+    }
+    a = analysis.analyse(plant, cfg, 0)
+    out["predicted_margins"] = {
+        k: float(getattr(a, k))
+        for k in ("gain_margin", "gain_margin_at", "lower_gain_margin", "phase_margin", "crossover")
+    }
+    if res["late"] > 0:
+        extra, tau = fr.transport_phase(m.L, pred["delay 0"]["L"], 100.0)
+        out["transport"] = {"extra_phase_deg_below_100": extra, "delay_s": tau}
+    return out
+
+
+def print_report(sm: dict) -> None:
+    print(
+        f"{sm['lines']} lines {sm['band_rad_s'][0]:.4g}..{sm['band_rad_s'][1]:.4g} rad/s, "
+        f"{sm['periods_averaged']} periods of {sm['period_samples']} samples averaged"
+    )
+    for name, dev in sm.get("deviation", {}).items():
+        parts = ", ".join(f"{k} {db:.3f} dB {deg:.2f} deg" for k, (db, deg, _c) in dev.items())
+        print(f"  against the prediction at {name}: {parts} (largest)")
+    print(
+        "  coherence (smallest): "
+        + ", ".join(f"{k} {c:.5f}" for k, c in sm["coherence_min"].items())
+    )
+    mm = fr.MeasuredMargins(**sm["measured_margins"])
+    pred = sm.get("predicted_margins")
+    for name, text in mm.rows():
+        line = f"  {name:20} {text}"
+        if pred:
+            key = {"gain margin": "gain_margin", "lower gain margin": "lower_gain_margin",
+                   "phase margin": "phase_margin", "crossover": "crossover"}[name]  # fmt: skip
+            line += f"   (predicted {pred[key]:.4g})"
+        print(line)
+    if math.isfinite(sm["late_share"]):
+        print(f"  commands a sample late: {100 * sm['late_share']:.2f} %")
+    if "transport" in sm:
+        tr = sm["transport"]
+        print(
+            f"  transport: extra phase below 100 rad/s {tr['extra_phase_deg_below_100']:+.2f} deg "
+            f"on average, as a delay of {tr['delay_s'] * 1e3:.3f} ms"
+        )
+    if sm["fal_zone_use"]:
+        e1, e2 = sm["fal_zone_use"]
+        print(f"  NLSEF errors at most {e1:.2f} (e1) and {e2:.2f} (e2) of fal's linear zone delta")
+
+
+# -- command line --------------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = doc_parser("theodolite-analyze measure", __doc__)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("-o", "--output", type=Path, help="live: the bag folder to create")
+    src.add_argument("--bag", type=Path, help="estimate from this bag instead")
+    p.add_argument("--kind", choices=("multisine", "chirp"), default="multisine")
+    p.add_argument("--amplitude", type=float, default=0.05, help="peak of the excitation (V)")
+    p.add_argument("--low", type=float, default=2.0, help="lowest frequency (rad/s)")
+    p.add_argument("--high", type=float, default=200.0, help="highest frequency (rad/s)")
+    p.add_argument("--lines", type=int, default=20, help="multisine lines")
+    p.add_argument(
+        "--period-s", type=float, default=0.0, help="excitation period (s); 0: the shortest"
+    )
+    p.add_argument("--periods", type=int, default=3, help="periods averaged (at least 2)")
+    p.add_argument("--settle", type=int, default=1, help="periods left out first (transient)")
+    p.add_argument("--controller", default="controller")
+    p.add_argument("--plant", default="plant")
+    p.add_argument("--timeout", type=float, default=900.0, help="live: s of wall time at most")
+    p.add_argument("-e", "--episode", help="bag: episode index or name (default: the longest)")
+    p.add_argument(
+        "--period-samples", type=int, help="bag: the excitation's period (default: found)"
+    )
+    p.add_argument("--scenario", help="bag: the prediction's controller/plant from this")
+    p.add_argument("-p", action="append", default=[], metavar="NAME=VALUE", help="controller")
+    p.add_argument("--plot", type=Path, help="PNG (default BAG-bode.png)")
+    p.add_argument("--json", type=Path, help="also write the figures here")
+    return p
+
+
+def measure(args) -> int:
+    from theodolite_common.outputs import check_file, replacing
+
+    from . import frequency_plot
+
+    if args.periods < 2 or args.settle < 0:
+        raise ValueError("--periods must be at least 2 and --settle at least 0")
+    bag = args.bag
+    plot_out = check_file(args.plot or Path(f"{(bag or args.output).name}-bode.png"))
+    json_out = check_file(args.json) if args.json else None
+    if bag is None:
+        bag = run_live(args)
+        print(f"recorded into {bag}")
+    res = from_bag(bag, args)
+    sm = summary(res)
+    print_report(sm)
+    late = sm["late_share"]
+    mode = "lockstep" if not late > 0 else f"realtime, {100 * late:.1f} % of commands late"
+    frequency_plot.bode(res, plot_out, f"frequency response of {bag} ({mode})")
+    print(f"plot: {plot_out}")
+    if json_out is not None:
+        with replacing(json_out) as tmp:
+            tmp.write_text(json.dumps(sm, indent=1, default=float), encoding="utf-8")
+    return 0
+
+
+def main(argv) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    from theodolite_bag.reader import BagError
+    from theodolite_common.cli import one_line
+    from theodolite_common.outputs import OutputError
+
+    from .live import EpisodeError
+
+    argv = list(argv)
+    args = parser().parse_args(remove_ros_args(["x", *argv])[1:])
+    args.ros_args = ["theodolite-analyze", *argv]
+    errors = (BagError, OutputError, ValueError, EpisodeError, KeyboardInterrupt)
+    return one_line("theodolite-analyze", lambda: measure(args), errors)
