@@ -14,6 +14,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -52,8 +53,83 @@ def _has_footer(path: Path) -> bool:
         return f.read() == MCAP_MAGIC
 
 
-def _recover_hint(path: Path) -> str:
-    return f"the recording was not closed; run `theodolite-bag recover {path}` first"
+def find_mcap(path: Path) -> tuple[Path, Path]:
+    """(bag directory, its .mcap) for a bag directory or an .mcap inside one: the file
+    ``theodolite-bag recover`` rebuilds."""
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    if path.is_file():
+        return path.parent, path
+    candidates = sorted(path.glob("*.mcap"))
+    if not candidates:
+        raise BagError(f"{path}: no .mcap file to recover")
+    preferred = path / f"{path.name}_0.mcap"
+    return path, preferred if preferred in candidates else candidates[0]
+
+
+def recovery_problem(bag_dir: Path, src: Path, in_place: bool = True) -> str | None:
+    """Why recovery (:mod:`.recover`) would refuse ``src``, the .mcap of ``bag_dir``, or
+    None if it would rebuild a bag from it: an MCAP file of the ROS 2 profile with at
+    least one complete message and, ``in_place``, no metadata.yaml beside it that names
+    other files. The reader suggests recovery only where this finds nothing, and
+    recovery refuses what this finds, so a suggested recovery is one that runs."""
+    try:
+        check_mcap_file(src)
+    except BagError as err:
+        return str(err)
+    meta = bag_dir / "metadata.yaml"
+    if in_place and meta.exists():
+        try:
+            info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
+            files = info["rosbag2_bagfile_information"]["relative_file_paths"]
+        except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
+            files = None
+        if files is not None and src.name not in files:
+            return (
+                f"{meta} describes {', '.join(files) or 'no file'}, not {src.name}; "
+                f"recover into a new bag with -o"
+            )
+    return _stream_problem(src)
+
+
+def _stream_problem(src: Path) -> str | None:
+    """What a streaming read of ``src`` finds before its first complete message of a
+    known channel (None once it has one; it reads no further)."""
+    from mcap.records import Channel, Header, Message
+    from mcap.stream_reader import StreamReader
+
+    channels = set()
+    stopped = ""
+    with open(src, "rb") as f:
+        try:
+            for rec in StreamReader(f, validate_crcs=True).records:
+                if isinstance(rec, Header) and rec.profile != "ros2":
+                    return f"{src}: profile {rec.profile!r}, not a ROS 2 bag"
+                if isinstance(rec, Channel):
+                    channels.add(rec.id)
+                elif isinstance(rec, Message) and rec.channel_id in channels:
+                    return None
+        except Exception as err:  # noqa: BLE001 (any failure is where the file breaks)
+            stopped = f" ({type(err).__name__}: {err})".rstrip()
+    return f"{src}: no complete message{stopped}"
+
+
+def _unclosed(path: Path, what: str) -> BagError:
+    """``what`` is wrong with the bag at ``path``: recovery is suggested if it would
+    rebuild the bag, else the error says why not."""
+    bag_dir, src = find_mcap(path)
+    problem = recovery_problem(bag_dir, src)
+    if problem is None:
+        return BagError(
+            f"{what}, the recording was not closed; run `theodolite-bag recover {path}` first"
+        )
+    if recovery_problem(bag_dir, src, in_place=False) is None:
+        return BagError(
+            f"{what}, the recording was not closed, and {problem.split('; ')[0]}: "
+            f"run `theodolite-bag recover {path} -o NEW_FOLDER`"
+        )
+    return BagError(f"{what}, and it cannot be rebuilt: {problem}")
 
 
 def open_reader(path) -> AnyReader:
@@ -70,7 +146,7 @@ def open_reader(path) -> AnyReader:
         files = sorted(path.glob("*.mcap"))
         if not (path / "metadata.yaml").exists():
             if files:
-                raise BagError(f"{path}: no metadata.yaml, {_recover_hint(path)}")
+                raise _unclosed(path, f"{path}: no metadata.yaml")
             raise BagError(f"{path}: not a bag (no metadata.yaml and no .mcap file)")
     elif path.suffix != ".mcap":
         if _is_mcap(path):
@@ -79,7 +155,7 @@ def open_reader(path) -> AnyReader:
     for f in files:
         check_mcap_file(f)
         if not _has_footer(f):
-            raise BagError(f"{f}: the file ends before its MCAP footer; {_recover_hint(path)}")
+            raise _unclosed(path, f"{f}: the file ends before its MCAP footer")
     # the default typestore serves bags that carry no message definitions
     reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
     try:

@@ -26,7 +26,7 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from .qos_yaml import parse_qos_yaml
-from .reader import BagError, check_mcap_file
+from .reader import BagError, find_mcap, recovery_problem
 from .schemas import MessageSchema
 from .writer import BagWriter
 
@@ -40,20 +40,6 @@ class RecoverReport:
     last_log_ns: int = 0
     counts: dict = field(default_factory=dict)
     damaged_copy: Path | None = None
-
-
-def find_mcap(path: Path) -> tuple[Path, Path]:
-    """(bag directory, its .mcap) for a bag directory or an .mcap inside one."""
-    path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path}: no such bag")
-    if path.is_file():
-        return path.parent, path
-    candidates = sorted(path.glob("*.mcap"))
-    if not candidates:
-        raise BagError(f"{path}: no .mcap file to recover")
-    preferred = path / f"{path.name}_0.mcap"
-    return path, preferred if preferred in candidates else candidates[0]
 
 
 def _records(path: Path, report: RecoverReport):
@@ -129,22 +115,12 @@ def rewrite(src: Path, out_dir: Path, mcap_file: str | None = None) -> RecoverRe
     return report
 
 
-def _check_recoverable(bag_dir: Path, src: Path) -> None:
-    """Refuse what recovery would make worse: a file that is not MCAP, or a
-    metadata.yaml beside it that belongs to another bag's files."""
-    check_mcap_file(src)
-    meta = bag_dir / "metadata.yaml"
-    if meta.exists():
-        try:
-            info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
-            files = info["rosbag2_bagfile_information"]["relative_file_paths"]
-        except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
-            files = None
-        if files is not None and src.name not in files:
-            raise BagError(
-                f"{meta} describes {', '.join(files) or 'no file'}, not {src.name}; "
-                f"recover into a new bag with -o"
-            )
+def _check_recoverable(bag_dir: Path, src: Path, in_place: bool) -> None:
+    """Refuse what recovery would make worse or cannot do (:func:`.reader.recovery_problem`:
+    the same test decides whether the reader suggests recovery)."""
+    problem = recovery_problem(bag_dir, src, in_place)
+    if problem is not None:
+        raise BagError(problem)
 
 
 def recover(path, output=None, keep: bool = True) -> RecoverReport:
@@ -156,7 +132,7 @@ def recover(path, output=None, keep: bool = True) -> RecoverReport:
     file or when not one message could be recovered from it.
     """
     bag_dir, src = find_mcap(Path(path))
-    _check_recoverable(bag_dir, src)
+    _check_recoverable(bag_dir, src, in_place=output is None)
     if output is not None:
         output = Path(output)
         if output.exists():
