@@ -1,31 +1,41 @@
 """Plant identification: the parameters of theodolite_plant's model from a recording.
 
-The experiment (:func:`experiment_reference`) moves the axis through what each
-parameter shows in: steps of both signs and sizes (inertia, Coulomb friction), slow
-ramps through zero velocity (the Stribeck curve and stiction), a constant-speed run
-(the cogging ripple over several of its periods). It is a reference for the closed
-loop, so the same profile runs on the emulated graph and on a real axis.
+Any recording with the encoder angle and the voltage will do, closed loop or open
+loop, from this project's graph or another tool's. The experiment of
+:func:`experiment_reference` (steps of both signs, slow ramps through zero velocity, a
+constant-speed run) excites every parameter and is what ``theodolite-identify run``
+plays, but the fit assumes nothing about it.
 
-The fit is an equation-error fit of the torque balance (paper eqs. 1-6), integrated
-over each sample interval so that no acceleration is differentiated out of quantised
-data. Over an interval of length h with the voltage u held (zero-order hold):
+The estimate (:func:`fit`) is an equation-error fit of the torque balance (paper eqs.
+1-6) over windows in which the shaft slides one way, weighted by a triangle so that
+the inertia term needs angles only (:mod:`pso_tuner.torque_balance`): nothing is
+differentiated out of quantised or noisy data. For a fixed Stribeck speed ws the
+balance is linear in (J, kv, fc, fs, the ripple's two phases, a constant load); ws is
+the minimum of the least-squares cost over a log grid, refined by golden section.
 
-    J*(w[k+1] - w[k]) + kv*dx + sgn*h*(fc + (fs - fc)*exp(-(w_mean/ws)^2))
-        + h*A*sin(N*theta_mid + phi) + h*Tl  =  (kT/ra)*u*h - (kT*ke/ra)*dx
+What the regression needs of the data, the fit takes from the data:
 
-where dx = x[k+1] - x[k] is exact from the encoder (the integral of the velocity),
-and the motor constants kT, ra, ke are known (given or from the bag's parameters).
-For a fixed Stribeck speed ws this is linear in (J, kv, fc, fs - fc, A cos phi,
-A sin phi, Tl), so least squares gives its global optimum; ws, the one nonlinear
-parameter, is found by a search over a grid, refined by golden-section, so no local
-minimum is taken for the answer. Intervals where the shaft sticks (no sliding
-friction law) are left out. Sums over windows of ``window`` intervals of constant
-motion sign average the encoder's quantisation. Uncertainties come from a bootstrap
-over the windows.
+- the sample grid from the stamps (jittered stamps are rounded to it; a gap is a
+  gap, no window spans it);
+- the encoder's noise from the angle's roughness around a local cubic; the inertia
+  and damping columns are built from the noisy angle, and least squares would bias
+  them (errors in variables), so their noise covariance is taken out of the normal
+  equations (bias-compensated least squares);
+- the voltage's alignment (which sample's voltage is held over which interval) as the
+  lag of -1, 0 or +1 sample that fits best: a recorder's convention is not known;
+- windows that break the model (a stop inside, a spike) by their residual: beyond 4
+  robust sigmas they are left out.
 
-Everything is in the plant's model units (``model_units``: the paper's numerics
-integrate degrees), as PlantConfig holds them, so the result is a parameter set the
-plant node takes.
+The uncertainty (1 sigma) is a moving-block bootstrap over the windows in 1 s blocks
+(whole stretches of the recording, so the residuals' correlation and the experiment's
+uneven content are resampled as they are, ws searched again in every draw), combined
+with the change of the estimate when the window length is doubled (what the
+discretisation and the model's small errors move). A parameter the recording does
+not excite is reported as such (:attr:`Fit.unidentified`) with the motion that would
+excite it, and left at the given plant's value; the others are still estimated.
+
+Everything is in the plant's model units (``model_units``), as PlantConfig holds
+them, so the result is a parameter set the plant node takes.
 """
 
 from __future__ import annotations
@@ -34,14 +44,18 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from adrc_controller.reference import identification_profile
 from theodolite_plant.config import PlantConfig
-from theodolite_plant.model import plant_sample
+
+from . import torque_balance as tb
+from .stiction import breakaway_torque, shoot_stiction
 
 #: the parameters the fit estimates, in PlantConfig's names
 FITTED = ("J", "kv", "fc", "fs", "omega_s", "ripple_amplitude", "ripple_phase", "load_torque")
+BLOCK_S = 1.0  # s: the bootstrap's block, longer than any correlation of the residuals
+SLOW_SLIDING_S = 1.0  # s of sliding below 2 ws that ws needs
+MIN_WINDOWS = 20
 
 
 def random_plant(rng: np.random.Generator, base: PlantConfig, spread: float = 0.5) -> dict:
@@ -74,7 +88,8 @@ def experiment_reference(sample_time: float = 0.001, scale: float = 1.0) -> np.n
 @dataclass
 class Recording:
     """What the fit needs, SI: sample times, encoder angle and velocity, the voltage
-    applied from each sample to the next."""
+    applied from each sample to the next. The velocity is not used by the fit (a
+    recorder's velocity may be anything from the state to a filtered difference)."""
 
     t: np.ndarray
     theta: np.ndarray  # rad
@@ -85,288 +100,357 @@ class Recording:
 @dataclass
 class Fit:
     values: dict[str, float]
-    sigma: dict[str, float]
-    residual_rms: float  # N*m, of the per-interval torque balance
+    sigma: dict[str, float]  # 1 sigma (block bootstrap and discretisation, see module doc)
+    residual_rms: float  # N*m, of the window-averaged torque balance
     windows: int
     intervals: int
     omega_s_grid: list[tuple[float, float]] = field(default_factory=list)  # (ws, cost)
+    unidentified: dict[str, str] = field(default_factory=dict)  # parameter -> why, what to do
+    noise: float = 0.0  # the encoder's noise, rad (1 sigma, quantisation included)
+    lag: int = 0  # samples the voltage was shifted by to fit best
+    draws: int = 0
 
     def config(self, base: PlantConfig) -> PlantConfig:
-        return base.replace(**{k: v for k, v in self.values.items() if k in FITTED})
+        values = {k: v for k, v in self.values.items() if k in FITTED}
+        values["fs"] = max(values["fs"], values["fc"])
+        return base.replace(**values)
 
 
 def smooth_velocity(theta: np.ndarray, h: float, half: int = 5) -> np.ndarray:
-    """Velocity (rad/s) from the encoder angle by a local quadratic fit over
-    2*half+1 samples (Savitzky-Golay): the angle's quantum over a few milliseconds is
-    far finer than the encoder velocity's (one count per sample time)."""
+    """Velocity (rad/s) from the encoder angle by a local linear fit over 2*half+1
+    samples (for plots; the fit itself needs none)."""
+    return tb.local_velocity(np.asarray(theta, dtype=float), h, half)
+
+
+# -- the data, as the regression needs them ------------------------------------------
+
+
+@dataclass
+class _Grid:
+    x: np.ndarray  # model units, on the uniform sample grid (NaN where missing)
+    u: np.ndarray  # V, held over each interval (NaN where missing)
+    valid: np.ndarray  # bool: the sample and its voltage are there
+    h: float
+
+
+def _grid(rec: Recording, base: PlantConfig) -> _Grid:
+    h = base.sample_time
+    t = np.asarray(rec.t, dtype=float)
+    if len(t) < 2:
+        raise ValueError("the recording has fewer than two samples: nothing to fit")
+    k = np.rint((t - t[0]) / h).astype(np.int64)
+    ok = np.concatenate(([True], np.diff(k) > 0))  # a repeated or backward stamp: drop it
+    k = k[ok]
+    n = int(k[-1]) + 1
+    x = np.full(n, np.nan)
+    u = np.full(n, np.nan)
+    x[k] = np.asarray(rec.theta, dtype=float)[ok] * base.model_per_rad
+    u[k] = np.clip(np.asarray(rec.u, dtype=float)[ok], -base.U0, base.U0)
+    return _Grid(x, u, np.isfinite(x) & np.isfinite(u), h)
+
+
+def encoder_noise(x: np.ndarray, quantum: float, half: int = 10) -> float:
+    """The angle's noise (1 sigma, units of ``x``) from its residual around a local
+    cubic over 2*half+1 samples (the trajectory of a held voltage is smooth at that
+    scale: its residual is the encoder's), trimmed of the top 2 % (voltage switches);
+    at least the quantisation's quantum/sqrt(12)."""
     k = np.arange(-half, half + 1, dtype=float)
-    weights = k / (k @ k) / h  # the slope of a centred quadratic fit is its linear part
-    w = np.convolve(theta, weights[::-1], mode="same")
-    w[:half] = w[half]
-    w[-half:] = w[-half - 1]
-    return w
+    V = np.vander(k, 4, increasing=True)
+    c = (V @ np.linalg.pinv(V))[half]
+    finite = np.isfinite(x)
+    filled = np.where(finite, x, 0.0)
+    r = filled[half:-half] - np.convolve(filled, c[::-1], mode="valid")
+    good = np.convolve(finite.astype(float), np.ones(len(k)), mode="valid") == len(k)
+    r2 = np.sort(r[good] ** 2)
+    r2 = r2[: max(1, int(0.98 * len(r2)))]
+    var = float(r2.mean()) / (1.0 - c[half]) if len(r2) else 0.0
+    return math.sqrt(max(var, quantum * quantum / 12.0))
 
 
-def _windows(rec: Recording, base: PlantConfig, window: int):
-    """Per window of sliding intervals of one motion sign: the rows of the linear
-    system, split into the parts that depend on ws (the Stribeck column) or not."""
-    m = base.model_per_rad
-    h = np.diff(rec.t)
-    x = rec.theta * m
-    w = smooth_velocity(rec.theta, base.sample_time) * m
-    dx = np.diff(x)
-    dw = np.diff(w)
-    # the encoder's own velocity is exactly 0 while the shaft sticks: it tells sliding
-    s = np.sign(rec.omega)
-    # sliding through the whole interval: the encoder velocity is nonzero at both ends
-    # with one sign, and the shaft moved that way
-    slide = (s[:-1] != 0) & (s[:-1] == s[1:]) & (np.sign(dx) == s[:-1])
-    mid = 0.5 * (rec.theta[:-1] + rec.theta[1:])
-    n_teeth = base.ripple_teeth
-    u = rec.u[:-1]
-    lhs = (base.kT / base.ra) * u * h - (base.kT * base.ke / base.ra) * dx
-    cols = {
-        "J": dw,
-        "kv": dx,
-        "fc": s[:-1] * h,
-        "a1": h * np.sin(n_teeth * mid),
-        "a2": h * np.cos(n_teeth * mid),
-        "Tl": h,
+def _noise_cov(M: int, h: float, var: float) -> np.ndarray:
+    """Covariance of the noise the angle puts into the J and D columns of one window."""
+    L = 2 * M
+    wJ = np.zeros(L + 1)
+    wJ[[0, M, L]] = (1.0, -2.0, 1.0)
+    wJ /= M * h
+    phi = tb.triangle_weights(M)
+    wD = np.zeros(L + 1)
+    wD[1:] += phi
+    wD[:-1] -= phi
+    return var * np.array([[wJ @ wJ, wJ @ wD], [wD @ wJ, wD @ wD]])
+
+
+class _Problem:
+    """The windows of one recording and the bias-compensated solve over them."""
+
+    def __init__(self, g: _Grid, base: PlantConfig, M: int, noise: float, lag: int):
+        self.base, self.M = base, M
+        u = np.roll(g.u, -lag) if lag else g.u
+        valid = g.valid & np.isfinite(u)
+        x = np.interp(np.arange(len(g.x)), np.flatnonzero(np.isfinite(g.x)), g.x[np.isfinite(g.x)])
+        self.w = tb.local_velocity(x, g.h, half=10)
+        # the local fit's noise: sqrt(3 / (half (half + 1) (2 half + 1))) sigma / h
+        self.threshold = 4.0 * noise * math.sqrt(3.0 / (10 * 11 * 21)) / g.h
+        near_gap = np.convolve((~valid).astype(float), np.ones(21), mode="same") > 0
+        sliding = (np.abs(self.w) > self.threshold) & ~near_gap
+        sign = np.sign(self.w).astype(np.int64)
+        self.win = tb.windows(
+            x, np.where(valid, u, 0.0), g.h, M, sliding, sign, base.kT / base.ra,
+            base.ripple_teeth, base.rad_per_model,
+        )  # fmt: skip
+        self.cov = _noise_cov(M, g.h, noise * noise)
+        self.drop: tuple[int, ...] = ()  # columns left out (not identifiable)
+        self.fixed_ws: float | None = None  # ws from elsewhere (the breakaways)
+        self.fs_sliding = float("nan")  # the sliding fit's fs where fs is the breakaways'
+
+    def columns(self) -> list[int]:
+        return [i for i in range(len(tb.COLUMNS)) if i not in self.drop]
+
+    def solve(self, ws: float, rows=None):
+        """(parameters in tb.COLUMNS order, NaN where dropped; SSE) at Stribeck speed ws."""
+        w = self.win if rows is None else self.win.take(rows)
+        cols = self.columns()
+        A = w.matrix(ws)[:, cols]
+        scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
+        As = A / scale
+        G = As.T @ As
+        G[:2, :2] -= len(w) * self.cov / np.outer(scale[:2], scale[:2])
+        p = np.linalg.lstsq(G, As.T @ w.b, rcond=None)[0] / scale
+        r = w.b - A @ p
+        full = np.full(len(tb.COLUMNS), np.nan)
+        full[cols] = p
+        return full, float(r @ r)
+
+    def search_ws(self, lo: float, hi: float, rows=None, grid: int = 25, steps: int = 25):
+        if tb.COLUMNS.index("dfs") in self.drop or self.fixed_ws is not None:
+            ws = hi if self.fixed_ws is None else self.fixed_ws
+            return ws, self.solve(ws, rows)[1], np.array([ws]), np.array([0.0])
+        return tb.golden_min(lambda v: self.solve(v, rows)[1], lo, hi, grid, steps)
+
+    def trim(self, ws: float) -> int:
+        """Leave out the windows the model does not describe; returns how many."""
+        p, _ = self.solve(ws)
+        cols = self.columns()
+        r = self.win.b - self.win.matrix(ws)[:, cols] @ p[cols]
+        robust = 1.4826 * float(np.median(np.abs(r)))
+        keep = np.abs(r) <= 4.0 * robust if robust > 0 else np.ones(len(r), bool)
+        self.win = self.win.take(np.flatnonzero(keep))
+        return int((~keep).sum())
+
+
+# -- the fit -------------------------------------------------------------------------
+
+
+def _values(p: np.ndarray, ws: float, base: PlantConfig) -> dict[str, float]:
+    J, D, fc, a1, a2, tl, dfs = (float(v) for v in p)
+    kv = D - base.kT * base.ke / base.ra
+    ripple = math.hypot(a1, a2) if math.isfinite(a1) else base.ripple_amplitude
+    phase = math.atan2(a2, a1) if math.isfinite(a1) else base.ripple_phase
+    return {
+        "J": J,
+        "kv": kv,
+        "fc": fc,
+        "fs": fc + dfs if math.isfinite(dfs) else float("nan"),
+        "omega_s": float(ws),
+        "ripple_amplitude": ripple,
+        "ripple_phase": phase,
+        "load_torque": tl,
     }
-    w_mean = np.abs(0.5 * (w[:-1] + w[1:]))
-    groups = []
-    k = 0
-    n = len(h)
-    while k < n:
-        if not slide[k]:
-            k += 1
+
+
+def _unexcited(prob: _Problem, ws: float, h: float) -> dict[str, str]:
+    """The parameters the windows do not excite, each with the motion that would."""
+    out = {}
+    slow = float(np.sum(prob.win.speed < 2.0 * ws) * h)  # interval-seconds below 2 ws
+    # each interval is in up to two windows (stride M, length 2M)
+    if slow / 2.0 < SLOW_SLIDING_S:
+        out["omega_s"] = (
+            f"{slow / 2:.2g} s of sliding below twice the Stribeck speed (needs "
+            f"{SLOW_SLIDING_S:g} s): the Stribeck speed is not identifiable from this "
+            "recording; add slow ramps through zero velocity"
+        )
+    period = 2.0 * math.pi / max(prob.base.ripple_teeth, 1) * prob.base.model_per_rad
+    ends = np.concatenate((prob.win.x_start, prob.win.x_end))
+    span = float(np.ptp(ends)) if len(ends) else 0.0
+    # the ripple is locked to the angle: sliding back and forth over part of a period
+    # cannot tell it from friction and load, however long it goes on
+    if prob.base.ripple_teeth == 0 or span < period:
+        out["ripple_amplitude"] = (
+            f"the axis slides over {span / period:.2g} of a ripple period (needs 1): the "
+            "ripple is not identifiable from this recording; add a constant-speed run "
+            "over several ripple periods"
+        )
+    return out
+
+
+def _solve_all(prob: _Problem, lo: float, hi: float):
+    ws, _, grid, costs = prob.search_ws(lo, hi)
+    dropped = prob.trim(ws)
+    ws, _, grid, costs = prob.search_ws(lo, hi)
+    p, sse = prob.solve(ws)
+    return ws, p, sse, grid, costs, dropped
+
+
+def _pick_lag(g: _Grid, base: PlantConfig, window: int, noise: float, lo: float, hi: float):
+    """The voltage lag (-1, 0, +1 samples) whose windows the balance fits best."""
+    best = None
+    for lag in (0, 1, -1):
+        prob = _Problem(g, base, window, noise, lag)
+        if len(prob.win) < MIN_WINDOWS:
             continue
-        j = k
-        while j < n and slide[j] and s[j] == s[k] and j - k < window:
-            j += 1
-        if j - k == window:
-            groups.append((k, j))
-        k = j if j > k else k + 1
-    starts = np.array([g[0] for g in groups], dtype=np.int64)
-    ends = np.array([g[1] for g in groups], dtype=np.int64)
-    return (starts, ends), lhs, cols, s[:-1] * h, w_mean, int(slide.sum())
-
-
-def _window_sums(col: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    c = np.concatenate(([0.0], np.cumsum(col)))
-    return c[ends] - c[starts]
-
-
-def _system(groups, lhs, cols, stribeck_h, w_mean, ws):
-    starts, ends = groups
-    A = np.column_stack(
-        [_window_sums(col, starts, ends) for col in cols.values()]
-        + [_window_sums(stribeck_h * np.exp(-((w_mean / ws) ** 2)), starts, ends)]
-    )
-    return A, _window_sums(lhs, starts, ends)
-
-
-def _solve(A, b, scale):
-    p, *_ = np.linalg.lstsq(A / scale, b, rcond=None)
-    p = p / scale
-    r = b - A @ p
-    return p, float(r @ r)
+        ws, _, _, _ = prob.search_ws(lo, hi, grid=9, steps=8)
+        rms = math.sqrt(prob.solve(ws)[1] / len(prob.win))
+        if best is None or rms < best[0]:
+            best = (rms, lag)
+    return 0 if best is None else best[1]
 
 
 def fit(
     rec: Recording,
     base: PlantConfig,
-    window: int = 10,
+    window: int = 20,
     ws_range: tuple[float, float] | None = None,
-    bootstrap: int = 200,
+    bootstrap: int = 100,
     seed: int = 0,
 ) -> Fit:
-    """Fit :data:`FITTED` to ``rec`` with the motor constants and model units of ``base``."""
-    groups, lhs, cols, strib_h, w_mean, intervals = _windows(rec, base, window)
-    if len(groups[0]) < 20:
+    """Fit :data:`FITTED` to ``rec`` with the motor constants and model units of
+    ``base`` (its other parameters stand in for what the recording does not excite)."""
+    if window < 2:
+        raise ValueError(f"window must be at least 2 samples, not {window}")
+    g = _grid(rec, base)
+    quantum = base.encoder_resolution * base.model_per_rad
+    noise = encoder_noise(g.x, quantum)
+    speed_hi = float(np.nanmax(np.abs(np.diff(g.x)))) / g.h if len(g.x) > 1 else 0.0
+    probe = _Problem(g, base, window, noise, 0)
+    if len(probe.win) < MIN_WINDOWS:
         raise ValueError(
-            f"only {len(groups[0])} windows of {window} sliding samples: the recording does "
-            "not move the axis enough (run the identification experiment)"
+            f"only {len(probe.win)} windows of {2 * window} sliding samples: the recording "
+            "does not move the axis enough (run the identification experiment)"
         )
-    lo, hi = ws_range or speed_range(rec, base)
-
-    def sliding(ws):  # the torque balance's least squares at Stribeck speed ws
-        A, b = _system(groups, lhs, cols, strib_h, w_mean, ws)
-        scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
-        return (*_solve(A, b, scale), A, b, scale)
-
-    grid = np.geomspace(lo, hi, 41)
-    costs = [sliding(ws)[1] for ws in grid]
-    ws = _golden(lambda w: sliding(w)[1], grid, steps=40, log=True, costs=costs)
-    p, sse, A, b, scale = sliding(ws)
-    values = _values(p, ws)
-    fs_max, _ = breakaway_torque(rec, base, values)
-    try:
-        fitted = base.replace(
-            **{k: v for k, v in values.items() if k in FITTED and k != "fs"},
-            fs=max(values["fs"], values["fc"]),
+    lo, hi = ws_range or (max(probe.threshold, 1e-9), max(speed_hi, 10 * probe.threshold))
+    lag = _pick_lag(g, base, window, noise, lo, hi)
+    prob = _Problem(g, base, window, noise, lag)
+    ws, p, sse, grid, costs, _ = _solve_all(prob, lo, hi)
+    unidentified = _unexcited(prob, ws, g.h)
+    if unidentified:
+        prob.drop = tuple(
+            tb.COLUMNS.index(c)
+            for key, c in (
+                ("omega_s", "dfs"),
+                ("ripple_amplitude", "a1"),
+                ("ripple_amplitude", "a2"),
+            )
+            if key in unidentified
         )
-    except ValueError as err:  # e.g. a negative friction: the data did not pin it down
+        ws, p, sse, grid, costs, _ = _solve_all(prob, lo, hi)
+    values = _values(p, ws, base)
+    if "omega_s" in unidentified:
+        # below one count per sample a breakaway cannot show the Stribeck speed
+        shot = _from_breakaways(rec, base, values, (max(lo, quantum / g.h), hi))
+        if shot is not None:
+            # the breakaways show what slow sliding did not: solve again with the
+            # Stribeck column at their ws, and take their fs
+            values["fs"], ws = shot
+            unidentified.pop("omega_s")
+            prob.drop = tuple(i for i in prob.drop if i != tb.COLUMNS.index("dfs"))
+            p, sse = prob.solve(ws)
+            fs = values["fs"]
+            values = _values(p, ws, base)
+            values["fs"], prob.fs_sliding = fs, values["fs"]
+            prob.fixed_ws = ws
+    _stand_in(values, unidentified, base, rec)
+    sigma = _uncertainty(prob, g, base, window, noise, lag, (lo, hi), values, bootstrap, seed)
+    if not _plausible(values):
+        bad = ", ".join(k for k in ("J", "fc", "fs") if not values[k] > 0) or "kv"
         raise ValueError(
-            f"the fit gives no valid plant ({err}): the recording does not excite every "
-            "parameter; record the identification experiment (theodolite-identify run)"
-        ) from None
-    # the search range comes from the stuck samples: the largest torque the shaft
-    # withstood is at most a little above fs (it creeps unseen after breakaway). The
-    # sliding fit's fs is no bound: with a small Stribeck bump (fs near fc) it is
-    # ill-determined and can come out at any size
-    fs_hi = 1.5 * (fs_max if fs_max is not None else max(values["fs"], values["fc"]))
-    shot = shoot_stiction(rec, fitted, max(fs_hi, 1.01 * values["fc"]), (lo, hi))
-    if shot is not None:
-        # the sliding data hardly see ws (their cost can be flat over decades of it when
-        # the Stribeck bump is small); the breakaways do: solve again at their ws
-        fs, ws = shot
-        p, sse, A, b, scale = sliding(ws)
-        values = _values(p, ws)
-        values["fs"] = fs
-    rng = np.random.default_rng(seed)
-    draws = []
-    for _ in range(bootstrap):
-        pick = rng.integers(0, len(b), len(b))
-        q, _ = _solve(A[pick], b[pick], scale)
-        draws.append(_values(q, ws))
-    sigma = {k: float(np.std([d[k] for d in draws])) for k in draws[0]}
-    # ws's spread: the grid's curvature is a poor guide on quantised data; say none
-    sigma["omega_s"] = float("nan")
+            f"the fit gives no valid plant ({bad} not positive): the recording does not "
+            "excite every parameter; record the identification experiment "
+            "(theodolite-identify run)"
+        )
     return Fit(
         values=values,
         sigma=sigma,
-        residual_rms=math.sqrt(sse / len(b)) / (window * base.sample_time),
-        windows=len(b),
-        intervals=intervals,
-        omega_s_grid=[(float(g), float(cst)) for g, cst in zip(grid, costs, strict=True)],
+        residual_rms=math.sqrt(sse / len(prob.win)) / (window * g.h),
+        windows=len(prob.win),
+        intervals=int(2 * window * len(prob.win)),
+        omega_s_grid=[(float(a), float(b)) for a, b in zip(grid, costs, strict=True)],
+        unidentified=unidentified,
+        noise=noise / base.model_per_rad,
+        lag=lag,
+        draws=bootstrap,
     )
 
 
-def breakaway_torque(rec: Recording, base: PlantConfig, values: dict, still: int = 2):
-    """fs from the samples where the shaft sticks: there the friction balances the
-    drive torque kT*u/ra - ripple - load exactly, up to fs (the model's stick test), so
-    fs is the largest drive torque the stuck shaft withstood. Stuck: the encoder
-    velocity is 0 and the angle does not change over +-``still`` samples. Returns
-    (fs or None, the number of stuck samples)."""
-    theta, w, u = rec.theta, rec.omega, rec.u
-    n = len(theta)
-    if n < 2 * still + 2:
-        return None, 0
-    same = np.ones(n, dtype=bool)
-    for d in range(1, still + 1):
-        same[still:-still] &= (theta[still + d : n - still + d] == theta[still:-still]) & (
-            theta[still - d : n - still - d] == theta[still:-still]
+def _from_breakaways(rec: Recording, base: PlantConfig, values: dict, ws_range):
+    """(fs, ws) by multiple shooting over the breakaways, or None (no clean stops)."""
+    try:
+        fitted = base.replace(
+            **{k: v for k, v in values.items() if k in FITTED and k not in ("fs", "omega_s")},
+            fs=max(values["fc"], 0.0),
         )
-    same[:still] = same[-still:] = False
-    stuck = same & (w == 0.0)
-    stuck[:-1] &= w[1:] == 0.0
-    if stuck.sum() < 10:
-        return None, int(stuck.sum())
-    ripple = values["ripple_amplitude"] * np.sin(base.ripple_teeth * theta + values["ripple_phase"])
-    drive = base.kT * u / base.ra - ripple - values["load_torque"]
-    return float(np.max(np.abs(drive[stuck]))), int(stuck.sum())
-
-
-@njit(cache=True)
-def _shooting_sse(starts, ends, theta_model, u, t, c):
-    """Sum of squared angle errors (model units) of the plant simulated from rest at
-    each segment's start with the recorded voltages, against the encoder."""
-    x = np.zeros(2)
-    sse = 0.0
-    for i in range(starts.size):
-        x[0], x[1] = theta_model[starts[i]], 0.0
-        for k in range(starts[i], ends[i]):
-            plant_sample(x, u[k], t[k], c)
-            e = x[0] - theta_model[k + 1]
-            sse += e * e
-    return sse
-
-
-def breakaway_segments(rec: Recording, after: int = 40, before: int = 200):
-    """(starts, ends): from the first sample of each stuck run (the encoder velocity 0
-    and the angle constant) to ``after`` samples past the first motion."""
-    moving = (rec.omega != 0.0) | np.concatenate(([False], np.diff(rec.theta) != 0.0))
-    starts, ends = [], []
-    k, n = 0, len(moving)
-    while k < n:
-        if moving[k]:
-            k += 1
-            continue
-        j = k
-        while j < n and not moving[j]:
-            j += 1
-        if j - k >= 5 and j + after < n:  # a real stop, then a breakaway
-            starts.append(max(k, j - before))
-            ends.append(j + after)
-        k = j
-    return np.array(starts, dtype=np.int64), np.array(ends, dtype=np.int64)
-
-
-def _golden(cost, grid: np.ndarray, steps: int = 30, log: bool = False, costs=None) -> float:
-    """Minimum of ``cost`` over the span of ``grid``: the best grid point, then
-    golden-section between its neighbours (a global look first, so a local dip is not
-    taken for the answer); on log x with ``log``. ``costs``: the grid's, if known."""
-    costs = [cost(g) for g in grid] if costs is None else costs
-    i = int(np.argmin(costs))
-    fwd, back = (math.log, math.exp) if log else (float, float)
-    a, c = fwd(grid[max(i - 1, 0)]), fwd(grid[min(i + 1, len(grid) - 1)])
-    for _ in range(steps):
-        m1, m2 = c - 0.618 * (c - a), a + 0.618 * (c - a)
-        if cost(back(m1)) < cost(back(m2)):
-            c = m2
-        else:
-            a = m1
-    return back(0.5 * (a + c))
-
-
-def speed_range(rec: Recording, base: PlantConfig) -> tuple[float, float]:
-    """Where a Stribeck speed can be seen in ``rec`` (model units): from one encoder
-    count per sample to the fastest speed recorded. From the data, not from ``base``:
-    a guess of ws must not steer its estimate."""
-    q = base.encoder_resolution * base.model_per_rad / base.sample_time
-    fastest = float(np.max(np.abs(rec.omega))) * base.model_per_rad
-    return q, max(fastest, 10.0 * q)
-
-
-def shoot_stiction(rec: Recording, config: PlantConfig, fs_hi: float, ws_range):
-    """(fs, ws) by multiple shooting over the breakaway segments: the pair whose
-    simulated breakaways, from the measured rest state and with the recorded voltage,
-    follow the encoder best. For each ws (a log grid over ``ws_range``, then
-    golden-section) the best fs in [fc, fs_hi] (a grid, then golden-section). The
-    sliding fit rests on the few, coarsely quantised samples below the Stribeck speed;
-    the moment of breakaway, and how fast the friction then falls to fc, pin both
-    down. None if the recording never sticks."""
-    starts, ends = breakaway_segments(rec)
-    if starts.size < 3:
+    except ValueError:
         return None
-    theta = rec.theta * config.model_per_rad
-    u, t = np.asarray(rec.u, dtype=float), np.asarray(rec.t, dtype=float)
-    fs_grid = np.linspace(config.fc, fs_hi, 13)
-
-    def sse(fs, ws):
-        return _shooting_sse(starts, ends, theta, u, t, config.replace(fs=fs, omega_s=ws).coeffs())
-
-    def best_fs(ws):
-        return _golden(lambda fs: sse(fs, ws), fs_grid, steps=20)
-
-    def cost(ws):
-        return sse(best_fs(ws), ws)
-
-    # 16 points over the 2-3 decades of ws_range: ~2.5 a decade
-    ws = _golden(cost, np.geomspace(*ws_range, 16), steps=10, log=True)
-    return best_fs(ws), ws
+    fs_max, _ = breakaway_torque(rec, base, values)
+    fs_hi = 1.5 * (fs_max if fs_max is not None else 1.5 * values["fc"])
+    return shoot_stiction(rec, fitted, max(fs_hi, 1.01 * values["fc"]), ws_range)
 
 
-def _values(p, ws) -> dict[str, float]:
-    J, kv, fc, a1, a2, tl, dfs = p
-    return {
-        "J": float(J),
-        "kv": float(kv),
-        "fc": float(fc),
-        "fs": float(fc + dfs),
-        "omega_s": float(ws),
-        "ripple_amplitude": float(math.hypot(a1, a2)),
-        "ripple_phase": float(math.atan2(a2, a1)),
-        "load_torque": float(tl),
+def _plausible(values: dict) -> bool:
+    return values["J"] > 0 and values["fc"] >= 0 and values["kv"] > -1e-9 and values["fs"] > 0
+
+
+def _stand_in(values: dict, unidentified: dict, base: PlantConfig, rec: Recording) -> None:
+    """What stands in for a parameter the sliding data do not give: without slow
+    sliding, fs from the breakaways (the largest torque the stuck shaft withstood) or
+    the given plant's; ws and the ripple the given plant's."""
+    if "omega_s" in unidentified:
+        values["omega_s"] = base.omega_s
+        fs, _ = breakaway_torque(rec, base, values)
+        values["fs"] = max(fs if fs is not None else base.fs, values["fc"])
+    if "ripple_amplitude" in unidentified:
+        values["ripple_amplitude"] = base.ripple_amplitude
+        values["ripple_phase"] = base.ripple_phase
+
+
+def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, seed):
+    """1 sigma: a moving-block bootstrap over 1 s blocks of windows, ws searched again
+    in each draw; combined with the change when the window is doubled."""
+    win = prob.win
+    block = max(1, int(round(BLOCK_S / (window * g.h))))
+    starts = np.arange(0, max(len(win) - block, 0) + 1)
+    n_blocks = max(1, int(math.ceil(len(win) / block)))
+    rng = np.random.default_rng(seed)
+    keys = [k for k in FITTED if k != "ripple_phase"]
+    samples = []
+    for _ in range(draws):
+        first = rng.choice(starts, n_blocks)
+        rows = (first[:, None] + np.arange(block)[None, :]).ravel()
+        rows = rows[rows < len(win)]
+        ws, _, _, _ = prob.search_ws(*ws_range, rows=rows, grid=11, steps=12)
+        p, _ = prob.solve(ws, rows)
+        samples.append(_values(p, ws, base))
+    sigma = {
+        k: float(np.nanstd([s[k] for s in samples])) if samples else float("nan") for k in keys
     }
+    ph = np.array([s["ripple_phase"] for s in samples])
+    sigma["ripple_phase"] = float(np.std(np.angle(np.exp(1j * (ph - values["ripple_phase"])))))
+    # discretisation and model error: what a window twice as long changes
+    long = _Problem(g, base, 2 * window, noise, lag)
+    long.drop, long.fixed_ws = prob.drop, prob.fixed_ws
+    if len(long.win) >= MIN_WINDOWS:
+        ws2, p2, *_ = _solve_all(long, *ws_range)
+        other = _values(p2, ws2, base)
+        for k in keys:
+            if math.isfinite(other[k]) and math.isfinite(values[k]):
+                sigma[k] = math.hypot(sigma[k], other[k] - values[k])
+    if prob.fixed_ws is not None:
+        # fs from the breakaways: its distance from the sliding fit's is the spread
+        # the two ways of seeing it leave; ws from the breakaways has none to state
+        sigma["fs"] = math.hypot(sigma["fs"], values["fs"] - prob.fs_sliding)
+        sigma["omega_s"] = float("nan")
+    # a stand-in is no estimate: no spread to state
+    if tb.COLUMNS.index("dfs") in prob.drop:
+        sigma["omega_s"] = sigma["fs"] = float("nan")
+    if tb.COLUMNS.index("a1") in prob.drop:
+        sigma["ripple_amplitude"] = sigma["ripple_phase"] = float("nan")
+    return sigma

@@ -52,7 +52,9 @@ UNITS = {
 
 
 def recording_from_bag(path, episode=None):
-    """(Recording, the plant's recorded parameters) of the longest episode (or ``episode``)."""
+    """(Recording, the plant's recorded parameters, the episode) of the longest episode
+    (or ``episode``). The voltage is the applied one where the bag has it (plant_truth,
+    or an ``applied_voltage`` topic), else the command (the fit limits it to U0)."""
     from theodolite_bag.episodes import episodes
     from theodolite_bag.reader import BagError
     from theodolite_bag.streams import load
@@ -62,7 +64,7 @@ def recording_from_bag(path, episode=None):
         raise BagError(f"{path}: no encoder topic (sensor_msgs/msg/JointState): nothing to fit")
     eps = [e for e in episodes(rec) if e.n > 1]
     if episode is not None:
-        eps = [e for e in eps if e.index == episode or e.name == episode]
+        eps = [e for e in eps if str(e.index) == str(episode) or e.name == episode]
     if not eps:
         raise BagError(f"{path}: no episode with encoder samples")
     ep = max(eps, key=lambda e: e.n)
@@ -70,15 +72,34 @@ def recording_from_bag(path, episode=None):
     if "true_u_applied" in d:
         # plant_truth at sample k+1 holds the voltage applied from k to k+1
         u = np.append(d["true_u_applied"][1:], np.nan)
-    elif "u" in d:
+    elif "applied_voltage" in rec.streams:
+        u = _answers(rec, d, "applied_voltage")
+    elif "u" in d and np.isfinite(d["u"]).any():
         u = d["u"]  # the command answering sample k, held until k+1
     else:
-        raise BagError(f"{path}: no voltage (plant_truth, controller_state or motor_voltage)")
+        raise BagError(f"{path}: no voltage (plant_truth, applied_voltage or motor_voltage)")
     keep = np.isfinite(u)
     keep[-1] = False
     cut = np.flatnonzero(~keep)
     n = int(cut[0]) + 1 if cut.size else len(u)  # up to the first sample without a voltage
     return Recording(d["t"][:n], d["y"][:n], d["omega"][:n], u[:n]), ep.plant_params, ep
+
+
+def _answers(rec, d: dict, role: str) -> np.ndarray:
+    """Per encoder sample, the first message of ``role`` received at or after it (the
+    voltage that answers it); the fit's lag search corrects a recorder that logs the
+    voltage of an interval with the sample that ends it."""
+    enc = rec.streams["encoder"]
+    order = np.argsort(enc.cols["stamp_ns"], kind="stable")
+    stamps = np.rint(d["stamp"] * 1e9).astype(np.int64)
+    pos = np.clip(np.searchsorted(enc.cols["stamp_ns"][order], stamps), 0, len(order) - 1)
+    log = enc.log[order][pos]
+    v = rec.streams[role]
+    at = np.searchsorted(v.log, log, side="left")
+    out = np.full(len(log), np.nan)
+    ok = at < len(v.log)
+    out[ok] = v.cols["value"][at[ok]]
+    return out
 
 
 def _base_config(params: dict, args):
@@ -104,18 +125,28 @@ def params_yaml(node: str, result: Fit, base) -> str:
 
 def report(result: Fit, base, truth: dict | None = None) -> str:
     unit = "deg" if base.model_units == "paper" else "rad"
+    counts = result.noise / base.encoder_resolution if base.encoder_resolution else float("nan")
     lines = [
         f"fitted {result.windows} windows of sliding samples ({result.intervals} intervals); "
-        f"torque-balance residual rms {result.residual_rms:.3g} N*m",
+        f"torque-balance residual rms {result.residual_rms:.3g} N*m; encoder noise "
+        f"{result.noise:.3g} rad ({counts:.2g} counts); voltage lag {result.lag:+d} sample",
+        f"+- is 1 sigma: a block bootstrap over 1 s of windows ({result.draws} draws) "
+        "combined with the change at twice the window length",
         f"{'parameter':18} {'estimate':>12} {'+-':>10}  unit",
     ]
     for key in FITTED:
         sig = result.sigma.get(key, float("nan"))
-        line = f"{key:18} {result.values[key]:12.6g} {sig:10.2g}  {UNITS[key].format(a=unit)}"
+        given = key in result.unidentified or (
+            key == "ripple_phase" and "ripple_amplitude" in result.unidentified
+        )
+        shown = "given" if given else f"{sig:10.2g}"
+        line = f"{key:18} {result.values[key]:12.6g} {shown:>10}  {UNITS[key].format(a=unit)}"
         if truth and truth.get(key):
             off = 100 * (result.values[key] / truth[key] - 1)
             line += f"   (recorded plant: {truth[key]:.6g}, {off:+.2f} %)"
         lines.append(line)
+    for key, why in result.unidentified.items():
+        lines.append(f"not identifiable: {key}: {why} (the plant file keeps the given value)")
     return "\n".join(lines)
 
 
@@ -175,7 +206,7 @@ def fit_cmd(args) -> int:
     plot_out = check_file(args.plot or Path(Path(args.bag).name + "-fit.png"))
     rec, params, _ep = recording_from_bag(args.bag, args.episode)
     base = _base_config(params, args)
-    result = fit(rec, base, window=args.window, seed=args.seed)
+    result = fit(rec, base, window=args.window, seed=args.seed, bootstrap=args.bootstrap)
     try:
         fitted = result.config(base)
     except ValueError as err:  # e.g. a negative friction: the data did not pin it down
@@ -200,7 +231,7 @@ def run_cmd(args) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from theodolite_bag.recorder import SNAPSHOT_TOPIC, Recorder
+    from theodolite_bag.recorder import Recorder
     from theodolite_common.outputs import check_new_dir
 
     from .live import EpisodeClient, EpisodeError
@@ -228,32 +259,7 @@ def run_cmd(args) -> int:
     rc = 0
     restore: dict = {}
     try:
-        client.wait_ready(60.0)
-        if feed is None:
-            restore = _play_on_controller(client, args.scale)
-        else:
-            mode = client.get_values("controller", ["reference_mode"])["reference_mode"]
-            if mode != "topic":
-                raise EpisodeError(
-                    f"the controller's reference_mode is {mode!r}; --reference topic needs 'topic'"
-                )
-        recorder.snapshot_parameters()
-        # the plant's parameters (motor constants, model units) must precede the episode:
-        # a fit without them would run on the defaults, and say nothing
-        wait = recorder.SNAPSHOT_TIMEOUT + 2.0
-        if not _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
-            raise EpisodeError(
-                f"the parameters of {args.plant} and {args.controller} did not reach the bag "
-                f"in {wait:g} s"
-            )
-        # the recorder finds topics on a timer and subscribes then: until it has a
-        # message of each loop stream, the episode's first samples may go unrecorded
-        # (seen: the first 3-58 samples missing, the fit's profile then out of step)
-        streams = ("encoder", "motor_voltage", "controller_state")
-        loop = [node.resolve_topic_name(t) for t in streams]
-        if not _wait_until(lambda: all(recorder.stats.get(t, _NONE).count for t in loop), 30.0):
-            missing = [t for t in loop if not recorder.stats.get(t, _NONE).count]
-            raise EpisodeError(f"the recorder got nothing on {', '.join(missing)} in 30 s")
+        restore = _ready_to_record(client, recorder, node, feed, args)
         if feed is not None:
             feed.start(client.last_episode + 1)
         recorder.start_episode(candidate="identification", gains={})
@@ -282,6 +288,43 @@ def run_cmd(args) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return rc
+
+
+def _ready_to_record(client, recorder, node, feed, args) -> dict:
+    """Wait until the graph, the parameters and the recorder are ready; switch the
+    controller to the profile (unless it reads the topic). Returns what to restore."""
+    from theodolite_bag.recorder import SNAPSHOT_TOPIC
+
+    from .live import EpisodeError
+
+    client.wait_ready(60.0)
+    restore: dict = {}
+    if feed is None:
+        restore = _play_on_controller(client, args.scale)
+    else:
+        mode = client.get_values("controller", ["reference_mode"])["reference_mode"]
+        if mode != "topic":
+            raise EpisodeError(
+                f"the controller's reference_mode is {mode!r}; --reference topic needs 'topic'"
+            )
+    recorder.snapshot_parameters()
+    # the plant's parameters (motor constants, model units) must precede the episode:
+    # a fit without them would run on the defaults, and say nothing
+    wait = recorder.SNAPSHOT_TIMEOUT + 2.0
+    if not _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
+        raise EpisodeError(
+            f"the parameters of {args.plant} and {args.controller} did not reach the bag "
+            f"in {wait:g} s"
+        )
+    # the recorder finds topics on a timer and subscribes then: until it has a
+    # message of each loop stream, the episode's first samples may go unrecorded
+    # (seen: the first 3-58 samples missing, the fit's profile then out of step)
+    streams = ("encoder", "motor_voltage", "controller_state")
+    loop = [node.resolve_topic_name(t) for t in streams]
+    if not _wait_until(lambda: all(recorder.stats.get(t, _NONE).count for t in loop), 30.0):
+        missing = [t for t in loop if not recorder.stats.get(t, _NONE).count]
+        raise EpisodeError(f"the recorder got nothing on {', '.join(missing)} in 30 s")
+    return restore
 
 
 def _play_on_controller(client, scale: float) -> dict:
@@ -385,7 +428,10 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--ra", type=float, help="armature resistance (default: the bag's)")
     f.add_argument("--ke", type=float, help="back-EMF coefficient (default: the bag's)")
     f.add_argument("--model-units", choices=("paper", "si"), help="default: the bag's")
-    f.add_argument("--window", type=int, default=10, help="samples per fitted window")
+    f.add_argument(
+        "--window", type=int, default=20, help="half-length M of the fitted windows (samples)"
+    )
+    f.add_argument("--bootstrap", type=int, default=100, help="bootstrap draws for the +-")
     f.add_argument("--seed", type=int, default=0, help="bootstrap seed")
     f.add_argument(
         "--compare", action="store_true", help="print each estimate against the bag's plant"

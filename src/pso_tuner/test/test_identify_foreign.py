@@ -1,0 +1,103 @@
+"""Identification on recordings it did not design: other experiments, another
+integrator (64 RK4 sub-steps), encoder noise, jittered times, saturated commands, bags
+written by rosbags with only the encoder and a voltage topic."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from pso_tuner.identify import Recording, fit, random_plant
+from pso_tuner.identify_corpus import Case, simulate, write_bag
+from theodolite_plant.config import PlantConfig
+
+FIVE = ("J", "kv", "fc", "fs", "ripple_amplitude")
+
+
+def _case(name, design, units, seed, **kw) -> Case:
+    base = PlantConfig(model_units=units)
+    truth = random_plant(np.random.default_rng(seed), base)
+    return Case(name, design, base.replace(**truth), seed=seed, truth=truth, **kw)
+
+
+def _recording(case: Case) -> Recording:
+    run = simulate(case)
+    u = run.u_applied if case.voltage_topic == "applied_voltage" else run.u_cmd
+    return Recording(run.t, run.theta, run.omega, u)
+
+
+def test_a_foreign_bag_with_only_encoder_and_voltage_is_fitted(tmp_path):
+    case = _case("pd", "pd", "si", 3, duration=20.0, noise_counts=2.0, jitter=True)
+    write_bag(simulate(case), case, tmp_path / "bag")
+    out = tmp_path / "plant.yaml"
+    res = subprocess.run(
+        [sys.executable, "-m", "pso_tuner.identify_tool", "fit", str(tmp_path / "bag")]
+        + ["--model-units", "si", "--params-out", str(out), "--plot", str(tmp_path / "f.png")]
+        + ["--bootstrap", "20"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "1 sigma" in res.stdout and "not identifiable" not in res.stdout, res.stdout
+    got = yaml.safe_load(out.read_text())["plant"]["ros__parameters"]
+    for key in FIVE:
+        assert got[key] == pytest.approx(case.truth[key], rel=0.05), key
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "design, units, noise, topic",
+    [("adrc", "paper", 1.0, "motor_voltage"), ("openloop", "si", 2.0, "applied_voltage"),
+     ("velocity", "si", 1.0, "motor_voltage")],
+)  # fmt: skip
+def test_other_designs_are_identified_and_their_sigma_covers_the_truth(design, units, noise, topic):
+    case = _case(design, design, units, 11, duration=25.0, noise_counts=noise, voltage_topic=topic)
+    f = fit(_recording(case), PlantConfig(model_units=units), bootstrap=30)
+    assert not f.unidentified, f.unidentified
+    for key in FIVE:
+        err = f.values[key] - case.truth[key]
+        assert abs(err) <= 0.05 * case.truth[key], (key, err / case.truth[key])
+        # 4 sigma: fails where the +- is several times too small, not by chance
+        assert abs(err) <= 4 * f.sigma[key] + 1e-3 * case.truth[key], (key, err, f.sigma[key])
+
+
+def test_without_slow_sliding_the_stribeck_speed_is_reported_not_identifiable():
+    h = 1e-3
+    t = np.arange(int(20 / h)) * h
+    fast = 0.8 * (2 / math.pi) * np.arcsin(np.sin(2 * math.pi * t / 2.5))  # +-0.8 rad triangle
+    case = _case("fast", "pd", "si", 5, duration=20.0, reference=fast)
+    f = fit(_recording(case), PlantConfig(model_units="si"), bootstrap=10)
+    assert "omega_s" in f.unidentified and "slow ramps" in f.unidentified["omega_s"]
+    assert "ripple_amplitude" not in f.unidentified
+    for key in ("J", "kv", "fc", "ripple_amplitude"):
+        assert f.values[key] == pytest.approx(case.truth[key], rel=0.05), key
+    assert math.isnan(f.sigma["omega_s"])
+
+
+def test_without_motion_over_a_ripple_period_the_ripple_is_reported_not_identifiable():
+    h = 1e-3
+    t = np.arange(int(20 / h)) * h
+    period = 2 * math.pi / 79  # rad, the ripple's
+    small = 0.3 * period * np.sin(2 * math.pi * t / 4.0)  # slow sliding through zero, too
+    case = _case("small", "pd", "si", 6, duration=20.0, reference=small)
+    f = fit(_recording(case), PlantConfig(model_units="si"), bootstrap=10)
+    assert "ripple_amplitude" in f.unidentified
+    assert "constant-speed run" in f.unidentified["ripple_amplitude"]
+    assert f.values["J"] == pytest.approx(case.truth["J"], rel=0.05)
+    assert f.values["fc"] == pytest.approx(case.truth["fc"], rel=0.10)
+
+
+def test_the_fit_needs_no_encoder_velocity():
+    # a recorder's velocity may be anything: the fit reads the angle only
+    case = _case("pd", "pd", "si", 8, duration=15.0)
+    rec = _recording(case)
+    junk = Recording(rec.t, rec.theta, np.full_like(rec.theta, 7.0), rec.u)
+    a = fit(rec, PlantConfig(model_units="si"), bootstrap=3).values
+    b = fit(junk, PlantConfig(model_units="si"), bootstrap=3).values
+    assert a == b
