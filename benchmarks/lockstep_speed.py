@@ -9,7 +9,8 @@ its end), everything on ``use_sim_time``.
 
 * ``processes``: ``theodolite-plant`` and ``theodolite-controller`` as two processes
   (optionally ``theodolite-record`` as a third: ``--record`` records controller_state
-  and plant_truth, as a lockstep recording should, ``--record full`` every loop topic),
+  and plant_truth, as a lockstep recording should, and writes the encoder topic from
+  the rows, ``--record full`` every loop topic; the bag's topics are printed),
   in a ROS domain of their own, each in its own process group, always stopped. This
   script waits for the plant to hold, resets it and watches ``/clock`` (best effort,
   raw, never deserialised) until the stamp of the episode's last sample; wall time
@@ -22,8 +23,8 @@ that is not counted) and prints each and the best. The bare rclpy anchor
 (``anchor.py``: a JointState out, a Float64 back, in lockstep) runs in the same
 invocation, on both executors before the graph and on EventsExecutor again after
 it; the best anchor run is the floor. Across processes the goal is >= 0.8 x that
-floor, in one process >= 3x real time. Load average is printed: the machine is
-shared.
+floor (>= 0.85 with the lean recorder), in one process >= 3x real time. Load
+average is printed: the machine is shared.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ from theodolite_common.isolation import claim_domain  # noqa: E402
 from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa: E402
 
 GOAL_RATIO = 0.8  # across processes: x the bare rclpy pair's lockstep speed (anchor.py)
+#: with the lean recorder (which also writes the encoder topic from the rows): x anchor
+GOAL_LEAN = 0.85
 GOAL_ONE = 3.0  # x real time, both nodes in one process
 #: what the recorder records: in lockstep the batched rows hold every value of the
 #: per-sample topics (docs/graph.md), and recording those too costs each loop process
@@ -83,90 +86,117 @@ def _executor(kind: str | None, context):
     return cls(context=context)
 
 
+def _start_graph(procs, args, n: int, logs: Path) -> None:
+    """Recorder (with --record), controller and plant, each a process of its own."""
+    _, _, values = controller_params()
+    if args.record:
+        procs.start(
+            [
+                str(graphproc.BIN / "theodolite-record"),
+                "-o",
+                str(logs / "bag"),
+                "--no-snapshot",
+                *RECORDED[args.record],
+            ],
+            name="recorder",
+        )
+    procs.start(
+        graphproc.node_command(
+            "controller", args.executor, ["-p", "use_sim_time:=true", *ros_params(values)]
+        ),
+        name="controller",
+    )
+    plant = {
+        "use_sim_time": os.environ.get("PLANT_SIM", "true"),
+        "clock_mode": "lockstep",
+        "episode_samples": n,
+        "clock_period": os.environ.get("CLOCK_PERIOD", "0.01"),
+    }
+    ros = [x for k, v in plant.items() for x in ("-p", f"{k}:={v}")]
+    procs.start(graphproc.node_command("plant", args.executor, ros), name="plant")
+
+
+class _Observer:
+    """This process's view of the graph: the plant's /clock (best effort, raw, never
+    deserialised) and its reset service."""
+
+    def __init__(self, ctx):
+        import rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from std_srvs.srv import Trigger
+
+        self.node = node = rclpy.create_node("lockstep_speed", context=ctx)
+        # (EventsExecutor delivered no raw /clock message here: the observer spins
+        # the executor that does)
+        self.ex = _executor("single", ctx)
+        self.ex.add_node(node)
+        self.stamp, self.wall = 0, 0.0
+        # best effort: a reliable reader here (as first written) slowed the loop ten
+        # times over, the plant's /clock writer waiting on its acknowledgements
+        watch = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        node.create_subscription(Clock, "/clock", self._on_clock, watch, raw=True)
+        self.reset = node.create_client(Trigger, "plant/reset")
+
+    def _on_clock(self, data: bytes):
+        sec, nsec = struct.unpack_from("<iI", data, 4)
+        self.stamp, self.wall = sec * 1_000_000_000 + nsec, time.monotonic()
+
+    def wait_ready(self, readers: dict, timeout: float = 30.0):
+        deadline = time.monotonic() + timeout
+        while not self.reset.service_is_ready() or any(
+            self.node.count_subscribers(t) < k for t, k in readers.items()
+        ):
+            if time.monotonic() > deadline:
+                raise RuntimeError("graph not up")
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def idle(self, since: float, quiet=0.3, timeout=300.0):
+        """Until the plant holds (publishes nothing once an episode has its samples)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() - max(self.wall, since) < quiet:
+            self.ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() > end:
+                raise RuntimeError("the plant never went idle")
+
+    def episode(self, n: int) -> float:
+        """Reset the plant; wall seconds until the stamp of the episode's last sample."""
+        from std_srvs.srv import Trigger
+
+        # the reset publishes the episode's sample 0 one period after the last
+        target = self.stamp + n * round(T * 1e9)
+        t0 = time.monotonic()
+        fut = self.reset.call_async(Trigger.Request())
+        while self.stamp < target:
+            self.ex.spin_once(timeout_sec=0.1)
+            if time.monotonic() - t0 > 30 + n * T * 10:
+                raise RuntimeError(
+                    f"episode stuck {(target - self.stamp) / 1e6:g} ms of sim time before its end"
+                )
+        wall = self.wall - t0
+        end = time.monotonic() + 10
+        while not fut.done() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.05)  # the reset's response, if still queued
+        assert fut.done(), "the plant never answered its reset"
+        return wall
+
+
 def across_processes(args, n: int) -> list[float]:
     import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-    from std_srvs.srv import Trigger
 
     claim_domain()  # for the processes and this process's own context
-    env = dict(os.environ)
-    _, _, values = controller_params()
     logs = graphproc.logdir("lockstep_speed-")
     speeds = []
-    with Processes(logs, env) as procs:
-        if args.record:
-            procs.start(
-                [
-                    str(graphproc.BIN / "theodolite-record"),
-                    "-o",
-                    str(logs / "bag"),
-                    "--no-snapshot",
-                    *RECORDED[args.record],
-                ],
-                name="recorder",
-            )
-        procs.start(
-            graphproc.node_command(
-                "controller", args.executor, ["-p", "use_sim_time:=true", *ros_params(values)]
-            ),
-            name="controller",
-        )
-        procs.start(
-            graphproc.node_command(
-                "plant",
-                args.executor,
-                [
-                    "-p",
-                    f"use_sim_time:={os.environ.get('PLANT_SIM', 'true')}",
-                    "-p",
-                    "clock_mode:=lockstep",
-                    "-p",
-                    f"episode_samples:={n}",
-                    "-p",
-                    f"clock_period:={os.environ.get('CLOCK_PERIOD', '0.01')}",
-                ],
-            ),
-            name="plant",
-        )
+    with Processes(logs, dict(os.environ)) as procs:
+        _start_graph(procs, args, n, logs)
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
         try:
-            node = rclpy.create_node("lockstep_speed", context=ctx)
-            # (EventsExecutor delivered no raw /clock message here: the observer spins
-            # the executor that does)
-            ex = _executor("single", ctx)
-            ex.add_node(node)
-            seen = {"stamp": 0, "wall": 0.0}
-
-            def on_clock(data: bytes):
-                sec, nsec = struct.unpack_from("<iI", data, 4)
-                seen["stamp"], seen["wall"] = sec * 1_000_000_000 + nsec, time.monotonic()
-
-            # best effort: a reliable reader here (as first written) slowed the loop ten
-            # times over, the plant's /clock writer waiting on its acknowledgements
-            watch = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-            node.create_subscription(Clock, "/clock", on_clock, watch, raw=True)
-
-            def idle(quiet=0.3, timeout=300.0):
-                # the plant holds (publishes nothing) once an episode has its samples
-                end = time.monotonic() + timeout
-                while time.monotonic() - max(seen["wall"], t_start) < quiet:
-                    ex.spin_once(timeout_sec=0.05)
-                    if time.monotonic() > end:
-                        raise RuntimeError("the plant never went idle")
-
-            reset = node.create_client(Trigger, "plant/reset")
-            deadline = time.monotonic() + 30
+            obs = _Observer(ctx)
             readers = {"encoder": 1 + ("encoder" in RECORDED.get(args.record, ()))}
             if args.record:
                 readers["plant_truth"] = 1
-            while not reset.service_is_ready() or any(
-                node.count_subscribers(t) < k for t, k in readers.items()
-            ):
-                if time.monotonic() > deadline:
-                    raise RuntimeError("graph not up")
-                ex.spin_once(timeout_sec=0.05)
+            obs.wait_ready(readers)
             time.sleep(1.0)  # the recorder subscribes to every topic
             pids = procs.pids()
             cpus = (
@@ -182,26 +212,10 @@ def across_processes(args, n: int) -> list[float]:
             # start-up may have ended before this observer matched its /clock writer,
             # or still be running unseen, so the first reset may find it anywhere
             for episode in range(args.episodes + 1):
-                t_start = time.monotonic()
-                idle()
+                obs.idle(time.monotonic())
                 procs.check_alive()
                 cpu0 = {k: graphproc.cpu_seconds(p) for k, p in pids.items()}
-                # the reset publishes the episode's sample 0 one period after the last
-                target = seen["stamp"] + n * round(T * 1e9)
-                t0 = time.monotonic()
-                fut = reset.call_async(Trigger.Request())
-                while seen["stamp"] < target:
-                    ex.spin_once(timeout_sec=0.1)
-                    if time.monotonic() - t0 > 30 + n * T * 10:
-                        raise RuntimeError(
-                            f"episode stuck {(target - seen['stamp']) / 1e6:g} "
-                            "ms of sim time before its end"
-                        )
-                wall = seen["wall"] - t0
-                end = time.monotonic() + 10
-                while not fut.done() and time.monotonic() < end:
-                    ex.spin_once(timeout_sec=0.05)  # the reset's response, if still queued
-                assert fut.done(), "the plant never answered its reset"
+                wall = obs.episode(n)
                 if episode == 0:
                     continue
                 cpu = {
@@ -215,10 +229,25 @@ def across_processes(args, n: int) -> list[float]:
                     + f"; load {graphproc.load()}",
                     flush=True,
                 )
-            node.destroy_node()
+            obs.node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
+    if args.record:
+        _describe_bag(logs / "bag")
     return speeds
+
+
+def _describe_bag(bag: Path) -> None:
+    """What the recorder wrote: every tool reads a lean recording's encoder topic."""
+    from theodolite_bag.reader import Bag, BagError
+
+    try:
+        with Bag(bag) as b:
+            counts = ", ".join(f"{t.name} {t.count}" for t in b.topics)
+    except BagError as err:
+        print(f"  recording: {err}")
+        return
+    print(f"  recording {bag}: {counts}")
 
 
 def one_process(args, n: int) -> list[float]:
@@ -312,10 +341,11 @@ def main(argv=None) -> int:
             best = max(speeds)
             ratio = best / floor
             if layout == "processes":
-                verdict = "MET" if ratio >= GOAL_RATIO else "MISSED"
+                goal = GOAL_LEAN if args.record == "lean" else GOAL_RATIO
+                verdict = "MET" if ratio >= goal else "MISSED"
                 print(
                     f"across processes: best {best:.2f}x real time = {ratio:.2f} x the "
-                    f"anchor's best {floor:.2f}x   goal >= {GOAL_RATIO:g} x anchor: {verdict}"
+                    f"anchor's best {floor:.2f}x   goal >= {goal:g} x anchor: {verdict}"
                 )
             else:
                 verdict = "MET" if best >= GOAL_ONE else "MISSED"

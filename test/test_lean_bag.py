@@ -90,7 +90,8 @@ def _by_plant_episode(rec) -> dict:
 def test_a_lean_lockstep_bag_reads_as_the_full_one(tmp_path):
     full_bag, lean_bag = _record(tmp_path)
     full_rec, lean_rec = load(full_bag), load(lean_bag)
-    assert "/encoder" not in {t.name for t in lean_rec.topics}
+    # the recorder writes the encoder from the rows (theodolite_bag.derived)
+    assert "/encoder" in {t.name for t in lean_rec.topics}
     assert lean_rec.derived == {"encoder": "/plant_truth"} and full_rec.derived == {}
 
     # the encoder read from the rows is the encoder as published, sample by sample

@@ -113,8 +113,12 @@ def info(args) -> dict:
     for t in topics:
         rate = "" if t["rate_hz"] is None else f"{t['rate_hz']:9.1f} Hz"
         print(f"  {t['name']:<{width}}  {t['type']:<{twidth}}  {t['count']:8d} msgs {rate}")
+    names = {t["name"] for t in topics}
     for role, source in rec.derived.items():
-        print(f"  ({role}: no topic; read from the rows of {source})")
+        if rec.roles.get(role) in names:
+            print(f"  ({rec.roles[role]}: written by the recorder from the rows of {source})")
+        else:
+            print(f"  ({role}: no topic; read from the rows of {source})")
     print(f"episodes:  {len(eps)}")
     for e in out["episodes"]:
         print(
@@ -198,16 +202,31 @@ def _print_metrics(rows, units, deg: bool) -> None:
 def plot_cmd(args) -> int:
     from theodolite_common.outputs import check_file
 
-    from .plot import plot_episodes
-
     out = check_file(args.output or Path(Path(args.bag).name + ".png"))
-    _, eps = _episodes(args)
-    files = plot_episodes(
-        eps, out, overlay=args.overlay, deg=not args.rad, title=Path(args.bag).name
+    files = plot_bag(
+        args.bag,
+        out,
+        overlay=args.overlay,
+        deg=not args.rad,
+        episodes=args.episode,
+        prefix=args.prefix,
     )
     for f in files:
         print(f)
     return 0
+
+
+def plot_bag(
+    bag, out, *, overlay=False, deg=True, episodes=None, prefix="", title=None
+) -> list[Path]:
+    """``theodolite-bag plot``: the figure(s) of the bag's episodes (``episodes``:
+    indices or names, default all) in ``out``; the files written. The tuner draws its
+    before/after figure with this too."""
+    from .plot import plot_episodes
+
+    args = argparse.Namespace(bag=Path(bag), prefix=prefix, episode=episodes)
+    _, eps = _episodes(args)
+    return plot_episodes(eps, out, overlay=overlay, deg=deg, title=title or Path(bag).name)
 
 
 def export_cmd(args) -> int:

@@ -16,6 +16,8 @@ Episode markers: :meth:`Recorder.mark` writes a ``std_msgs/String`` whose data i
 JSON object (``{"label": ..., "wall_time_ns": ..., **data}``) into the bag on
 ``/tuner/episode`` and also publishes it there, so other recorders see it. The
 recorder does not subscribe to its own marker topic (its marks are already in the bag).
+A recording of ``plant_truth`` without ``encoder`` gets an ``encoder`` topic all the
+same, written from the rows (:mod:`.derived`).
 :meth:`Recorder.snapshot_parameters` writes every node's current parameters as
 ``rcl_interfaces/ParameterEvent`` messages on ``/recorder/parameter_snapshot``, so a
 bag started after the nodes still says which plant and gains it shows.
@@ -50,7 +52,11 @@ from rclpy.serialization import serialize_message
 
 from theodolite_common.intake import Intake
 
+from . import derived
+from .sinks import Sink, TopicStats, subscription_qos
 from .writer import BagWriter
+
+__all__ = ["EPISODE_TOPIC", "SNAPSHOT_TOPIC", "Recorder", "TopicStats", "message_class"]
 
 EPISODE_TOPIC = "/tuner/episode"
 SNAPSHOT_TOPIC = "/recorder/parameter_snapshot"
@@ -69,77 +75,8 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
 
 
-def subscription_qos(offered, depth: int) -> QoSProfile:
-    """rosbag2's adaptation: match every publisher, lose nothing they would deliver.
-
-    The depth (default 10000) must outlast the recorder's worst stall: at load
-    average 12 on 2 cores, 5 topics at 4 kHz lost ~0.5 % with depth 1000 and nothing
-    with 10000 (memory goes only to samples actually queued). The publisher's history
-    depth also bounds what DDS can re-send to a stalled reader: with the graph's LOOP
-    depth of 10, 5 topics at 2 kHz were still loss-free there, 5 at 4 kHz were not.
-    """
-    offered = list(offered)
-    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    latched = bool(offered) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
-    )
-    if not offered:
-        reliable = True  # nothing to adapt to: this project's streams are all reliable
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
-
-
 def is_hidden(topic: str) -> bool:
     return any(part.startswith("_") for part in topic.split("/"))
-
-
-@dataclass
-class TopicStats:
-    count: int = 0
-    gaps: int = 0  # missing publication sequence numbers (meaningful with one publisher)
-    last_seq: int = -1
-
-
-class _Sink:
-    """One recorded topic: its :class:`~theodolite_common.intake.Intake` and what
-    :meth:`drain` writes from it.
-
-    The recorder takes from every topic on a timer (``Recorder.DRAIN_PERIOD``) rather
-    than in a callback per message: one executor wake costs tens of microseconds of
-    Python, and several 1 kHz topics made the wakes most of the recorder's CPU (and
-    capped its intake near 2k msg/s on a busy 2-core machine). Messages wait in the
-    DDS reader meanwhile (depth ``Recorder.depth``), and keep their receive and send
-    times from DDS, so the bag's log times are when they arrived, not when they were
-    taken.
-    """
-
-    __slots__ = ("write", "channel", "stats", "intake")
-
-    def __init__(self, writer: BagWriter, channel: int, stats: TopicStats, intake: Intake):
-        self.write = writer.write
-        self.channel = channel
-        self.stats = stats
-        self.intake = intake
-
-    def drain(self, limit: int) -> int:
-        """Write what is queued, at most ``limit`` messages; return how many."""
-        n = 0
-        st = self.stats
-        for msg, info in self.intake.take(limit):
-            received = info["received_timestamp"] or time.time_ns()
-            self.write(self.channel, msg, received, info["source_timestamp"] or received)
-            n += 1
-            seq = info["publication_sequence_number"]
-            if seq is not None:
-                if st.last_seq >= 0 and seq > st.last_seq + 1:
-                    st.gaps += seq - st.last_seq - 1
-                st.last_seq = seq
-        st.count += n
-        return n
 
 
 @dataclass
@@ -164,7 +101,7 @@ class Recorder:
 
     The recorder's timers run in a callback group of their own (unless one is given),
     so in a MultiThreadedExecutor they do not wait for the node's other callbacks. Its
-    topics are read by timer (see ``_Sink``), so any executor spins it, rclpy's
+    topics are read by timer (see :class:`~.sinks.Sink`), so any executor spins it, rclpy's
     EventsExecutor included.
     """
 
@@ -214,6 +151,9 @@ class Recorder:
         # the poll runs from the timer (executor thread) and from snapshot_parameters
         # (the caller's thread): both may find the same service ready
         self._snapshot_lock = threading.Lock()
+        # drains run from the timer and from settle/close (another thread): one at a
+        # time, and none once the bag is closed
+        self._drain_lock = threading.Lock()
         self.discover()
         self._timer = node.create_timer(discovery_period, self.discover, callback_group=self._cbg)
         self._drain_timer = node.create_timer(
@@ -261,15 +201,36 @@ class Recorder:
         channel = self.writer.add_topic(topic, type_name, offered, type_hash)
         stats = self.stats.setdefault(topic, TopicStats())
         intake = Intake(self.node, cls, topic, subscription_qos(offered, self.depth), raw=True)
-        self._subs[topic] = _Sink(self.writer, channel, stats, intake)
+        sink = self._subs[topic] = Sink(self.writer, channel, stats, intake)
+        target = derived.target_topic(topic)
+        if target is not None and not self._want(target) and target not in self._subs:
+            # a recording that leaves the encoder out: written from the rows, with the
+            # QoS its publishers offer
+            infos = self.node.get_publishers_info_by_topic(target)
+            qos = [i.qos_profile for i in infos if i.topic_type == derived.TARGET_TYPE]
+            stats = self.stats.setdefault(target, TopicStats())
+            sink.derive = derived.EncoderFromRows(self.writer, target, qos or offered, stats)
 
     def drain(self) -> int:
         """Write what every topic has queued now; return how many messages."""
-        if self._closed:
-            return 0
-        # a copy: snapshot_parameters may add a topic from another thread meanwhile
-        sinks = list(self._subs.values())
-        return sum(sink.drain(self.DRAIN_LIMIT) for sink in sinks if sink is not None)
+        with self._drain_lock:
+            if self._closed:
+                return 0
+            # a copy: snapshot_parameters may add a topic from another thread meanwhile
+            sinks = list(self._subs.values())
+            return sum(sink.drain(self.DRAIN_LIMIT) for sink in sinks if sink is not None)
+
+    def settle(self, quiet: float = 0.1, timeout: float = 2.0) -> None:
+        """Drain until nothing has come for ``quiet`` seconds (or ``timeout``): what
+        was sent just before, the last batch of an episode's rows, is then in the bag."""
+        end = time.monotonic() + timeout
+        last = time.monotonic()
+        while not self._closed and time.monotonic() < end:
+            if self.drain():
+                last = time.monotonic()
+            elif time.monotonic() - last >= quiet:
+                return
+            time.sleep(self.DRAIN_PERIOD / 4)
 
     # -- markers -------------------------------------------------------------------
 
@@ -415,17 +376,18 @@ class Recorder:
 
     def close(self) -> None:
         """Finish the bag first (the part that matters), then drop the ROS entities."""
-        if self._closed:
-            return
-        # everything DDS delivered until now goes into the bag (bounded: a publisher
-        # still at 1 kHz keeps adding while the backlog is written)
-        for sink in self._subs.values():
-            if sink is not None:
-                for _ in range(10):
-                    if not sink.drain(self.DRAIN_LIMIT):
-                        break
-        self._closed = True
-        self.writer.close()
+        with self._drain_lock:
+            if self._closed:
+                return
+            # everything DDS delivered until now goes into the bag (bounded: a publisher
+            # still at 1 kHz keeps adding while the backlog is written)
+            for sink in self._subs.values():
+                if sink is not None:
+                    for _ in range(10):
+                        if not sink.drain(self.DRAIN_LIMIT):
+                            break
+            self._closed = True
+            self.writer.close()
         for timer in (self._timer, self._drain_timer, self._snapshot_timer):
             if timer is not None:
                 with suppress(Exception):

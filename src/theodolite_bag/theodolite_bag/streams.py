@@ -10,8 +10,9 @@ encoder if it is the only one (``prefix`` picks one rig out of several).
   :func:`theodolite_common.diagnostics.rows` reads them (batched, or one a message in
   older bags). A bag without an encoder topic whose plant_truth rows carry the encoder reading
   (``position``, ``velocity``, ``episode``; a lockstep recording of the batched
-  streams alone) gets its encoder stream from those rows (:func:`encoder_from_truth`;
-  ``Recording.derived`` says so)
+  streams alone, recorded before the recorder wrote the encoder from the rows,
+  :mod:`.derived`) gets its encoder stream from those rows (:func:`encoder_from_truth`);
+  ``Recording.derived`` names the rows' topic for an encoder read or written from them
 - reference, motor_voltage, applied_voltage (Float64; applied_voltage only in bags
   recorded before plant_truth carried it alone): ``value``
 - episode markers (String with a JSON object, on ``.../episode``): dicts
@@ -225,12 +226,24 @@ def load(path, prefix: str = "") -> Recording:
                 np.asarray(log, dtype=np.int64),
                 {"value": np.asarray(values, dtype=float)},
             )
-    if "encoder" not in rec.streams and "plant_truth" in rec.streams:
-        enc = encoder_from_truth(rec.streams["plant_truth"])
-        if enc is not None:
-            rec.streams["encoder"] = enc
-            rec.derived["encoder"] = enc.topic
+    truth = rec.streams.get("plant_truth")
+    if truth is not None:
+        enc = rec.streams.get("encoder")
+        if enc is None:
+            enc = encoder_from_truth(truth)
+            if enc is not None:
+                rec.streams["encoder"] = enc
+                rec.derived["encoder"] = truth.topic
+        elif is_derived(enc.log, truth.log):
+            rec.derived["encoder"] = truth.topic  # the recorder wrote it from the rows
     return rec
+
+
+def is_derived(encoder_log: np.ndarray, rows_log: np.ndarray) -> bool:
+    """True if every encoder message was logged when a plant_truth message was: the
+    recorder wrote it from that message's rows (:mod:`.derived`). Received messages
+    have receive times of their own."""
+    return len(encoder_log) > 0 and bool(np.isin(encoder_log, rows_log).all())
 
 
 #: plant_truth columns that repeat the encoder message of their sample
