@@ -63,6 +63,7 @@ class Budget:
         self.history: list[float] = []
         self.all_f: list[np.ndarray] = []
         self.all_pos: list[np.ndarray] = []
+        self.all_bound: list[np.ndarray] = []  # the bound each score was asked under
         self.best = (self.lo + self.hi) / 2
         self.best_f = math.inf
         self.start = time.perf_counter()
@@ -88,6 +89,16 @@ class Budget:
         else:
             x = self.lo + u * (self.hi - self.lo)
         return np.clip(x, self.lo, self.hi)
+
+    def unit(self, x: np.ndarray) -> np.ndarray:
+        """The unit coordinates of the box's points ``x`` (rows): :meth:`position`'s
+        inverse."""
+        x = np.asarray(x, dtype=float)
+        if self.space == "log":
+            u = np.log(x / self.lo) / np.log(self.hi / self.lo)
+        else:
+            u = (x - self.lo) / (self.hi - self.lo)
+        return np.clip(u, 0.0, 1.0)
 
     def evaluate(self, u: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
         """Scores of one generation (``particles`` x D unit coordinates); non-finite
@@ -116,9 +127,19 @@ class Budget:
         self.history.append(self.best_f)
         self.all_f.append(f)
         self.all_pos.append(pos)
+        asked = np.full(len(pos), math.inf) if bound is None else np.array(bound, dtype=float)
+        self.all_bound.append(asked)
         self.bar.update(1)
         self.bar.set_postfix_str(f"best W={self.best_f:.4g}", refresh=False)
         return f
+
+    def exact(self) -> tuple[np.ndarray, np.ndarray]:
+        """(every point so far, its score where pruning could not have hidden it, inf
+        elsewhere): a score above the bound it was asked under is inf with pruning and
+        finite without, so choices made from these are the same either way."""
+        f = np.concatenate(self.all_f)
+        known = np.where(f <= np.concatenate(self.all_bound), f, math.inf)
+        return np.concatenate(self.all_pos), known
 
     def result(self, **info) -> OptimizerResult:
         self.bar.close()

@@ -47,7 +47,7 @@ def minimize(
     ``polish = False`` its L-BFGS-B finish, which would spend evaluations beyond the
     budget.
 
-    Pruning: scipy keeps a trial iff its score <= its target's; :func:`_de_stage`
+    Pruning: scipy keeps a trial iff its score <= its target's; :func:`stage`
     mirrors the population's scores and passes them as the bound, so a pruned trial
     is rejected exactly as its true score would have been.
     """
@@ -63,12 +63,12 @@ def minimize(
     stages = [(strategy, s.iterations - last), (finish, last)]
     for name, generations in stages:
         if generations:
-            population = _de_stage(budget, rng, population, name, generations, mutation,
+            population = stage(budget, rng, population, name, generations, mutation,
                                    recombination)  # fmt: skip
     return budget.result(method="de", strategy=strategy, finish=finish, last=last, space=space)
 
 
-def _de_stage(budget, rng, population, strategy, generations, mutation, recombination):
+def stage(budget, rng, population, strategy, generations, mutation, recombination):
     """``generations`` of scipy's DE from ``population`` (unit box); its final one."""
     from scipy.optimize import differential_evolution
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from . import de, pso
+from . import de, portfolio, pso
 from .budget import Budget, Fitness, latin_hypercube
 from .settings import METHOD_NAMES, OptimizerResult, OptimizerSettings, check_method
 
@@ -45,7 +45,11 @@ def _pso(fitness: Fitness, s: OptimizerSettings, progress: bool, desc: str) -> O
 
 #: method name -> the function that runs it, ``(fitness, settings, progress, desc,
 #: **options)``; :func:`minimize` dispatches through this table.
-METHODS: dict[str, Callable[..., OptimizerResult]] = {"pso": _pso, "de": de.minimize}
+METHODS: dict[str, Callable[..., OptimizerResult]] = {
+    "portfolio": portfolio.minimize,
+    "pso": _pso,
+    "de": de.minimize,
+}
 
 
 def register(name: str, run: Callable[..., OptimizerResult]) -> None:

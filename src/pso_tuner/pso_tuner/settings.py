@@ -18,7 +18,7 @@ import numpy as np
 
 #: The methods the package ships (optimizers.METHODS runs them). A benchmark may add
 #: its own with optimizers.register, which extends this list.
-METHOD_NAMES: list[str] = ["pso", "de"]
+METHOD_NAMES: list[str] = ["portfolio", "pso", "de"]
 
 
 def check_method(method: str) -> str:
@@ -30,7 +30,8 @@ def check_method(method: str) -> str:
 
 @dataclass(frozen=True)
 class OptimizerSettings:
-    """An optimiser run's settings; the PSO defaults are the paper's (model.md "Tuning")."""
+    """An optimiser run's settings; the budget and PSO coefficients are the paper's
+    (model.md "Tuning"), the method the portfolio (``method = "pso"``: the paper's)."""
 
     iterations: int = 250  # G: generations of the budget
     particles: int = 30  # m: candidates per generation
@@ -50,8 +51,9 @@ class OptimizerSettings:
     # compares it with (exact: the run is unchanged); its score is then reported as inf
     prune: bool = True
     # the optimiser optimizers.minimize runs on the iterations x particles budget:
-    # "pso" is the paper's; see optimizers.METHODS
-    method: str = "pso"
+    # "portfolio" (DE restarts and a polish, which finds narrow good regions), "pso"
+    # (the paper's, for its reproduction) or "de"; see optimizers.METHODS
+    method: str = "portfolio"
     # minimum loop margins a candidate must keep on the plant's linear part (0: none),
     # with margin_delay samples of computation delay (pso_tuner.analysis): a candidate
     # short of them is screened out like an unstable observer. NLSEF law only

@@ -36,14 +36,14 @@ def run(method, fitness=sphere, settings=SMALL, **options):
 
 
 def test_an_unknown_method_is_refused_with_the_choices_named():
-    with pytest.raises(ValueError, match=r"'nope'; choose one of \['pso', 'de'\]"):
+    with pytest.raises(ValueError, match=r"'nope'; choose one of \['portfolio', 'pso', 'de'\]"):
         pso.PSOSettings(method="nope")
-    assert pso.PSOSettings().method == "pso"
+    assert pso.PSOSettings().method == "portfolio"
 
 
-def test_the_default_path_is_the_papers_pso_bit_for_bit():
+def test_method_pso_is_the_papers_pso_bit_for_bit():
     a = pso.minimize(sphere, SMALL, progress=False)
-    b = optimizers.minimize(sphere, SMALL, progress=False)
+    b = optimizers.minimize(sphere, SMALL.replace(method="pso"), progress=False)
     for field in ("positions", "fitness", "history", "best"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
 
@@ -90,8 +90,10 @@ def test_candidates_stay_in_bounds_even_when_the_minimum_is_outside(method):
 def test_finds_a_known_minimum_and_the_best_never_gets_worse(method, fitness, minimum):
     s = pso.PSOSettings(iterations=150, particles=20, seed=3)
     res = run(method, fitness, s)
-    # the paper's PSO stalls in Rosenbrock's curved valley, 5 % of the box short of it
-    tol = 0.06 if (method, fitness) == ("pso", rosenbrock) else 0.01
+    # the paper's PSO stalls in Rosenbrock's curved valley, 5 % of the box short of it;
+    # the portfolio's short restarts and axis-wise polish creep along it too
+    slow = method in ("pso", "portfolio") and fitness is rosenbrock
+    tol = 0.06 if slow else 0.01
     np.testing.assert_allclose(res.best / SCALE, minimum / SCALE, atol=tol)
     assert np.all(np.diff(res.history) <= 0)
     assert res.history[-1] == res.best_fitness == fitness(res.best[None])[0]

@@ -12,7 +12,7 @@ from adrc_controller.config import ControllerConfig
 from pso_tuner import pso, tuning
 from theodolite_plant.config import PlantConfig
 
-SMALL = pso.PSOSettings(iterations=6, particles=5, seed=11)
+SMALL = pso.PSOSettings(iterations=6, particles=5, seed=11, method="pso")
 REF = np.full(300, math.radians(0.4))  # 0.3 s episodes keep the tests quick
 NTSM = ControllerConfig(law="ntsm")
 

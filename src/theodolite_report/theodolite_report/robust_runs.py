@@ -72,9 +72,10 @@ def load(name: str) -> Scenario:
 
 def budget(sc: Scenario, quick: bool) -> Budget:
     """The scenario's own budget, or the tiny --quick one."""
+    paper = sc.pso.replace(method="pso")  # the page compares the paper's PSO, both ways
     if not quick:
-        return Budget(sc.pso, sc.spread.samples, sc.spread.check_samples, False)
-    s = sc.pso.replace(iterations=QUICK["iterations"], particles=QUICK["particles"])
+        return Budget(paper, sc.spread.samples, sc.spread.check_samples, False)
+    s = paper.replace(iterations=QUICK["iterations"], particles=QUICK["particles"])
     return Budget(s, QUICK["samples"], QUICK["check"], True)
 
 

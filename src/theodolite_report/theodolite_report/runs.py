@@ -81,8 +81,9 @@ def observer_tests(cfg) -> dict:
 
 
 def tune(v: Scenario, mode: Mode, progress: bool) -> pso.PSOResult:
-    """The PSO on the ESO gains of the candidate the scenario names, as the tuner runs it."""
-    settings = v.pso
+    """The PSO on the ESO gains of the candidate the scenario names, as the tuner runs it
+    with ``method = "pso"``: the paper's optimiser, whatever the tuner's default."""
+    settings = v.pso.replace(method="pso")
     if mode.pso_iterations:
         settings = settings.replace(iterations=mode.pso_iterations, particles=mode.pso_particles)
     duration = mode.pso_duration or v.pso_duration
