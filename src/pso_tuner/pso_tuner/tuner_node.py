@@ -423,11 +423,10 @@ class Tuner(Node):
         (self.bag / "tuned.yaml").write_text(
             tuned_yaml(self.guard.values["controller"], settings_after, comment)
         )
-        if before_ep is not None and after_ep is not None:
-            plot_before_after(
-                before_ep, after_ep, self.bag / "before_after.png", sc.id, settings_after
-            )
-        self.get_logger().info(f"wrote {self.bag}/summary.json, tuned.yaml, before_after.png")
+        drawn = before_ep is not None and after_ep is not None
+        drawn = drawn and plot_before_after(self.recorder, self.bag / "before_after.png", sc.id)
+        figure = ", before_after.png" if drawn else " (no recording: no before_after.png)"
+        self.get_logger().info(f"wrote {self.bag}/summary.json, tuned.yaml{figure}")
         return summary
 
     #: node_main.run spins the node while shutdown() runs: restoring takes service calls
@@ -460,24 +459,20 @@ def distinct_best(res, k: int, decimals: int = 9) -> list[tuple[np.ndarray, floa
     return picks
 
 
-def plot_before_after(before: Episode, after: Episode, path: Path, title: str, params: dict):
-    """The bag tool's overlay figure of the two live episodes."""
-    from theodolite_bag.episodes import Episode as Recorded
-    from theodolite_bag.plot import plot_episodes
+def plot_before_after(recorder: Recorder | None, path: Path, title: str) -> bool:
+    """The recording's "before" and "after" episodes drawn as ``theodolite-bag plot
+    --overlay -e before -e after`` draws them (one plotting path: SI from the bag's
+    parameters, the true disturbance from plant_truth). The run is over, so the
+    recording is finished first. False, and no figure, without a recording."""
+    if recorder is None:
+        return False
+    from theodolite_bag.bag_tool import plot_bag
 
-    recorded = [
-        Recorded(
-            index=i,
-            name=name,
-            plant_episode=ep.episode,
-            start_ns=int(ep.stamp[0] * 1e9),
-            end_ns=int(ep.stamp[-1] * 1e9),
-            data={**ep.state, "t": ep.t, "y": ep.y, "omega": ep.omega},
-            controller_params=params,
-        )
-        for i, (name, ep) in enumerate((("before", before), ("after", after)))
-    ]
-    plot_episodes(recorded, path, overlay=True, title=f"{title}: before and after tuning")
+    recorder.settle()  # the "after" episode's last batch of rows may be on its way
+    recorder.close()
+    title = f"{title}: before and after tuning"
+    plot_bag(recorder.writer.path, path, overlay=True, episodes=["before", "after"], title=title)
+    return True
 
 
 def main(args=None) -> int:
