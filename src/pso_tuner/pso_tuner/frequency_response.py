@@ -16,8 +16,10 @@ Each ``G_x,d`` is the H1 estimate over whole periods of the excitation, each per
 DFT taken at the excited bins: ``G = sum X_m D_m* / sum |D_m|^2``, with its coherence
 ``|sum X_m D_m*|^2 / (sum |X_m|^2 sum |D_m|^2)`` (1 for a linear noise-free loop; what
 noise, friction or quantisation add in a period that is not the excitation's response
-lowers it). A ratio's coherence is the smaller of its two. The first ``skip`` periods
-(the transient) are left out; at least two periods are averaged.
+lowers it). A ratio's coherence is the smaller of its two. The first ``skip`` samples
+(the transient) are left out, and whole periods from there on averaged, at least two: in
+the periodic steady state a period may start anywhere (a shift turns each spectrum by
+the same phase, which the ratios cancel).
 
 Margins are read from the measured L at its lines: crossings of ``|L| = 1`` and of the
 phase through -180 deg, interpolated by cubic splines of log|L| and the unwrapped phase
@@ -114,7 +116,7 @@ def estimate(
     period: int,
     sample_time: float,
     u_applied=None,
-    skip: int = 1,
+    skip: int = 0,
     bins: np.ndarray | None = None,
 ) -> Measurement:
     """P, L, S and T from sample-aligned records (SI), the excitation ``d`` periodic
@@ -122,8 +124,8 @@ def estimate(
     arrays = [np.asarray(a, dtype=float) for a in (d, y, u, u_fb)]
     arrays.append(arrays[2] if u_applied is None else np.asarray(u_applied, dtype=float))
     n = min(len(a) for a in arrays)
-    whole = n // period - skip
-    a, b = skip * period, (skip + max(whole, 0)) * period
+    whole = max((n - skip) // period, 0)
+    a, b = skip, skip + whole * period
     seg = [x[a:b].reshape(-1, period) for x in arrays]
     # a period with a sample missing (a realtime loop's skipped sample or outage) is
     # left out whole: what is averaged are whole periods
@@ -131,8 +133,8 @@ def estimate(
     periods = int(keep.sum())
     if periods < 2:
         raise MeasurementError(
-            f"{n} samples hold {n // period} periods of {period} samples, {periods} of them "
-            f"complete after the {skip} to settle: at least 2 are needed to average"
+            f"{n} samples hold {whole} periods of {period} samples after the {skip} to "
+            f"settle, {periods} of them complete: at least 2 are needed to average"
         )
     seg = [x[keep] for x in seg]
     spectra = [np.fft.rfft(x, axis=1) for x in seg]

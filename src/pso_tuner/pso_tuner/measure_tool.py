@@ -8,7 +8,7 @@
 Live, it switches the controller's excitation on (``excitation`` multisine or chirp,
 its band, lines and peak voltage; the controller adds it to its output before the
 limit and records it in controller_state), resets the plant so that an episode starts
-with the excitation's first period, records ``--settle`` + ``--periods`` periods and
+with the excitation's first period, records ``--settle`` s and ``--periods`` periods and
 switches the excitation off again (also on failure). In lockstep (the graph on
 use_sim_time) every command answers its sample within the sample: the analysis's
 delay 0. In realtime a command that arrives late slips a sample; the share of late
@@ -29,8 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -38,28 +36,6 @@ import numpy as np
 from theodolite_common.cli import doc_parser
 
 from . import frequency_response as fr
-
-EXCITATION = (
-    "excitation",
-    "excitation_amplitude",
-    "excitation_low",
-    "excitation_high",
-    "excitation_lines",
-    "excitation_period",
-)
-
-
-class _NONE:
-    count = 0
-
-
-def _wait_until(predicate, timeout: float) -> bool:
-    import time
-
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not predicate():
-        time.sleep(0.05)
-    return bool(predicate())
 
 
 def excitation_values(args) -> dict:
@@ -71,111 +47,6 @@ def excitation_values(args) -> dict:
         "excitation_lines": int(args.lines),
         "excitation_period": float(args.period_s),
     }
-
-
-def _samples_needed(values: dict, sample_time: float, periods: int) -> int:
-    from adrc_controller import excitation
-    from adrc_controller.config import ControllerConfig
-
-    cfg = ControllerConfig(sample_time=sample_time, voltage_limit=math.inf, **values)
-    return excitation.design(cfg).period * periods
-
-
-def _wait_recording(node, recorder, topics) -> None:
-    """Until the loop's parameters and a message of each topic are in the bag: the
-    prediction needs the former, and the episode's first samples the recorder's
-    subscriptions (found on a timer)."""
-    from theodolite_bag.recorder import SNAPSHOT_TOPIC
-
-    from .live import EpisodeError
-
-    recorder.snapshot_parameters()
-    wait = recorder.SNAPSHOT_TIMEOUT + 2.0
-    if not _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
-        raise EpisodeError(
-            f"the parameters of the loop's nodes did not reach the bag in {wait:g} s"
-        )
-    loop = [node.resolve_topic_name(t) for t in topics]
-    if not _wait_until(lambda: all(recorder.stats.get(t, _NONE).count for t in loop), 30.0):
-        missing = [t for t in loop if not recorder.stats.get(t, _NONE).count]
-        raise EpisodeError(f"the recorder got nothing on {', '.join(missing)} in 30 s")
-
-
-def run_live(args) -> Path:
-    """Run the excitation on the live graph and record it into ``args.output``."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from theodolite_bag.recorder import Recorder
-    from theodolite_common.outputs import check_new_dir
-
-    from .live import EpisodeClient, EpisodeError
-
-    out = check_new_dir(args.output)
-    values = excitation_values(args)
-    rclpy.init(args=args.ros_args)
-    node = rclpy.create_node("measure")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    halt = threading.Event()
-
-    def spin_until_halted():
-        while not halt.is_set():
-            executor.spin_once(timeout_sec=0.02)
-
-    spin = threading.Thread(target=spin_until_halted, daemon=True)
-    client = EpisodeClient(node, args.controller, args.plant, timeout=30.0)
-    spin.start()
-    recorder = None
-    restore: dict = {}
-    try:
-        client.wait_ready(60.0)
-        own = client.get_values("controller", [*EXCITATION, "sample_time", "use_sim_time"])
-        if own["excitation"] is None:
-            raise EpisodeError("the controller has no excitation parameter (not this project's)")
-        lockstep = bool(own.pop("use_sim_time"))
-        sample_time = float(own.pop("sample_time"))
-        # and a few more: a period with the episode's first or last sample missing
-        # from the bag is not whole
-        n = _samples_needed(values, sample_time, args.settle + args.periods) + 20
-        # lockstep: the batched rows hold every per-sample value (docs/graph.md), and a
-        # reader of the per-sample topics would cost the loop a wake per sample
-        topics = ["controller_state", "plant_truth"]
-        if not lockstep:
-            topics += ["encoder", "motor_voltage"]
-        recorder = Recorder(node, out, topics)
-        ok, why = client.set_values("controller", values)
-        if not ok:
-            raise EpisodeError(f"the controller refused the excitation: {why}")
-        restore = own
-        _wait_recording(node, recorder, topics)
-        mode = "lockstep" if lockstep else "realtime"
-        print(f"measuring: {n} samples ({n * sample_time:.1f} s of loop time, {mode})", flush=True)
-        recorder.start_episode(candidate="frequency response", gains=values)
-        ep = client.run(
-            n,
-            timeout=args.timeout,
-            min_fraction=1.0 if lockstep else 0.9,
-            sample_time=None if lockstep else sample_time,
-        )
-        recorder.end_episode(candidate="frequency response", samples=len(ep.y))
-    finally:
-        if restore:
-            try:
-                client.set_values("controller", restore, timeout=30.0)
-            except EpisodeError as err:
-                print(
-                    f"theodolite-analyze: could not switch the excitation off: {err}",
-                    file=sys.stderr,
-                )
-        halt.set()
-        spin.join(10.0)
-        if recorder is not None:
-            recorder.close()
-        executor.shutdown(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return out
 
 
 # -- from a bag ------------------------------------------------------------------
@@ -256,7 +127,8 @@ def from_bag(path, args) -> dict:
     if period is None:
         period = fr.find_period(s["excitation"][np.isfinite(s["excitation"])])
     u_fb = s["u_cmd"] - s["excitation"]
-    m = fr.estimate(s["excitation"], s["y"], s["u"], u_fb, period, h, ua, skip=args.settle)
+    skip = round(args.settle / h)
+    m = fr.estimate(s["excitation"], s["y"], s["u"], u_fb, period, h, ua, skip=skip)
     late, judged = fr.late_share(s["u"], ua) if truth else (math.nan, 0)
     return {
         "measurement": m,
@@ -265,7 +137,7 @@ def from_bag(path, args) -> dict:
         "late": late,
         "judged": judged,
         "sample_time": h,
-        "zone": _fal_zone(s, cfg, plant, args.settle * period),
+        "zone": _fal_zone(s, cfg, plant, skip),
     }
 
 
@@ -370,7 +242,7 @@ def parser() -> argparse.ArgumentParser:
         "--period-s", type=float, default=0.0, help="excitation period (s); 0: the shortest"
     )
     p.add_argument("--periods", type=int, default=3, help="periods averaged (at least 2)")
-    p.add_argument("--settle", type=int, default=1, help="periods left out first (transient)")
+    p.add_argument("--settle", type=float, default=2.0, help="s left out first (the transient)")
     p.add_argument("--controller", default="controller")
     p.add_argument("--plant", default="plant")
     p.add_argument("--timeout", type=float, default=900.0, help="live: s of wall time at most")
@@ -396,6 +268,8 @@ def measure(args) -> int:
     plot_out = check_file(args.plot or Path(f"{(bag or args.output).name}-bode.png"))
     json_out = check_file(args.json) if args.json else None
     if bag is None:
+        from .measure_live import run_live
+
         bag = run_live(args)
         print(f"recorded into {bag}")
     res = from_bag(bag, args)
