@@ -1,12 +1,13 @@
 """Node ``tuner``: tunes the live controller through its parameter services and
 records every run to MCAP (docs/graph.md "Episode protocol").
 
-Modes: ``offline`` (default) runs PSO on the batch simulator, then confirms the best
-candidates with live episodes; ``online`` makes every fitness evaluation a live
-episode (small swarms; deterministic in lockstep). Each live episode: set the gains
-atomically (a refusal is logged and scores as failed), reset the plant (the
-controller follows the plant's episode number), run the scenario's reference,
-record it, score it with the simulator's metric code. At the end: the before/after
+Modes: ``offline`` (default) runs the optimiser ``method`` names (the portfolio unless
+told) on the batch simulator, then confirms the best candidates with live episodes;
+``online`` makes every fitness evaluation of the paper's PSO a live episode (small
+swarms; deterministic in lockstep). Each live episode: set the gains atomically (a
+refusal is logged and scores as failed), reset the plant (the controller follows the
+plant's episode number), run the scenario's reference, record it, score it with the
+simulator's metric code. At the end: the before/after
 summary (``summary.json``), a plot (``before_after.png``) and the tuned gains as a
 ROS parameter file (``tuned.yaml``, for ``--ros-args --params-file``), all in the bag
 folder.
@@ -42,7 +43,7 @@ from theodolite_common import metrics, node_main
 from theodolite_common.ros_params import ParameterGuard
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 
-from . import optimizers, pso, scenario, tuning
+from . import optimizers, portfolio, pso, scenario, tuning
 from .live import Episode, EpisodeClient, EpisodeError
 from .settings import OptimizerSettings
 
@@ -53,21 +54,23 @@ SCHEMA = Schema(
         ParamSpec(
             "mode",
             "offline",
-            "offline: PSO on the batch simulator, then live "
-            "confirmation; online: every evaluation a live episode",
+            "offline: the optimiser on the batch simulator, then "
+            "live confirmation; online: the paper's PSO, every evaluation a live episode",
             "",
             choices=("offline", "online"),
         ),
         ParamSpec("scenario", "S4", "scenario name (S1..S4) or path to a scenario TOML", ""),
         ParamSpec("candidate", "", "scenario candidate to tune (default: its [pso] tune)", ""),
-        ParamSpec("iterations", 40, "PSO iterations G", "", lo=1, hi=100000, integer=True),
-        ParamSpec("particles", 30, "PSO swarm size m", "", lo=1, hi=10000, integer=True),
-        ParamSpec("seed", 1, "PSO random seed", "", lo=0, hi=2**62, integer=True),
+        ParamSpec("iterations", 40, "generations G", "", lo=1, hi=100000, integer=True),
+        ParamSpec("particles", 30, "candidates m per generation", "", lo=1, hi=10000, integer=True),
+        ParamSpec("seed", 1, "optimiser random seed", "", lo=0, hi=2**62, integer=True),
         ParamSpec(
             "method",
             "",
-            "offline optimiser on the iterations x particles budget: pso (the paper's), "
-            "de (scipy's differential evolution); '' = the scenario's [pso] method",
+            "offline optimiser on the iterations x particles budget: portfolio (DE "
+            "restarts and a polish, the default), pso (the paper's), de (scipy's "
+            "differential evolution); '' = the scenario's [tuning] method (its default: "
+            "portfolio)",
             "",
             choices=("", *optimizers.METHODS),
         ),
@@ -352,8 +355,8 @@ class Tuner(Node):
             self._set_plant(plant)
 
     def _offline(self, sc, base, settings, values_of, n: int):
-        """PSO on the batch simulator, then the best distinct candidates live; the
-        best live one wins (the first on a tie)."""
+        """The optimiser on the batch simulator, then the best distinct candidates live;
+        the best live one wins (the first on a tie)."""
         ref = sc.reference.series(n, sc.sample_time)
         start = {"initial_angle": sc.reference.initial, "progress": False}
         what = f"{settings.method} {settings.iterations} x {settings.particles}"
@@ -372,6 +375,10 @@ class Tuner(Node):
             f"offline ({what}) in {res.wall_time:.2f} s, best simulated "
             f"{'score' if sc.spread else 'ITAE'} {res.best_fitness:.6g}"
         )
+        agreed = portfolio.agreement(res.info)
+        if agreed:
+            log = self.get_logger().warning if agreed[0] else self.get_logger().info
+            log(agreed[1])
         trials = []
         for i, (x, simulated) in enumerate(distinct_best(res, self.guard.values["confirm"])):
             _, m = self.episode(f"confirm {i}", values_of(x), n, sc.sample_time)
