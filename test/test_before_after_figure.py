@@ -39,8 +39,8 @@ def test_the_tuner_figure_draws_what_the_bag_tool_draws(tuned, tmp_path, capsys)
     tuner, tool = _by_key(curves_of(bag / "before_after.png")), _by_key(curves_of(out))
     assert tuner and tuner == tool
     for name in ("before", "after"):
-        z3 = tool["disturbance", name, "z3"]
-        f_true = tool["disturbance", name, "f_true"]
+        z3 = tool["disturbance", name, "z3_mean"]
+        f_true = tool["disturbance", name, "f_true_mean"]
         assert z3["samples"] == f_true["samples"] > 100
         # one scale: the estimate tracks the disturbance it estimates (a z3 left in
         # paper model units, deg/s^2 read as rad/s^2, would be 57x it)

@@ -8,8 +8,10 @@ is the one plotting path: ``theodolite-bag plot`` and the tuner's before/after f
 parameters; angles are shown in degrees (the paper's unit) or radians.
 
 The voltage panel shows the applied voltage (the plant's, else the commanded) as its
-moving average over ``VOLTAGE_WINDOW`` with the band of its minimum and maximum there:
-a law that switches every sample (NTSM) otherwise draws a solid band.
+moving average over ``WINDOW`` with the band of its minimum and maximum there: a law
+that switches every sample (NTSM) otherwise draws a solid band. So does the
+disturbance panel its z3 (the band too) and true total disturbance, which switch with
+the law and with the friction's sign at rest.
 
 What a figure shows is also written into the PNG (text chunk ``theodolite:curves``:
 per curve its panel, episode, series, sample count, range and a digest of its data),
@@ -34,7 +36,7 @@ from .episodes import sample_time
 #: the gains the box on a figure names (the rest are in the bag's parameter events)
 SHOWN_GAINS = ("b0", "beta1", "beta2", "beta3", "omega_o", "omega_c", "r", "ntsm_k")
 ROWS = ("angle", "error", "voltage", "velocity", "disturbance")
-VOLTAGE_WINDOW = 0.02  # s: the moving average of the voltage panel
+WINDOW = 0.02  # s: the moving average of the voltage and disturbance panels
 CURVES_KEY = "theodolite:curves"
 
 
@@ -137,33 +139,57 @@ def episode_curves(ep, overlay: bool = False, deg: bool = True) -> list[Curve]:
     add("velocity", "omega", d["omega"] * k, label("encoder"))
     if "true_omega" in d and not overlay:
         add("velocity", "true_omega", d["true_omega"] * k, "true", lw=0.8, ls=":")
+    n = max(1, round(WINDOW / h))
     if "z3" in d:
-        add("disturbance", "z3", d["z3"] * k, label("ESO estimate z3"))
+        text = label(f"ESO estimate z3, {_ms()} mean and min..max")
+        out.append(_smoothed(name, "disturbance", "z3_mean", d["t"], d["z3"] * k, n, h, text))
     if "f_true" in d:
-        add("disturbance", "f_true", d["f_true"] * k, label("true total disturbance"), ref=True)
-        out[-1].style.update(ls="--", lw=0.8)
+        text = label(f"true total disturbance, {_ms()} mean")
+        out.append(
+            _smoothed(
+                name,
+                "disturbance",
+                "f_true_mean",
+                d["t"],
+                d["f_true"] * k,
+                n,
+                h,
+                text,
+                {"ls": "--", "lw": 0.8, "ref": True},
+                band=False,
+            )
+        )
     return out
+
+
+def _ms() -> str:
+    return f"{WINDOW * 1e3:g} ms"
+
+
+def _smoothed(episode, panel, series, t, y, n, h, label, style=None, band=True) -> Curve:
+    """``y`` as its moving average over ``n`` samples, with the band of its minimum
+    and maximum there: a signal that switches every sample draws as a line."""
+    mean, lo, hi = moving_band(y, n)
+    data = _with_gaps({"t": t, "m": mean, "lo": lo, "hi": hi}, h)
+    spread = (data["lo"], data["hi"]) if band else None
+    return Curve(panel, episode, series, data["t"], data["m"], label, style or {}, spread)
 
 
 def _voltage_curves(ep, d: dict, h: float, overlay: bool) -> list[Curve]:
     """The applied voltage as its moving average and band (the commanded one where the
     bag has no applied voltage); single, the commanded one's average too."""
-    n = max(1, round(VOLTAGE_WINDOW / h))
-    ms = f"{VOLTAGE_WINDOW * 1e3:g} ms"
+    n = max(1, round(WINDOW / h))
     out = []
     applied = _applied(d)
     series = [("applied", applied)] if applied is not None else []
     if "u_cmd" in d and (applied is None or not overlay):
         series.append(("commanded", d["u_cmd"]))
     for i, (what, y) in enumerate(series):
-        mean, lo, hi = moving_band(y, n)
-        data = _with_gaps({"t": d["t"], "m": mean, "lo": lo, "hi": hi}, h)
         first = i == 0
-        text = None if overlay else f"{what}, {ms} mean" + (" and min..max" if first else "")
+        text = None if overlay else f"{what}, {_ms()} mean" + (" and min..max" if first else "")
         style = {"lw": 1.0} if first else {"lw": 0.8, "ls": ":"}
-        band = (data["lo"], data["hi"]) if first else None
         out.append(
-            Curve("voltage", ep.name, f"{what}_mean", data["t"], data["m"], text, style, band)
+            _smoothed(ep.name, "voltage", f"{what}_mean", d["t"], y, n, h, text, style, first)
         )
     return out
 
@@ -276,10 +302,12 @@ def _figure(group, out: Path, overlay: bool, deg: bool, head: str) -> Path:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="best", ncol=1 + len(group) // 8)
     if overlay:
-        ms = f"{VOLTAGE_WINDOW * 1e3:g} ms"
         for ax, text in (
-            (axes[2], f"applied voltage: {ms} mean, shaded min..max"),
-            (axes[-1], "solid: ESO z3, dashed: true total disturbance"),
+            (axes[2], f"applied voltage: {_ms()} mean, shaded min..max"),
+            (
+                axes[-1],
+                f"{_ms()} means: solid ESO z3 (shaded min..max), dashed true total disturbance",
+            ),
         ):
             ax.text(0.01, 0.92, text, transform=ax.transAxes, fontsize=7, va="top")
         warnings = sum(len(ep.notes) for ep in group)
