@@ -146,14 +146,18 @@ def _wait_recording(node, recorder, topics) -> None:
     subscriptions (found on a timer)."""
     from theodolite_bag.recorder import SNAPSHOT_TOPIC
 
-    recorder.snapshot_parameters()
-    wait = recorder.SNAPSHOT_TIMEOUT + 2.0
-    if not _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
-        raise EpisodeError(f"the loop's parameters did not reach the bag in {wait:g} s")
     loop = [node.resolve_topic_name(t) for t in topics]
     if not _wait_until(lambda: all(recorder.stats.get(t, _NONE).count for t in loop), 30.0):
         missing = [t for t in loop if not recorder.stats.get(t, _NONE).count]
         raise EpisodeError(f"the recorder got nothing on {', '.join(missing)} in 30 s")
+    wait = recorder.SNAPSHOT_TIMEOUT + 2.0
+    for _attempt in range(2):
+        # again once: a snapshot sent before the recorder's own reader of it had
+        # matched is lost (seen on a graph started a moment before, at load 12)
+        recorder.snapshot_parameters()
+        if _wait_until(lambda: recorder.stats.get(SNAPSHOT_TOPIC, _NONE).count >= 2, wait):
+            return
+    raise EpisodeError(f"the loop's parameters did not reach the bag in {2 * wait:g} s")
 
 
 def samples_needed(values: dict, sample_time: float, periods: int) -> int:
