@@ -3,6 +3,9 @@
 :func:`minimize` runs the method ``settings.method`` names on a batch fitness
 (m x D positions -> m scores) inside the box ``settings.lower .. upper``:
 
+- ``"portfolio"`` (the default): DE restarts, a main DE run from their best points and
+  a pattern-search polish on one budget (:mod:`portfolio`): it finds the narrow good
+  wells a single run misses (BENCHMARKS.md "Tuning over problem instances").
 - ``"pso"``: the paper's PSO, :func:`pso.minimize` itself (for the reproduction;
   bit-identical to calling it directly).
 - ``"de"``: scipy's differential evolution on log-scaled gains (:mod:`de`).
@@ -15,8 +18,9 @@ moves numpy's global random state. The result is a :class:`settings.OptimizerRes
 that generation's candidates.
 
 Pruning (the fitness's optional ``bound``) is used only where it cannot change the
-run: PSO compares a particle with its own best, DE a trial with its target, so a
-score known to exceed that reference may be reported as inf. A method that ranks a
+run: PSO compares a particle with its own best, DE a trial with its target, the
+polish a poll point with its centre, so a score known to exceed that reference may be
+reported as inf. A method that ranks a
 whole generation (CMA-ES) would get no bound.
 
 Why DE: measured on S4 at the paper's budget against the paper's PSO and CMA-ES
