@@ -168,8 +168,12 @@ def samples_needed(values: dict, sample_time: float, periods: int) -> int:
     return excitation.design(cfg).period * periods
 
 
-def _measure(loop, node, out, values, args) -> None:
+def _measure(loop, node, out, args) -> None:
     from theodolite_bag.recorder import Recorder
+
+    from .measure_tool import excitation_values
+
+    values = excitation_values(args, args.amplitude[0])
 
     own = loop.get([*EXCITATION, "sample_time", "use_sim_time"])
     if own["excitation"] is None:
@@ -183,18 +187,23 @@ def _measure(loop, node, out, values, args) -> None:
     topics = ["controller_state", "plant_truth"]
     if not lockstep:
         topics += ["encoder", "motor_voltage"]
+    mode = "lockstep" if lockstep else "realtime"
     with Recorder(node, out, topics) as recorder:
         loop.set(values)
         try:
             _wait_recording(node, recorder, topics)
-            mode = "lockstep" if lockstep else "realtime"
-            print(f"measuring: {n} samples ({n * h:.1f} s of loop time, {mode})", flush=True)
-            recorder.start_episode(candidate="frequency response", gains=values)
-            wall = loop.episode(n, h, args.timeout)
-            # the rows of the last batches: in the recorder's queue a moment after
-            time.sleep(0.5)
-            recorder.end_episode(candidate="frequency response", samples=n)
-            print(f"measured in {wall:.1f} s of wall time ({n * h / wall:.2f}x real time)")
+            for amplitude in args.amplitude:
+                values = excitation_values(args, amplitude)
+                loop.set(values)
+                label = f"frequency response, {amplitude:g} V"
+                print(f"measuring: {n} samples ({n * h:.1f} s of loop time, {mode}), "
+                      f"excitation {amplitude:g} V", flush=True)  # fmt: skip
+                recorder.start_episode(candidate=label, gains=values)
+                wall = loop.episode(n, h, args.timeout)
+                # the rows of the last batches: in the recorder's queue a moment after
+                time.sleep(0.5)
+                recorder.end_episode(candidate=label, samples=n)
+                print(f"measured in {wall:.1f} s of wall time ({n * h / wall:.2f}x real time)")
         finally:
             loop.set(own)  # the excitation off again (as it was)
 
@@ -206,10 +215,7 @@ def run_live(args) -> Path:
 
     from theodolite_common.outputs import check_new_dir
 
-    from .measure_tool import excitation_values
-
     out = check_new_dir(args.output)
-    values = excitation_values(args)
     rclpy.init(args=args.ros_args)
     node = rclpy.create_node("measure")
     executor = SingleThreadedExecutor()
@@ -227,7 +233,7 @@ def run_live(args) -> Path:
     spin.start()
     try:
         loop.wait_ready(60.0)
-        _measure(loop, node, out, values, args)
+        _measure(loop, node, out, args)
     finally:
         halt.set()
         spin.join(10.0)

@@ -38,10 +38,20 @@ from theodolite_common.cli import doc_parser
 from . import frequency_response as fr
 
 
-def excitation_values(args) -> dict:
+def _amplitudes(text: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected volts, e.g. 0.05 or 1,3,6") from None
+    if not values or not all(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: amplitudes must be > 0 V")
+    return values
+
+
+def excitation_values(args, amplitude: float) -> dict:
     return {
         "excitation": args.kind,
-        "excitation_amplitude": float(args.amplitude),
+        "excitation_amplitude": float(amplitude),
         "excitation_low": float(args.low),
         "excitation_high": float(args.high),
         "excitation_lines": int(args.lines),
@@ -89,27 +99,32 @@ def _configs(ep, args):
     return plant_config(ep.plant_params), cfg
 
 
-def from_bag(path, args) -> dict:
-    """Everything the report shows, estimated from the bag at ``path``."""
-    from theodolite_bag.episodes import episodes, sample_time
+def excited_episodes(path, args) -> list:
+    """The bag's episodes with an excitation (``--episode``: that one), in order."""
+    from theodolite_bag.episodes import episodes
     from theodolite_bag.reader import BagError
     from theodolite_bag.streams import load
 
-    rec = load(path)
     eps = [
         e
-        for e in episodes(rec)
+        for e in episodes(load(path))
         if "excitation" in e.data and np.nanmax(np.abs(e.data["excitation"])) > 0
     ]
     if args.episode is not None:
         eps = [e for e in eps if str(e.index) == args.episode or e.name == args.episode]
     if not eps:
         raise BagError(f"{path}: no episode with an excitation in controller_state")
-    ep = max(eps, key=lambda e: len(e.data["t"]))
+    if any("u" not in e.data or "y" not in e.data for e in eps):
+        raise BagError(f"{path}: no voltage or angle per sample")
+    return eps
+
+
+def from_episode(ep, args) -> dict:
+    """Everything the report shows, estimated from one episode of a bag."""
+    from theodolite_bag.episodes import sample_time
+
     d = ep.data
     h = sample_time(ep)
-    if "u" not in d or "y" not in d:
-        raise BagError(f"{path}: no voltage or angle per sample")
     if "u_cmd" not in d:
         d["u_cmd"] = d["u"]  # no record before the limit: the voltage sent is it
     truth = "true_u_applied" in d
@@ -137,6 +152,7 @@ def from_bag(path, args) -> dict:
         "late": late,
         "judged": judged,
         "sample_time": h,
+        "amplitude": float(np.nanmax(np.abs(s["excitation"]))),
         "zone": _fal_zone(s, cfg, plant, skip),
     }
 
@@ -165,6 +181,7 @@ def summary(res: dict) -> dict:
         "measured_margins": fr.margins(m.L).__dict__,
         "late_share": res["late"],
         "fal_zone_use": res["zone"],
+        "amplitude_V": res["amplitude"],
     }
     if res["controller"] is None:
         return out
@@ -234,7 +251,12 @@ def parser() -> argparse.ArgumentParser:
     src.add_argument("-o", "--output", type=Path, help="live: the bag folder to create")
     src.add_argument("--bag", type=Path, help="estimate from this bag instead")
     p.add_argument("--kind", choices=("multisine", "chirp"), default="multisine")
-    p.add_argument("--amplitude", type=float, default=0.05, help="peak of the excitation (V)")
+    p.add_argument(
+        "--amplitude",
+        type=_amplitudes,
+        default=[0.05],
+        help="peak of the excitation (V); several, comma-separated: an episode each",
+    )
     p.add_argument("--low", type=float, default=2.0, help="lowest frequency (rad/s)")
     p.add_argument("--high", type=float, default=200.0, help="highest frequency (rad/s)")
     p.add_argument("--lines", type=int, default=20, help="multisine lines")
@@ -272,17 +294,55 @@ def measure(args) -> int:
 
         bag = run_live(args)
         print(f"recorded into {bag}")
-    res = from_bag(bag, args)
-    sm = summary(res)
-    print_report(sm)
-    late = sm["late_share"]
+    results = [from_episode(ep, args) for ep in excited_episodes(bag, args)]
+    summaries = []
+    for res in results:
+        sm = summary(res)
+        if len(results) > 1:
+            print(f"excitation {res['amplitude']:.4g} V:")
+        print_report(sm)
+        summaries.append(sm)
+    late = summaries[0]["late_share"]
     mode = "lockstep" if not late > 0 else f"realtime, {100 * late:.1f} % of commands late"
-    frequency_plot.bode(res, plot_out, f"frequency response of {bag} ({mode})")
+    frequency_plot.bode(results[0], plot_out, f"frequency response of {bag} ({mode})")
     print(f"plot: {plot_out}")
+    if len(results) > 1:
+        amp_out = plot_out.with_name(f"{plot_out.stem}-amplitudes.png")
+        print_amplitudes(summaries)
+        res = results[0]
+        pred = None
+        if res["controller"] is not None:
+            w = np.geomspace(res["measurement"].L.w[0], res["measurement"].L.w[-1], 300)
+            pred = (w, fr.prediction(res["plant"], res["controller"], w)["L"])
+        frequency_plot.loop_gains(
+            [(f"{r['amplitude']:.3g} V", r["measurement"]) for r in results],
+            pred,
+            amp_out,
+            f"loop gain against excitation amplitude ({bag}, {mode})",
+        )
+        print(f"plot: {amp_out}")
     if json_out is not None:
+        out = summaries[0] if len(summaries) == 1 else {"amplitudes": summaries}
         with replacing(json_out) as tmp:
-            tmp.write_text(json.dumps(sm, indent=1, default=float), encoding="utf-8")
+            tmp.write_text(json.dumps(out, indent=1, default=float), encoding="utf-8")
     return 0
+
+
+def print_amplitudes(summaries: list[dict]) -> None:
+    """The margins and loop gain at crossover per excitation amplitude."""
+    print("excitation (V)  crossover (rad/s)  phase margin (deg)  gain margin  lower gain margin")
+    for sm in summaries:
+        m = sm["measured_margins"]
+        print(
+            f"{sm['amplitude_V']:14.4g}  {m['crossover']:17.4g}  {m['phase_margin']:18.2f}  "
+            f"{m['gain_margin']:11.4g}  {m['lower_gain_margin']:17.4g}"
+        )
+    if "predicted_margins" in summaries[0]:
+        p = summaries[0]["predicted_margins"]
+        print(
+            f"{'linear model':>14}  {p['crossover']:17.4g}  {p['phase_margin']:18.2f}  "
+            f"{p['gain_margin']:11.4g}  {p['lower_gain_margin']:17.4g}"
+        )
 
 
 def main(argv) -> int:
