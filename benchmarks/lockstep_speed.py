@@ -39,7 +39,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import anchor  # noqa: E402
 import graphproc  # noqa: E402
-from loop_health import LOOP_TOPICS, controller_params, ros_params  # noqa: E402
+from loop_health import LOOP_TOPICS, controller_params  # noqa: E402
 
 from theodolite_common.isolation import claim_domain  # noqa: E402
 from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa: E402
@@ -86,6 +86,15 @@ def _executor(kind: str | None, context):
     return cls(context=context)
 
 
+def _ros_params(values: dict) -> list[str]:
+    """``-p name:=value`` for each; strings quoted, as YAML reads ``off`` as false."""
+    out = []
+    for k, v in values.items():
+        text = repr(v) if isinstance(v, float | str) else str(v).lower()
+        out += ["-p", f"{k}:={text}"]
+    return out
+
+
 def _start_graph(procs, args, n: int, logs: Path) -> None:
     """Recorder (with --record), controller and plant, each a process of its own."""
     _, _, values = controller_params()
@@ -102,7 +111,7 @@ def _start_graph(procs, args, n: int, logs: Path) -> None:
         )
     procs.start(
         graphproc.node_command(
-            "controller", args.executor, ["-p", "use_sim_time:=true", *ros_params(values)]
+            "controller", args.executor, ["-p", "use_sim_time:=true", *_ros_params(values)]
         ),
         name="controller",
     )

@@ -203,9 +203,10 @@ class Recorder:
         intake = Intake(self.node, cls, topic, subscription_qos(offered, self.depth), raw=True)
         sink = self._subs[topic] = Sink(self.writer, channel, stats, intake)
         target = derived.target_topic(topic)
-        if target is not None and not self._want(target) and target not in self._subs:
-            # a recording that leaves the encoder out: written from the rows, with the
-            # QoS its publishers offer
+        excluded = self._exclude is not None and self._exclude.search(target or "")
+        if target and not (self._want(target) or excluded or target in self._subs):
+            # a recording that leaves the encoder out (not one told to exclude it):
+            # written from the rows, with the QoS its publishers offer
             infos = self.node.get_publishers_info_by_topic(target)
             qos = [i.qos_profile for i in infos if i.topic_type == derived.TARGET_TYPE]
             stats = self.stats.setdefault(target, TopicStats())
