@@ -48,7 +48,7 @@ class Response:
 
     @property
     def db(self) -> np.ndarray:
-        return 20 * np.log10(np.abs(self.value))
+        return 20 * np.log10(np.maximum(np.abs(self.value), 1e-300))
 
     @property
     def phase(self) -> np.ndarray:
@@ -194,8 +194,12 @@ def margins(L: Response, fine: int = 4000) -> MeasuredMargins:
     """Margins and crossover of a measured loop gain (see the module docstring)."""
     from scipy.interpolate import CubicSpline
 
+    if not np.abs(L.value).max() > 1e-12:
+        # the loop did not respond at all (a shaft held by stiction): no crossing
+        return MeasuredMargins(math.inf, math.nan, 0.0, math.nan, math.inf, math.nan)
     x = np.log(L.w)
-    mag = CubicSpline(x, np.log(np.abs(L.value)))
+    # (a loop that did not respond at all, a stuck shaft, has |L| = 0: no crossing)
+    mag = CubicSpline(x, np.log(np.maximum(np.abs(L.value), 1e-300)))
     ph = CubicSpline(x, np.unwrap(np.angle(L.value)))
     xs = np.linspace(x[0], x[-1], fine)
 
@@ -231,6 +235,11 @@ def margins(L: Response, fine: int = 4000) -> MeasuredMargins:
             elif g < 1.0 and g > gl:
                 gl, wl = g, math.exp(xp)
     return MeasuredMargins(gm, wg, gl, wl, pm, wc)
+
+
+def gain_at(L: Response, w: float) -> float:
+    """|L| (dB) at ``w`` rad/s, interpolated over log frequency between the lines."""
+    return float(np.interp(math.log(w), np.log(L.w), L.db))
 
 
 def transport_phase(measured: Response, predicted: np.ndarray, below: float) -> tuple[float, float]:
@@ -278,7 +287,8 @@ def deviations(measured: Measurement, predicted: dict, band=(0.0, math.inf)) -> 
     out = {}
     for name, r in measured.responses().items():
         keep = (r.w >= band[0]) & (r.w <= band[1])
-        ratio = r.value[keep] / predicted[name][keep]
+        ratio = np.maximum(np.abs(r.value[keep]), 1e-300) / np.abs(predicted[name][keep])
+        ratio = ratio * np.exp(1j * np.angle(r.value[keep] / predicted[name][keep]))
         out[name] = (
             float(np.abs(20 * np.log10(np.abs(ratio))).max()),
             float(np.abs(np.degrees(np.angle(ratio))).max()),

@@ -125,8 +125,8 @@ def from_episode(ep, args) -> dict:
 
     d = ep.data
     h = sample_time(ep)
-    if "u_cmd" not in d:
-        d["u_cmd"] = d["u"]  # no record before the limit: the voltage sent is it
+    # no record before the limit (a foreign bag): the voltage sent is it
+    d["u_cmd"] = np.where(np.isfinite(d.get("u_cmd", d["u"])), d.get("u_cmd", d["u"]), d["u"])
     truth = "true_u_applied" in d
     names = ["excitation", "y", "u", "u_cmd"] + ["true_u_applied"] * truth
     names += [n for n in ("v1", "v2", "z1", "z2") if n in d]
@@ -202,6 +202,9 @@ def summary(res: dict) -> dict:
         k: float(getattr(a, k))
         for k in ("gain_margin", "gain_margin_at", "lower_gain_margin", "phase_margin", "crossover")
     }
+    if w[0] <= a.crossover <= w[-1] and np.abs(m.L.value).max() > 1e-12:
+        # how far the loop's gain moved: |L| where the linear loop crosses over
+        out["gain_at_linear_crossover_db"] = fr.gain_at(m.L, a.crossover)
     if res["late"] > 0:
         extra, tau = fr.transport_phase(m.L, pred["delay 0"]["L"], 100.0)
         out["transport"] = {"extra_phase_deg_below_100": extra, "delay_s": tau}
@@ -324,24 +327,45 @@ def measure(args) -> int:
     if json_out is not None:
         out = summaries[0] if len(summaries) == 1 else {"amplitudes": summaries}
         with replacing(json_out) as tmp:
-            tmp.write_text(json.dumps(out, indent=1, default=float), encoding="utf-8")
+            tmp.write_text(json.dumps(_strict(out), indent=1), encoding="utf-8")
     return 0
+
+
+def _strict(value):
+    """JSON has no NaN or infinity: those (a margin with no crossing in the band) null."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def _fmt(value, spec: str) -> str:
+    if value is not None and math.isfinite(value):
+        return format(value, spec)
+    return format("none", ">" + spec.split(".")[0])
 
 
 def print_amplitudes(summaries: list[dict]) -> None:
     """The margins and loop gain at crossover per excitation amplitude."""
-    print("excitation (V)  crossover (rad/s)  phase margin (deg)  gain margin  lower gain margin")
+    print(
+        "excitation (V)  |L| at linear wc (dB)  crossover (rad/s)  phase margin (deg)  "
+        "gain margin  min coherence L"
+    )
     for sm in summaries:
         m = sm["measured_margins"]
         print(
-            f"{sm['amplitude_V']:14.4g}  {m['crossover']:17.4g}  {m['phase_margin']:18.2f}  "
-            f"{m['gain_margin']:11.4g}  {m['lower_gain_margin']:17.4g}"
+            f"{sm['amplitude_V']:14.4g}  {_fmt(sm.get('gain_at_linear_crossover_db'), '21.2f')}  "
+            f"{_fmt(m['crossover'], '17.4g')}  {_fmt(m['phase_margin'], '18.2f')}  "
+            f"{_fmt(m['gain_margin'], '11.4g')}  {sm['coherence_min']['L']:15.3f}"
         )
     if "predicted_margins" in summaries[0]:
         p = summaries[0]["predicted_margins"]
         print(
-            f"{'linear model':>14}  {p['crossover']:17.4g}  {p['phase_margin']:18.2f}  "
-            f"{p['gain_margin']:11.4g}  {p['lower_gain_margin']:17.4g}"
+            f"{'linear model':>14}  {0.0:21.2f}  {p['crossover']:17.4g}  "
+            f"{p['phase_margin']:18.2f}  {p['gain_margin']:11.4g}"
         )
 
 
