@@ -19,7 +19,8 @@ noise, friction or quantisation add in a period that is not the excitation's res
 lowers it). A ratio's coherence is the smaller of its two. The first ``skip`` samples
 (the transient) are left out, and whole periods from there on averaged, at least two: in
 the periodic steady state a period may start anywhere (a shift turns each spectrum by
-the same phase, which the ratios cancel).
+the same phase, which the ratios cancel). A ramp in the angle (a measurement on a
+moving reference, where friction acts as a constant) is taken out first.
 
 Margins are read from the measured L at its lines: crossings of ``|L| = 1`` and of the
 phase through -180 deg, interpolated by cubic splines of log|L| and the unwrapped phase
@@ -108,6 +109,17 @@ def _h1(X: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return sxd / sdd, np.minimum(coh, 1.0)
 
 
+def _without_trend(rows: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Periods (rows, their period numbers ``index``) of a signal that is periodic plus
+    a ramp (an angle on a moving reference) without the ramp: the periods' means differ
+    by the ramp alone, so their slope is the ramp's, exactly; a periodic signal keeps
+    its values (slope 0). A ramp left in would leak into every bin."""
+    means = rows.mean(axis=1)
+    slope = np.polyfit(index, means, 1)[0] / rows.shape[1]
+    t = index[:, None] * rows.shape[1] + np.arange(rows.shape[1])[None, :]
+    return rows - slope * t
+
+
 def estimate(
     d,
     y,
@@ -137,6 +149,7 @@ def estimate(
             f"settle, {periods} of them complete: at least 2 are needed to average"
         )
     seg = [x[keep] for x in seg]
+    seg[1] = _without_trend(seg[1], np.flatnonzero(keep))
     spectra = [np.fft.rfft(x, axis=1) for x in seg]
     if bins is None:
         bins = excited_bins(seg[0][0])

@@ -57,6 +57,10 @@ def test_the_estimates_are_the_known_system_s_and_coherence_tells_noise():
     np.testing.assert_allclose(m.S.value, 1 / (1 + L), rtol=1e-9)
     np.testing.assert_allclose(m.T.value, L / (1 + L), rtol=1e-9)
     assert m.periods == 2 and m.P.coherence.min() > 1 - 1e-9
+    # on a moving reference the angle has a ramp as well: taken out, not leaked
+    ramp = 0.3 * H * np.arange(len(y))
+    mr = fr.estimate(d, y + ramp, u, ufb, e.period, H, skip=3 * e.period + 123)
+    np.testing.assert_allclose(mr.P.value, P, rtol=1e-9)
     # with measurement noise: still close, and the coherence says it is noisier
     noisy = _known_loop(d, noise=3e-3, seed=1)
     mn = fr.estimate(d, *noisy[:3], e.period, H, skip=4 * e.period)
