@@ -189,12 +189,17 @@ def _result(budget, polish: Polish, ends: list, agree: float, apart: float) -> O
     if n > 1 and agreed < 2:
         warnings.warn(
             f"portfolio: only {agreed} of {n} searches reached the best score {best:.4g} "
-            f"(within {agree:.0%}): the good gains are rare on this problem at this "
-            "budget; a larger budget or another seed may find better ones",
+            f"(within {agree:.0%}){_ELSEWHERE if agreed == 0 else ''}: the good gains "
+            "are rare on this problem at this budget; a larger budget or another seed "
+            "may find better ones",
             RuntimeWarning,
             stacklevel=3,
         )
     return res
+
+
+#: what a warning adds when no search but a polish of another point found the best
+_ELSEWHERE = "; the polish of another good point found it"
 
 
 def agreement(info: dict) -> tuple[bool, str] | None:
