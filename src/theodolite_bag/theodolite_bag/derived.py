@@ -13,6 +13,7 @@ its row's batch arrived (its log time is the batch's, up to a batch after the sa
 
 from __future__ import annotations
 
+import numpy as np
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
@@ -64,17 +65,19 @@ class EncoderFromRows:
             return 0
         if self._channel is None:
             self._channel = self._writer.add_topic(self._topic, TARGET_TYPE, self._qos)
-        write, channel = self._writer.write, self._channel
-        n = 0
-        for stamp, position, velocity, effort, episode in table[:, at]:
-            if not (0 <= stamp < 2**31 and abs(episode) < 2**31):
-                continue  # no stamp a JointState can carry (NaN included)
-            sample = self._sample(int(episode))
-            msg = sample.write(int(round(stamp * 1e9)), position, velocity, effort)
-            write(channel, msg, log_ns, publish_ns)
-            n += 1
-        self._stats.count += n
-        return n
+        table = table[:, at]
+        # no stamp a JointState can carry (NaN included), no episode a frame_id of it
+        ok = (table[:, 0] >= 0) & (table[:, 0] < 2**31) & (np.abs(table[:, 4]) < 2**31)
+        table = table[ok]
+        stamps = np.rint(table[:, 0] * 1e9).astype(np.int64).tolist()
+        episodes = table[:, 4].astype(np.int64).tolist()
+        messages = [
+            self._sample(e).write(s, p, v, f)
+            for s, (p, v, f), e in zip(stamps, table[:, 1:4].tolist(), episodes, strict=True)
+        ]
+        self._writer.write_many(self._channel, messages, log_ns, publish_ns)
+        self._stats.count += len(messages)
+        return len(messages)
 
     def _sample(self, episode: int) -> JointSample:
         sample = self._samples.get(episode)

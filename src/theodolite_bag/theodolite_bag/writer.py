@@ -266,6 +266,27 @@ class BagWriter:
             if time.monotonic() >= self._flush_due:
                 self._flush_locked()
 
+    def write_many(self, channel_id: int, messages, log_time: int, publish_time: int) -> None:
+        """Append several CDR messages of one channel logged at the same time (the
+        messages a recorder derives from one received message), under one lock."""
+        with self._lock:
+            if self._closed:
+                return
+            add = self._mcap.add_message
+            n = 0
+            for data in messages:
+                add(channel_id, log_time, data, publish_time, 0)
+                n += 1
+            if not n:
+                return
+            self._by_channel[channel_id].count += n
+            if self._start is None or log_time < self._start:
+                self._start = log_time
+            if self._end is None or log_time > self._end:
+                self._end = log_time
+            if time.monotonic() >= self._flush_due:
+                self._flush_locked()
+
     def flush(self) -> None:
         """Finish the open chunk and hand everything written so far to the OS."""
         with self._lock:
