@@ -77,25 +77,39 @@ def bode(res: dict, out: Path, title: str) -> None:
     _save(fig, plt, out)
 
 
+def _branch(phase_deg: np.ndarray) -> np.ndarray:
+    """The unwrapped phase on the branch where its first value is within -270..90 deg."""
+    return phase_deg - 360.0 * math.floor((phase_deg[0] + 270.0) / 360.0)
+
+
 def loop_gains(results: list[tuple[str, object]], prediction, out: Path, title: str) -> None:
-    """L of several measurements (label, Measurement) with one prediction (w, L)."""
+    """L of several measurements (label, Measurement) with one prediction (w, L), and
+    each one's coherence; a loop that did not respond at all is named, not drawn."""
     from theodolite_bag.plot import _plt
 
     plt = _plt()
-    fig, (am, ap) = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
+    fig, (am, ap, ac) = plt.subplots(
+        3, 1, figsize=(9, 10), sharex=True, gridspec_kw={"height_ratios": [3, 3, 1.5]}
+    )
     if prediction is not None:
         w, L = prediction
         am.semilogx(w, 20 * np.log10(np.abs(L)), "k-", lw=1, label="analysis (linear)")
-        ap.semilogx(w, np.degrees(np.unwrap(np.angle(L))), "k-", lw=1)
+        ap.semilogx(w, _branch(np.degrees(np.unwrap(np.angle(L)))), "k-", lw=1)
     for i, (label, m) in enumerate(results):
+        if not np.abs(m.L.value).max() > 1e-12:
+            am.plot([], [], " ", label=f"{label}: no response (held by stiction)")
+            continue
         am.semilogx(m.L.w, m.L.db, "o-", color=f"C{i}", ms=4, lw=0.8, label=label)
-        ap.semilogx(m.L.w, m.L.phase, "o-", color=f"C{i}", ms=4, lw=0.8)
+        ap.semilogx(m.L.w, _branch(m.L.phase), "o-", color=f"C{i}", ms=4, lw=0.8)
+        ac.semilogx(m.L.w, m.L.coherence, "o-", color=f"C{i}", ms=3, lw=0.8)
     am.axhline(0.0, color="k", lw=0.5)
     ap.axhline(-180.0, color="k", lw=0.5)
     am.set_ylabel("|L| (dB)")
     ap.set_ylabel("phase of L (deg)")
-    ap.set_xlabel("frequency (rad/s)")
-    for ax in (am, ap):
+    ac.set_ylabel("coherence")
+    ac.set_ylim(0, 1.02)
+    ac.set_xlabel("frequency (rad/s)")
+    for ax in (am, ap, ac):
         ax.grid(True, which="both", alpha=0.3)
     am.legend(fontsize=8)
     am.set_title(title, fontsize=10)

@@ -160,6 +160,10 @@ def estimate(
     g_ud, c_ud = _h1(U, D)
     g_fd, c_fd = _h1(UFB, D)
     g_ad, c_ad = _h1(UA, D)
+    if not (np.all(np.abs(g_ud) > 0) and np.all(np.abs(g_ad) > 0)):
+        raise MeasurementError(
+            "the voltage carries no excitation at some lines: held at the limit throughout?"
+        )
     w = 2 * math.pi * np.asarray(bins) / (period * sample_time)
     return Measurement(
         P=Response(w, g_yd / g_ad, np.minimum(c_yd, c_ad)),

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -297,7 +298,14 @@ def measure(args) -> int:
 
         bag = run_live(args)
         print(f"recorded into {bag}")
-    results = [from_episode(ep, args) for ep in excited_episodes(bag, args)]
+    results = []
+    for ep in excited_episodes(bag, args):
+        try:
+            results.append(from_episode(ep, args))
+        except fr.MeasurementError as err:
+            print(f"episode {ep.index} ({ep.name}): {err}", file=sys.stderr)
+    if not results:
+        raise fr.MeasurementError(f"{bag}: no episode gives an estimate")
     summaries = []
     for res in results:
         sm = summary(res)
