@@ -61,7 +61,8 @@ ROS_FLOAT_LIMIT = 1e300  # the FloatingPointRange bound standing for "unbounded"
 UNKNOWN = "no_such_parameter"
 WAIT = 10.0  # s: generous for service calls and 1 kHz traffic on a loaded 2-core machine
 
-pytestmark = pytest.mark.timeout(240)
+# a minute of CPU on the 2-core machine (hypothesis on live parameter services): not --quick
+pytestmark = [pytest.mark.timeout(240), pytest.mark.slow]
 
 HYPOTHESIS = settings(
     max_examples=40,

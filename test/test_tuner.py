@@ -21,6 +21,8 @@ from adrc_controller.controller_node import ControllerNode
 from pso_tuner import scenario
 from theodolite_common import diagnostics, metrics
 
+pytestmark = pytest.mark.slow  # live tunings, a minute on the 2-core machine: not --quick
+
 
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory):
