@@ -65,7 +65,7 @@ def tune(
     )
     if not stable and not linear:
         warnings.warn(
-            f"{s.method.upper()}'s best ESO gains {objective.eso_gains_of(best_row)} fail the "
+            f"the {s.method} tuning's best ESO gains {objective.eso_gains_of(best_row)} fail the "
             "small-signal Routh-Hurwitz test (fal gains near 0): the observer may "
             "limit-cycle or drift in episodes longer than the tuning one",
             RuntimeWarning,

@@ -73,7 +73,7 @@ def test_one_update_is_the_papers_law_with_r1_r2_per_particle_and_dimension():
     np.testing.assert_allclose(res.positions[1], np.clip(x0 + v1, lo, hi), rtol=1e-15)
 
 
-@pytest.mark.filterwarnings("ignore:PSO's best ESO gains")
+@pytest.mark.filterwarnings("ignore:the pso tuning's best ESO gains")
 def test_episode_tuning_is_reproducible_and_pruning_changes_nothing_but_the_work():
     plant = PlantConfig()
     a = tuning.tune(plant, NTSM, REF, SMALL, progress=False)
