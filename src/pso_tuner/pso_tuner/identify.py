@@ -152,8 +152,9 @@ def _grid(rec: Recording, base: PlantConfig) -> _Grid:
 def encoder_noise(x: np.ndarray, quantum: float, half: int = 10) -> float:
     """The angle's noise (1 sigma, units of ``x``) from its residual around a local
     cubic over 2*half+1 samples (the trajectory of a held voltage is smooth at that
-    scale: its residual is the encoder's), trimmed of the top 2 % (voltage switches);
-    at least the quantisation's quantum/sqrt(12)."""
+    scale: its residual is the encoder's), trimmed of the top 2 % (voltage switches,
+    the trimmed mean of a normal's square being 0.873 of its variance); at least the
+    quantisation's quantum/sqrt(12)."""
     k = np.arange(-half, half + 1, dtype=float)
     V = np.vander(k, 4, increasing=True)
     c = (V @ np.linalg.pinv(V))[half]
@@ -163,7 +164,7 @@ def encoder_noise(x: np.ndarray, quantum: float, half: int = 10) -> float:
     good = np.convolve(finite.astype(float), np.ones(len(k)), mode="valid") == len(k)
     r2 = np.sort(r[good] ** 2)
     r2 = r2[: max(1, int(0.98 * len(r2)))]
-    var = float(r2.mean()) / (1.0 - c[half]) if len(r2) else 0.0
+    var = float(r2.mean()) / (1.0 - c[half]) / 0.873 if len(r2) else 0.0
     return math.sqrt(max(var, quantum * quantum / 12.0))
 
 
@@ -185,7 +186,11 @@ class _Problem:
 
     def __init__(self, g: _Grid, base: PlantConfig, M: int, noise: float, lag: int):
         self.base, self.M = base, M
-        u = np.roll(g.u, -lag) if lag else g.u
+        u = g.u.copy()
+        if lag > 0:
+            u[:-lag], u[-lag:] = g.u[lag:], np.nan
+        elif lag < 0:
+            u[-lag:], u[:-lag] = g.u[:lag], np.nan
         valid = g.valid & np.isfinite(u)
         x = np.interp(np.arange(len(g.x)), np.flatnonzero(np.isfinite(g.x)), g.x[np.isfinite(g.x)])
         self.w = tb.local_velocity(x, g.h, half=10)
@@ -206,36 +211,57 @@ class _Problem:
     def columns(self) -> list[int]:
         return [i for i in range(len(tb.COLUMNS)) if i not in self.drop]
 
-    def solve(self, ws: float, rows=None):
-        """(parameters in tb.COLUMNS order, NaN where dropped; SSE) at Stribeck speed ws."""
-        w = self.win if rows is None else self.win.take(rows)
+    def solve(self, ws: float, weights=None):
+        """(parameters in tb.COLUMNS order, NaN where dropped; SSE) at Stribeck speed
+        ws; ``weights``: each window's count (a bootstrap draw), else 1. The Stribeck
+        bump fs - fc is kept >= 0 (the model's friction never rises with speed): a
+        negative one is solved again without it."""
         cols = self.columns()
-        A = w.matrix(ws)[:, cols]
-        scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
-        As = A / scale
-        G = As.T @ As
-        G[:2, :2] -= len(w) * self.cov / np.outer(scale[:2], scale[:2])
-        p = np.linalg.lstsq(G, As.T @ w.b, rcond=None)[0] / scale
-        r = w.b - A @ p
+        A = self.win.matrix(ws)[:, cols]
+        p, sse = self._lsq(A, weights)
+        if p[-1] < 0.0 and cols[-1] == len(tb.COLUMNS) - 1:
+            cols = cols[:-1]
+            p, sse = self._lsq(A[:, :-1], weights)
+            p = np.append(p, 0.0)
+            cols = [*cols, len(tb.COLUMNS) - 1]
         full = np.full(len(tb.COLUMNS), np.nan)
         full[cols] = p
-        return full, float(r @ r)
+        return full, sse
 
-    def search_ws(self, lo: float, hi: float, rows=None, grid: int = 25, steps: int = 25):
-        if tb.COLUMNS.index("dfs") in self.drop or self.fixed_ws is not None:
-            ws = hi if self.fixed_ws is None else self.fixed_ws
-            return ws, self.solve(ws, rows)[1], np.array([ws]), np.array([0.0])
-        return tb.golden_min(lambda v: self.solve(v, rows)[1], lo, hi, grid, steps)
+    def _lsq(self, A: np.ndarray, weights):
+        b = self.win.b
+        scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
+        As = A / scale
+        wA = As if weights is None else As * weights[:, None]
+        n = len(b) if weights is None else float(weights.sum())
+        G = wA.T @ As
+        G[:2, :2] -= n * self.cov / np.outer(scale[:2], scale[:2])
+        p = np.linalg.lstsq(G, wA.T @ b, rcond=None)[0] / scale
+        r = b - A @ p
+        return p, float(r @ r if weights is None else r @ (weights * r))
+
+    def search_ws(self, lo: float, hi: float, weights=None, grid: int = 25, steps: int = 25):
+        if self.fixed_ws is not None:
+            return (
+                self.fixed_ws,
+                self.solve(self.fixed_ws, weights)[1],
+                np.array([self.fixed_ws]),
+                np.array([0.0]),
+            )
+        return tb.golden_min(lambda v: self.solve(v, weights)[1], lo, hi, grid, steps)
 
     def trim(self, ws: float) -> int:
-        """Leave out the windows the model does not describe; returns how many."""
+        """Leave out the few windows the model does not describe (a stop inside, a
+        spike): beyond 6 robust sigmas, at most 2 % of them. Returns how many."""
         p, _ = self.solve(ws)
         cols = self.columns()
-        r = self.win.b - self.win.matrix(ws)[:, cols] @ p[cols]
-        robust = 1.4826 * float(np.median(np.abs(r)))
-        keep = np.abs(r) <= 4.0 * robust if robust > 0 else np.ones(len(r), bool)
-        self.win = self.win.take(np.flatnonzero(keep))
-        return int((~keep).sum())
+        r = np.abs(self.win.b - self.win.matrix(ws)[:, cols] @ p[cols])
+        robust = 1.4826 * float(np.median(r))
+        worst = np.argsort(r)[::-1][: int(0.02 * len(r))]
+        out = worst[r[worst] > 6.0 * robust]
+        keep = np.setdiff1d(np.arange(len(r)), out)
+        self.win = self.win.take(keep)
+        return int(len(out))
 
 
 # -- the fit -------------------------------------------------------------------------
@@ -333,40 +359,20 @@ def fit(
     ws, p, sse, grid, costs, _ = _solve_all(prob, lo, hi)
     unidentified = _unexcited(prob, ws, g.h)
     if unidentified:
-        prob.drop = tuple(
-            tb.COLUMNS.index(c)
-            for key, c in (
-                ("omega_s", "dfs"),
-                ("ripple_amplitude", "a1"),
-                ("ripple_amplitude", "a2"),
-            )
-            if key in unidentified
-        )
+        prob.drop = tuple(tb.COLUMNS.index(c) for c in _columns_of(unidentified))
         ws, p, sse, grid, costs, _ = _solve_all(prob, lo, hi)
     values = _values(p, ws, base)
     if "omega_s" in unidentified:
         # below one count per sample a breakaway cannot show the Stribeck speed
         shot = _from_breakaways(rec, base, values, (max(lo, quantum / g.h), hi))
         if shot is not None:
-            # the breakaways show what slow sliding did not: solve again with the
-            # Stribeck column at their ws, and take their fs
-            values["fs"], ws = shot
             unidentified.pop("omega_s")
-            prob.drop = tuple(i for i in prob.drop if i != tb.COLUMNS.index("dfs"))
-            p, sse = prob.solve(ws)
-            fs = values["fs"]
-            values = _values(p, ws, base)
-            values["fs"], prob.fs_sliding = fs, values["fs"]
-            prob.fixed_ws = ws
-    _stand_in(values, unidentified, base, rec)
-    sigma = _uncertainty(prob, g, base, window, noise, lag, (lo, hi), values, bootstrap, seed)
-    if not _plausible(values):
-        bad = ", ".join(k for k in ("J", "fc", "fs") if not values[k] > 0) or "kv"
-        raise ValueError(
-            f"the fit gives no valid plant ({bad} not positive): the recording does not "
-            "excite every parameter; record the identification experiment "
-            "(theodolite-identify run)"
-        )
+            values, sse = _with_breakaways(prob, base, *shot)
+    _stand_in(values, unidentified, base)
+    sigma = _uncertainty(
+        prob, g, base, window, noise, lag, (lo, hi), values, bootstrap, seed, unidentified
+    )
+    _unpinned(values, sigma, unidentified, base)
     return Fit(
         values=values,
         sigma=sigma,
@@ -379,6 +385,25 @@ def fit(
         lag=lag,
         draws=bootstrap,
     )
+
+
+def _columns_of(unidentified: dict) -> list[str]:
+    """The regression columns that carry the parameters the data do not excite."""
+    # the Stribeck column stays without slow sliding: a friction the balance left out
+    # would bias kv and fc; its ws is then the cost's minimum, stated as unreliable
+    cols = {"ripple_amplitude": ["a1", "a2"]}
+    return [c for key in unidentified for c in cols.get(key, [])]
+
+
+def _with_breakaways(prob: _Problem, base: PlantConfig, fs: float, ws: float):
+    """The breakaways show what slow sliding did not: solve again with the Stribeck
+    column at their ws, and take their fs. Returns (values, SSE)."""
+    prob.drop = tuple(i for i in prob.drop if i != tb.COLUMNS.index("dfs"))
+    p, sse = prob.solve(ws)
+    values = _values(p, ws, base)
+    values["fs"], prob.fs_sliding = fs, values["fs"]
+    prob.fixed_ws = ws
+    return values, sse
 
 
 def _from_breakaways(rec: Recording, base: PlantConfig, values: dict, ws_range):
@@ -395,24 +420,36 @@ def _from_breakaways(rec: Recording, base: PlantConfig, values: dict, ws_range):
     return shoot_stiction(rec, fitted, max(fs_hi, 1.01 * values["fc"]), ws_range)
 
 
-def _plausible(values: dict) -> bool:
-    return values["J"] > 0 and values["fc"] >= 0 and values["kv"] > -1e-9 and values["fs"] > 0
+def _spread(xs) -> float:
+    x = np.asarray(xs, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.std(x)) if len(x) > 1 else float("nan")
 
 
-def _stand_in(values: dict, unidentified: dict, base: PlantConfig, rec: Recording) -> None:
-    """What stands in for a parameter the sliding data do not give: without slow
-    sliding, fs from the breakaways (the largest torque the stuck shaft withstood) or
-    the given plant's; ws and the ripple the given plant's."""
-    if "omega_s" in unidentified:
-        values["omega_s"] = base.omega_s
-        fs, _ = breakaway_torque(rec, base, values)
-        values["fs"] = max(fs if fs is not None else base.fs, values["fc"])
+def _unpinned(values: dict, sigma: dict, unidentified: dict, base: PlantConfig) -> None:
+    """J, kv, fc that the data do not pin down (outside the physical range, or a
+    spread over half their size) are reported so and left at the given plant's."""
+    for key in ("J", "kv", "fc"):
+        v, s = values[key], sigma[key]
+        if key in unidentified or (v > 0 and not s > 0.5 * v) or (key == "kv" and v == 0):
+            continue
+        unidentified[key] = (
+            f"the recording does not pin it down ({v:.4g} +- {s:.2g}): {key} is not "
+            "identifiable from this recording; add motion over a range of speeds and "
+            "over several ripple periods"
+        )
+        values[key], sigma[key] = float(getattr(base, key)), float("nan")
+    values["fs"] = max(values["fs"], values["fc"])
+
+
+def _stand_in(values: dict, unidentified: dict, base: PlantConfig) -> None:
+    """The given plant's ripple where the recording does not show it."""
     if "ripple_amplitude" in unidentified:
         values["ripple_amplitude"] = base.ripple_amplitude
         values["ripple_phase"] = base.ripple_phase
 
 
-def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, seed):
+def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, seed, unidentified):
     """1 sigma: a moving-block bootstrap over 1 s blocks of windows, ws searched again
     in each draw; combined with the change when the window is doubled."""
     win = prob.win
@@ -425,13 +462,13 @@ def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, see
     for _ in range(draws):
         first = rng.choice(starts, n_blocks)
         rows = (first[:, None] + np.arange(block)[None, :]).ravel()
-        rows = rows[rows < len(win)]
-        ws, _, _, _ = prob.search_ws(*ws_range, rows=rows, grid=11, steps=12)
-        p, _ = prob.solve(ws, rows)
+        counts = np.bincount(rows[rows < len(win)], minlength=len(win)).astype(float)
+        # ws near the full data's: a bracket of a factor 4 each way, within the range
+        near = (max(ws_range[0], values["omega_s"] / 4), min(ws_range[1], values["omega_s"] * 4))
+        ws, _, _, _ = prob.search_ws(*near, weights=counts, grid=5, steps=14)
+        p, _ = prob.solve(ws, counts)
         samples.append(_values(p, ws, base))
-    sigma = {
-        k: float(np.nanstd([s[k] for s in samples])) if samples else float("nan") for k in keys
-    }
+    sigma = {k: _spread([s[k] for s in samples]) for k in keys}
     ph = np.array([s["ripple_phase"] for s in samples])
     sigma["ripple_phase"] = float(np.std(np.angle(np.exp(1j * (ph - values["ripple_phase"])))))
     # discretisation and model error: what a window twice as long changes
@@ -448,9 +485,9 @@ def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, see
         # the two ways of seeing it leave; ws from the breakaways has none to state
         sigma["fs"] = math.hypot(sigma["fs"], values["fs"] - prob.fs_sliding)
         sigma["omega_s"] = float("nan")
-    # a stand-in is no estimate: no spread to state
-    if tb.COLUMNS.index("dfs") in prob.drop:
-        sigma["omega_s"] = sigma["fs"] = float("nan")
+    # a stand-in, or a minimum the data hardly see, is no estimate: no spread to state
+    if "omega_s" in unidentified:
+        sigma["omega_s"] = float("nan")
     if tb.COLUMNS.index("a1") in prob.drop:
         sigma["ripple_amplitude"] = sigma["ripple_phase"] = float("nan")
     return sigma

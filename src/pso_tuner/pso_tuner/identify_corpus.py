@@ -52,7 +52,7 @@ class Case:
     jitter: bool = False
     voltage_topic: str = "applied_voltage"  # or "motor_voltage" (the command only)
     truth: dict = field(default_factory=dict)
-    reference: np.ndarray | None = None  # a position design's reference, model units
+    reference: np.ndarray | None = None  # the design's reference (pd, velocity), model units
 
 
 @dataclass
@@ -148,14 +148,14 @@ def _ripple_period(plant: PlantConfig) -> float:
 
 def _position_profile(rng, plant: PlantConfig, duration, h):
     """Steps of both signs, slow triangles through zero speed (around the Stribeck
-    speed), constant-speed runs of 0.5 to 2 model units/s each over three ripple
-    periods, in a random order."""
+    speed), constant-speed runs of 1 and 2 model units/s each over 1.5 ripple periods
+    or more, in a random order (each block once before any repeats)."""
     ws, period = plant.omega_s, _ripple_period(plant)
     pieces = []
     blocks = [
         [("hold", s * rng.uniform(0.2, 0.6), 1.2) for s in (1, -1, -1, 1)],
         [("ramp", s * ws * rng.uniform(0.6, 1.5), 2.0) for s in (1, -1, -1, 1)],
-        [("ramp", s * v, max(2.5, 3 * period / v)) for v in (0.5, 2.0) for s in (1, -1)],
+        [("ramp", s * v, max(2.5, 1.5 * period / v)) for v in (1.0, 2.0) for s in (1, -1)],
         [("sine", rng.uniform(0.05, 0.2), rng.uniform(1.5, 3.0)) for _ in range(2)],
     ]
     while sum(p[2] for p in pieces) < duration:
@@ -236,7 +236,9 @@ def _controller(case: Case, rng, h):
             ref = _position_profile(rng, p, case.duration, h)
         return _PD(ref, kp=rng.uniform(100, 200), kd=rng.uniform(4, 8))
     if case.design == "velocity":
-        wref = _velocity_profile(rng, p, case.duration, h)
+        wref = case.reference
+        if wref is None:
+            wref = _velocity_profile(rng, p, case.duration, h)
         return _VelocityPI(wref, kp=rng.uniform(15, 30), ki=rng.uniform(100, 300))
     if case.design == "openloop":
         volts = _openloop_profile(rng, p, case.duration, h)

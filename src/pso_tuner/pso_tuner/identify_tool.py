@@ -146,7 +146,12 @@ def report(result: Fit, base, truth: dict | None = None) -> str:
             line += f"   (recorded plant: {truth[key]:.6g}, {off:+.2f} %)"
         lines.append(line)
     for key, why in result.unidentified.items():
-        lines.append(f"not identifiable: {key}: {why} (the plant file keeps the given value)")
+        kept = (
+            "the plant file takes the cost's minimum, not to be relied on"
+            if key == "omega_s"
+            else "the plant file keeps the given value"
+        )
+        lines.append(f"not identifiable: {key}: {why} ({kept})")
     return "\n".join(lines)
 
 

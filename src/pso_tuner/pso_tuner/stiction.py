@@ -3,9 +3,9 @@
 The sliding balance (:mod:`pso_tuner.torque_balance`) sees fs and the Stribeck speed
 only through sliding slower than about 2 ws; a recording whose slow motion is mostly
 stick-slip (the shaft stops, then breaks away) shows them in its breakaways instead.
-Stuck here means the encoder's velocity is exactly 0 and its angle constant, as a
-noise-free encoder reports a shaft at rest; with a noisy encoder nothing here applies
-and the functions return None.
+Stuck here means the encoder's angle stays constant, as a noise-free encoder reports
+a shaft at rest (the encoder's velocity is not read: a recorder's may be anything);
+with a noisy encoder nothing here applies and the functions return None.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import plant_sample
 
 
-def breakaway_torque(rec, base: PlantConfig, values: dict, still: int = 2):
+def breakaway_torque(rec, base: PlantConfig, values: dict, still: int = 3):
     """fs from the samples where the shaft sticks: there the friction balances the
     drive torque kT*u/ra - ripple - load exactly, up to fs (the model's stick test), so
-    fs is the largest drive torque the stuck shaft withstood. Stuck: the encoder
-    velocity is 0 and the angle does not change over +-``still`` samples. Returns
+    fs is the largest drive torque the stuck shaft withstood. Stuck: the angle does
+    not change over +-``still`` samples. Returns
     (fs or None, the number of stuck samples)."""
-    theta, w, u = rec.theta, rec.omega, rec.u
+    theta, u = rec.theta, rec.u
     n = len(theta)
     if n < 2 * still + 2:
         return None, 0
@@ -35,8 +35,7 @@ def breakaway_torque(rec, base: PlantConfig, values: dict, still: int = 2):
             theta[still - d : n - still - d] == theta[still:-still]
         )
     same[:still] = same[-still:] = False
-    stuck = same & (w == 0.0)
-    stuck[:-1] &= w[1:] == 0.0
+    stuck = same
     if stuck.sum() < 10:
         return None, int(stuck.sum())
     ripple = values["ripple_amplitude"] * np.sin(base.ripple_teeth * theta + values["ripple_phase"])
@@ -60,9 +59,9 @@ def _shooting_sse(starts, ends, theta_model, u, t, c):
 
 
 def breakaway_segments(rec, after: int = 40, before: int = 200):
-    """(starts, ends): from the first sample of each stuck run (the encoder velocity 0
-    and the angle constant) to ``after`` samples past the first motion."""
-    moving = (rec.omega != 0.0) | np.concatenate(([False], np.diff(rec.theta) != 0.0))
+    """(starts, ends): from the first sample of each stuck run (the angle constant) to
+    ``after`` samples past the first motion."""
+    moving = np.concatenate(([False], np.diff(rec.theta) != 0.0))
     starts, ends = [], []
     k, n = 0, len(moving)
     while k < n:

@@ -49,11 +49,18 @@ class Windows:
     x_end: np.ndarray
     M: int
 
+    def __post_init__(self):
+        self.slowest = self.speed.min(axis=1) if self.speed.size else np.zeros(len(self.b))
+
     def __len__(self) -> int:
         return len(self.b)
 
     def stribeck(self, ws: float) -> np.ndarray:
-        return self.sign * (np.exp(-((self.speed / ws) ** 2)) @ self.g)
+        # exp(-(w/ws)^2) < 1e-15 beyond 6 ws: only the slow windows need the exponential
+        out = np.zeros(len(self.b))
+        slow = np.flatnonzero(self.slowest < 6.0 * ws)
+        out[slow] = self.sign[slow] * (np.exp(-((self.speed[slow] / ws) ** 2)) @ self.g)
+        return out
 
     def matrix(self, ws: float) -> np.ndarray:
         return np.column_stack([self.A0, self.stribeck(ws)])
@@ -145,16 +152,25 @@ def solve(A: np.ndarray, b: np.ndarray, ridge: float = 0.0) -> tuple[np.ndarray,
 
 def golden_min(cost, lo: float, hi: float, grid: int = 25, steps: int = 30):
     """Minimum of ``cost`` over [lo, hi] on a log scale: the best of a grid, then
-    golden-section between its neighbours. Returns (x, cost(x), grid, costs)."""
+    golden-section between its neighbours (one new evaluation a step). Returns
+    (x, cost(x), grid, costs)."""
     xs = np.geomspace(lo, hi, grid)
     cs = np.array([cost(v) for v in xs])
     i = int(np.argmin(cs))
     a, c = math.log(xs[max(i - 1, 0)]), math.log(xs[min(i + 1, grid - 1)])
+    r = (math.sqrt(5.0) - 1.0) / 2.0
+    m1, m2 = c - r * (c - a), a + r * (c - a)
+    f1, f2 = cost(math.exp(m1)), cost(math.exp(m2))
     for _ in range(steps):
-        m1, m2 = c - 0.618 * (c - a), a + 0.618 * (c - a)
-        if cost(math.exp(m1)) < cost(math.exp(m2)):
-            c = m2
+        if f1 < f2:
+            c, m2, f2 = m2, m1, f1
+            m1 = c - r * (c - a)
+            f1 = cost(math.exp(m1))
         else:
-            a = m1
-    best = math.exp(0.5 * (a + c))
-    return best, cost(best), xs, cs
+            a, m1, f1 = m1, m2, f2
+            m2 = a + r * (c - a)
+            f2 = cost(math.exp(m2))
+    best, f = (m1, f1) if f1 < f2 else (m2, f2)
+    if cs[i] < f:  # the grid point itself (at an end of the range, say)
+        return float(xs[i]), float(cs[i]), xs, cs
+    return math.exp(best), f, xs, cs

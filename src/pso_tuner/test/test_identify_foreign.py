@@ -32,7 +32,7 @@ def _recording(case: Case) -> Recording:
 
 
 def test_a_foreign_bag_with_only_encoder_and_voltage_is_fitted(tmp_path):
-    case = _case("pd", "pd", "si", 3, duration=20.0, noise_counts=2.0, jitter=True)
+    case = _case("velocity", "velocity", "si", 1, duration=30.0, noise_counts=2.0, jitter=True)
     write_bag(simulate(case), case, tmp_path / "bag")
     out = tmp_path / "plant.yaml"
     res = subprocess.run(
@@ -82,15 +82,22 @@ def test_without_slow_sliding_the_stribeck_speed_is_reported_not_identifiable():
 
 def test_without_motion_over_a_ripple_period_the_ripple_is_reported_not_identifiable():
     h = 1e-3
-    t = np.arange(int(20 / h)) * h
-    period = 2 * math.pi / 79  # rad, the ripple's
-    small = 0.3 * period * np.sin(2 * math.pi * t / 4.0)  # slow sliding through zero, too
-    case = _case("small", "pd", "si", 6, duration=20.0, reference=small)
-    f = fit(_recording(case), PlantConfig(model_units="si"), bootstrap=10)
+    t = np.arange(int(15 / h)) * h
+    # a velocity loop on two sines, the angle within a third of a ripple period
+    # (2 pi / 79 rad): speeds of both signs up to 0.4 rad/s, never far
+    a = 0.015 * 2 * math.pi
+    wref = a * (1.3 * np.cos(2 * math.pi * 1.3 * t) + 3.1 * np.cos(2 * math.pi * 3.1 * t))
+    case = _case("small", "velocity", "si", 6, duration=15.0, reference=wref)
+    base = PlantConfig(model_units="si")
+    f = fit(_recording(case), base, bootstrap=30)
     assert "ripple_amplitude" in f.unidentified
     assert "constant-speed run" in f.unidentified["ripple_amplitude"]
-    assert f.values["J"] == pytest.approx(case.truth["J"], rel=0.05)
-    assert f.values["fc"] == pytest.approx(case.truth["fc"], rel=0.10)
+    assert f.values["ripple_amplitude"] == base.ripple_amplitude  # the given one, said so
+    f.config(base)  # the others make a valid plant, each estimated or said not to be
+    for key in ("J", "kv", "fc", "fs"):
+        if key not in f.unidentified:
+            err = abs(f.values[key] - case.truth[key])
+            assert err <= 4 * f.sigma[key], (key, f.values[key], case.truth[key], f.sigma[key])
 
 
 def test_the_fit_needs_no_encoder_velocity():
