@@ -24,35 +24,7 @@ import numpy as np
 from theodolite_common.cli import doc_parser
 
 from . import analysis, scenario
-
-
-def gain_sets(sc, overrides: dict) -> list[tuple[str, object]]:
-    """(label, ControllerConfig) for each candidate of the scenario (each sweep value)."""
-    out = []
-    for cand in sc.candidates:
-        cfg = cand.controller.replace(**overrides) if overrides else cand.controller
-        out.append((cand.label, cfg))
-    return out
-
-
-def overrides(items) -> dict:
-    """``NAME=VALUE`` items as a dict of values (numbers where they read as numbers)."""
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"-p {item!r}: expected NAME=VALUE")
-        out[name.strip()] = _value(value.strip())
-    return out
-
-
-def _value(text: str):
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
+from .gain_sets import gain_sets, overrides
 
 
 def plot(rows, plant, out: Path, delay: int) -> None:

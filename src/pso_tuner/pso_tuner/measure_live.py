@@ -160,6 +160,17 @@ def _wait_recording(node, recorder, topics) -> None:
     raise EpisodeError(f"the loop's parameters did not reach the bag in {2 * wait:g} s")
 
 
+def excitation_values(args, amplitude: float) -> dict:
+    return {
+        "excitation": args.kind,
+        "excitation_amplitude": float(amplitude),
+        "excitation_low": float(args.low),
+        "excitation_high": float(args.high),
+        "excitation_lines": int(args.lines),
+        "excitation_period": float(args.period_s),
+    }
+
+
 def samples_needed(values: dict, sample_time: float, periods: int) -> int:
     from adrc_controller import excitation
     from adrc_controller.config import ControllerConfig
@@ -170,8 +181,6 @@ def samples_needed(values: dict, sample_time: float, periods: int) -> int:
 
 def _measure(loop, node, out, args) -> None:
     from theodolite_bag.recorder import Recorder
-
-    from .measure_tool import excitation_values
 
     values = excitation_values(args, args.amplitude[0])
 

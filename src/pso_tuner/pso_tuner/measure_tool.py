@@ -49,17 +49,6 @@ def _amplitudes(text: str) -> list[float]:
     return values
 
 
-def excitation_values(args, amplitude: float) -> dict:
-    return {
-        "excitation": args.kind,
-        "excitation_amplitude": float(amplitude),
-        "excitation_low": float(args.low),
-        "excitation_high": float(args.high),
-        "excitation_lines": int(args.lines),
-        "excitation_period": float(args.period_s),
-    }
-
-
 # -- from a bag ------------------------------------------------------------------
 
 
@@ -85,18 +74,19 @@ def _configs(ep, args):
     from adrc_controller.config import SCHEMA, ControllerConfig
     from theodolite_bag.episodes import plant_config
 
-    from . import analyze_tool, scenario
+    from . import scenario
+    from .gain_sets import gain_sets, overrides
 
     ctrl = {k: v for k, v in ep.controller_params.items() if k in SCHEMA}
-    overrides = analyze_tool.overrides(args.p)
+    changes = overrides(args.p)
     if args.scenario or not ctrl:
         if not args.scenario:
             return None, None
         sc = scenario.load(args.scenario)
-        cands = analyze_tool.gain_sets(sc, overrides)
+        cands = gain_sets(sc, changes)
         plant = sc.plant if not ep.plant_params else plant_config(ep.plant_params)
         return plant, cands[-1][1]
-    cfg = ControllerConfig.from_values({**SCHEMA.defaults(), **ctrl, **overrides})
+    cfg = ControllerConfig.from_values({**SCHEMA.defaults(), **ctrl, **changes})
     return plant_config(ep.plant_params), cfg
 
 
