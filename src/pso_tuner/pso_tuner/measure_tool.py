@@ -125,16 +125,17 @@ def from_episode(ep, args) -> dict:
     # plant_truth of sample k+1 holds the voltage applied from k to k+1
     ua = np.append(s["true_u_applied"][1:], np.nan) if truth else None
     plant, cfg = _configs(ep, args)
-    period = args.period_samples
+    period, bins = args.period_samples, None
     if period is None and cfg is not None and cfg.excitation != "off":
         from adrc_controller import excitation
 
-        period = excitation.design(cfg).period
+        design = excitation.design(cfg)  # its lines: a chirp's band, not its leakage
+        period, bins = design.period, design.bins
     if period is None:
         period = fr.find_period(s["excitation"][np.isfinite(s["excitation"])])
     u_fb = s["u_cmd"] - s["excitation"]
     skip = round(args.settle / h)
-    m = fr.estimate(s["excitation"], s["y"], s["u"], u_fb, period, h, ua, skip=skip)
+    m = fr.estimate(s["excitation"], s["y"], s["u"], u_fb, period, h, ua, skip=skip, bins=bins)
     late, judged = fr.late_share(s["u"], ua) if truth else (math.nan, 0)
     return {
         "measurement": m,

@@ -68,12 +68,13 @@ def test_the_estimates_are_the_known_system_s_and_coherence_tells_noise():
     assert np.abs(20 * np.log10(np.abs(mn.P.value / P))).max() < 1.0
 
 
-def test_the_project_s_loop_offline_is_the_analysis_s_prediction():
+@pytest.mark.parametrize("kind", ["multisine", "chirp"])
+def test_the_project_s_loop_offline_is_the_analysis_s_prediction(kind):
     sc = scenario.load("S2")
     cfg = next(c.controller for c in sc.candidates if c.controller.omega_c == 20.0)
     plant = sc.plant.replace(fc=0.0, fs=0.0, ripple_amplitude=0.0, encoder_cpr=0)
-    cfg = cfg.replace(excitation="multisine", excitation_amplitude=0.05, excitation_lines=10)
-    cfg = cfg.replace(excitation_low=5.0, excitation_high=150.0)
+    cfg = cfg.replace(excitation=kind, excitation_amplitude=0.05, excitation_lines=10)
+    cfg = cfg.replace(excitation_low=5.0, excitation_high=150.0, excitation_period=3.0)
     exc = excitation.design(cfg)
     ctl, pl = Controller(cfg), Plant(plant)
     n = exc.period * 3 + 4000
@@ -84,7 +85,8 @@ def test_the_project_s_loop_offline_is_the_analysis_s_prediction():
         u = controller_step_excited(ctl.S[0], ctl.G[0], y, 0.0, dk)
         pl.step(u)
         rec[k] = (dk, y, u, ctl.S[0, S_UCMD] - dk)
-    m = fr.estimate(*rec.T, exc.period, H, skip=4000)  # 4 s to settle
+    m = fr.estimate(*rec.T, exc.period, H, skip=4000, bins=exc.bins)  # 4 s to settle
+    assert len(m.L.w) == (10 if kind == "multisine" else len(exc.bins)) and m.periods == 3
     pred = fr.prediction(plant, cfg, m.L.w)
     for name, (db, deg, coh) in fr.deviations(m, pred).items():
         assert db < 1e-5 and deg < 1e-4 and coh > 1 - 1e-9, name
