@@ -11,6 +11,7 @@ recorder, which drains its queues in bulk, has them all.
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from pathlib import Path
@@ -31,6 +32,9 @@ EXCITATION = (
     "excitation_lines",
     "excitation_period",
 )
+
+
+PROGRESS_PERIOD = 5.0  # s of wall time between progress lines
 
 
 class _Progress:
@@ -73,6 +77,7 @@ class Loop:
 
     def __init__(self, node, controller: str, plant: str, timeout: float = 30.0):
         self.timeout = timeout
+        self.ok = node.context.ok  # false once Ctrl-C has shut the context down
         self._get = node.create_client(GetParameters, f"{controller}/get_parameters")
         self._set = node.create_client(
             SetParametersAtomically, f"{controller}/set_parameters_atomically"
@@ -121,11 +126,13 @@ class Loop:
         if not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
         end = (n - 1) * sample_time - 1e-9
-        if not p.wait(lambda: p.started and p.t >= end, timeout):
-            raise EpisodeError(
-                f"the episode reached {max(p.t, 0.0) if p.started else 0.0:.2f} of "
-                f"{end:.2f} s in {timeout:g} s of wall time"
-            )
+        deadline = start + timeout
+        while not p.wait(lambda: p.started and p.t >= end, PROGRESS_PERIOD):
+            reached = max(p.t, 0.0) if p.started else 0.0
+            if not self.ok() or time.monotonic() > deadline:
+                why = "interrupted" if not self.ok() else f"{timeout:g} s of wall time"
+                raise EpisodeError(f"the episode reached {reached:.2f} of {end:.2f} s: {why}")
+            print(f"  {reached:.1f} of {end:.1f} s", flush=True)
         return time.monotonic() - start
 
 
@@ -213,8 +220,13 @@ def _measure(loop, node, out, args) -> None:
                 time.sleep(0.5)
                 recorder.end_episode(candidate=label, samples=n)
                 print(f"measured in {wall:.1f} s of wall time ({n * h / wall:.2f}x real time)")
-        finally:
-            loop.set(own)  # the excitation off again (as it was)
+        except BaseException:
+            try:
+                loop.set(own)  # the excitation off again (as it was), also on failure
+            except Exception as err:  # noqa: BLE001 (rclpy raises several kinds after Ctrl-C)
+                print(f"theodolite-analyze: the excitation is still on: {err}", file=sys.stderr)
+            raise
+        loop.set(own)
 
 
 def run_live(args) -> Path:
