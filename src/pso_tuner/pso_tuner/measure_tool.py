@@ -245,7 +245,9 @@ def parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("-o", "--output", type=Path, help="live: the bag folder to create")
     src.add_argument("--bag", type=Path, help="estimate from this bag instead")
-    p.add_argument("--kind", choices=("multisine", "chirp"), default="multisine")
+    p.add_argument(
+        "--kind", choices=("multisine", "chirp"), default="multisine", help="the excitation"
+    )
     p.add_argument(
         "--amplitude",
         type=_amplitudes,
@@ -260,15 +262,17 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--periods", type=int, default=3, help="periods averaged (at least 2)")
     p.add_argument("--settle", type=float, default=2.0, help="s left out first (the transient)")
-    p.add_argument("--controller", default="controller")
-    p.add_argument("--plant", default="plant")
+    p.add_argument("--controller", default="controller", help="live: the controller node")
+    p.add_argument("--plant", default="plant", help="live: the plant node (its ~/reset)")
     p.add_argument("--timeout", type=float, default=900.0, help="live: s of wall time at most")
-    p.add_argument("-e", "--episode", help="bag: episode index or name (default: the longest)")
+    p.add_argument("-e", "--episode", help="bag: this episode only (index or name; default: each one excited)")
     p.add_argument(
         "--period-samples", type=int, help="bag: the excitation's period (default: found)"
     )
     p.add_argument("--scenario", help="bag: the prediction's controller/plant from this")
-    p.add_argument("-p", action="append", default=[], metavar="NAME=VALUE", help="controller")
+    p.add_argument(
+        "-p", action="append", default=[], metavar="NAME=VALUE", help="controller, predicted"
+    )
     p.add_argument("--plot", type=Path, help="PNG (default BAG-bode.png)")
     p.add_argument("--json", type=Path, help="also write the figures here")
     return p
