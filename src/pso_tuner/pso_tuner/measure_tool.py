@@ -265,7 +265,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="controller", help="live: the controller node")
     p.add_argument("--plant", default="plant", help="live: the plant node (its ~/reset)")
     p.add_argument("--timeout", type=float, default=900.0, help="live: s of wall time at most")
-    p.add_argument("-e", "--episode", help="bag: this episode only (index or name; default: each one excited)")
+    p.add_argument("-e", "--episode", help="bag: this episode only (default: each one excited)")
     p.add_argument(
         "--period-samples", type=int, help="bag: the excitation's period (default: found)"
     )
