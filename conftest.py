@@ -56,13 +56,16 @@ def pytest_collection_modifyitems(config, items):
     other jobs can stall a node for longer than any fixed bound; a failure that repeats
     three times is real. Lockstep tests (exact) are never rerun.
 
-    Every test of a module that starts processes is marked ``process``; --quick
-    deselects those and the ``slow`` ones."""
+    Every test of a module that starts processes is marked ``process`` and runs before
+    the others; --quick deselects those and the ``slow`` ones."""
     for item in items:
         if item.get_closest_marker("realtime") is not None:
             item.add_marker(pytest.mark.flaky(reruns=2))
         if item.get_closest_marker("process") is None and _module_starts_processes(str(item.path)):
             item.add_marker(pytest.mark.process)
+    # the tests that start processes first, the quick ones last: with two workers
+    # (scripts/test.sh) the short tests at the end fill in while the long ones finish
+    items.sort(key=lambda item: item.get_closest_marker("process") is None)
     if config.getoption("quick"):
         keep = [item for item in items if not _slow_or_process(item)]
         dropped = [item for item in items if _slow_or_process(item)]
