@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import struct
 import sys
 import time
@@ -71,8 +72,16 @@ def parse_args(argv=None):
     )
     p.add_argument("--nice", type=int, help="processes: nice value of plant and controller")
     p.add_argument("--affinity", help="processes: CPU sets plant/controller, e.g. 0/1")
+    p.add_argument(
+        "--paired",
+        action="store_true",
+        help="processes: an anchor run after each episode too, and the median of the "
+        "episode/anchor ratios (a machine whose load drifts within the invocation)",
+    )
     p.add_argument("--json", type=Path, help="also write the figures and the anchor's here")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    args.pairs = []
+    return args
 
 
 def _executor(kind: str | None, context):
@@ -238,6 +247,10 @@ def across_processes(args, n: int) -> list[float]:
                     + f"; load {graphproc.load()}",
                     flush=True,
                 )
+                if args.paired:  # the anchor right after, the graph idle meanwhile
+                    pair = anchor.run("lockstep", "events", args.seconds)
+                    args.pairs.append((speeds[-1], pair["speed"]))
+                    print(f"  {anchor.describe(pair)}: ratio {speeds[-1] / pair['speed']:.2f}")
             obs.node.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)
@@ -319,6 +332,18 @@ def one_process(args, n: int) -> list[float]:
     return speeds
 
 
+def _paired_verdict(args, out: dict) -> None:
+    ratios = sorted(g / a for g, a in args.pairs)
+    median = statistics.median(ratios)
+    goal = GOAL_LEAN if args.record == "lean" else GOAL_RATIO
+    verdict = "MET" if median >= goal else "MISSED"
+    print(
+        f"paired: episode / the anchor run right after it: median {median:.2f} "
+        f"(range {ratios[0]:.2f}-{ratios[-1]:.2f})   goal >= {goal:g}: {verdict}"
+    )
+    out["paired"] = {"pairs": args.pairs, "median_ratio": median}
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     n = int(round(args.seconds / T))
@@ -363,6 +388,8 @@ def main(argv=None) -> int:
                     f"goal >= {GOAL_ONE:g}x real time: {verdict}"
                 )
             out[layout] = {"speeds": speeds, "best": best, "ratio_to_anchor": ratio}
+        if args.pairs:
+            _paired_verdict(args, out)
     except KeyboardInterrupt:
         print("interrupted: nodes stopped", file=sys.stderr)
         return 130
