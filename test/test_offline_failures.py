@@ -10,6 +10,7 @@ import json
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -181,8 +182,11 @@ def test_one_line_for_paths_that_cannot_be_used(tmp_path):
         (("theodolite-demo", "--out", "afile/demo"), ("afile", "not a folder")),
         (("theodolite-record", "-o", "bag"), ("bag", "already exists")),
     ]
-    for cmd, words in cases:
-        one_line_error(run(*cmd, cwd=tmp_path), *words)
+    # all at once: each only reads, and a write by any shows in the snapshot after
+    with ThreadPoolExecutor(len(cases)) as pool:
+        results = list(pool.map(lambda case: run(*case[0], cwd=tmp_path), cases))
+    for (_cmd, words), res in zip(cases, results, strict=True):
+        one_line_error(res, *words)
     assert snapshot(tmp_path) == before
 
 
