@@ -1,14 +1,12 @@
-"""``theodolite-analyze measure --bag`` on a bag recorded elsewhere: written by another
-tool (rosbags), with no parameters, an encoder topic and controller_state rows holding
-only the angle, the voltage sent and the excitation, from a loop that is not this
-project's (a known linear system simulated here). The period is found in the data and
-the estimate is that system's."""
+"""``theodolite-analyze measure --bag`` (its main, here) on a bag recorded elsewhere:
+written by another tool (rosbags), with no parameters, an encoder topic and
+controller_state rows holding only the angle, the voltage sent and the excitation,
+from a loop that is not this project's (a known linear system simulated here). The
+period is found in the data and the estimate is that system's."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +17,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from adrc_controller import excitation
+from pso_tuner import measure_tool
 
-BIN = Path(sys.executable).parent
 TS = get_typestore(Stores.ROS2_JAZZY)
 H = 0.001
 BASE_NS = 1_700_000_000_000_000_000
@@ -64,24 +62,17 @@ def test_a_foreign_bag_gives_its_own_system_s_response(tmp_path):
     bag = tmp_path / "axis"
     _write(bag, d, y, u)
     out = tmp_path / "fr.json"
-    res = subprocess.run(
-        [str(BIN / "theodolite-analyze"), "measure", "--bag", str(bag), "--settle", "2"]
-        + ["--json", str(out), "--plot", str(tmp_path / "fr.png")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert res.returncode == 0, res.stderr
+    argv = ["--bag", str(bag), "--settle", "2", "--json", str(out)]
+    assert measure_tool.main([*argv, "--plot", str(tmp_path / "fr.png")]) == 0
     sm = json.loads(out.read_text())
     assert sm["period_samples"] == e.period and sm["lines"] == 8  # found in the data
     assert "deviation" not in sm  # no controller to predict from: measured only
     # the system's own loop: L = KP P, margins of it
     from pso_tuner import frequency_response as fr
-    from pso_tuner.measure_tool import excited_episodes, from_episode, parser
 
-    args = parser().parse_args(["--bag", str(bag), "--settle", "2"])
-    (ep,) = excited_episodes(bag, args)
-    m = from_episode(ep, args)["measurement"]
+    args = measure_tool.parser().parse_args(["--bag", str(bag), "--settle", "2"])
+    (ep,) = measure_tool.excited_episodes(bag, args)
+    m = measure_tool.from_episode(ep, args)["measurement"]
     zi = 1 / np.exp(1j * m.P.w * H)
     P = np.polyval(PB[::-1], zi) / np.polyval(PA[::-1], zi)
     np.testing.assert_allclose(m.P.value, P, rtol=1e-6)
@@ -91,24 +82,12 @@ def test_a_foreign_bag_gives_its_own_system_s_response(tmp_path):
     assert (tmp_path / "fr.png").stat().st_size > 30_000
 
 
-def test_a_bag_without_an_excitation_is_refused_in_one_line(tmp_path):
+def test_a_bag_without_an_excitation_is_refused_in_one_line(tmp_path, capsys):
     d = np.zeros(3000)
     y, u = _loop(d + 0.0)
     bag = tmp_path / "plain"
     _write(bag, d, y, u)
-    res = subprocess.run(
-        [
-            str(BIN / "theodolite-analyze"),
-            "measure",
-            "--bag",
-            str(bag),
-            "--plot",
-            str(tmp_path / "x.png"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert res.returncode == 1
-    assert res.stderr.strip().count("\n") == 0 and "no episode with an excitation" in res.stderr
+    assert measure_tool.main(["--bag", str(bag), "--plot", str(tmp_path / "x.png")]) == 1
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0 and "no episode with an excitation" in err
     assert not (tmp_path / "x.png").exists()

@@ -2,7 +2,8 @@
 test of logic, not timing): plant and controller as processes, S2's omega_c = 20 gains
 on the plant's linear part with an ideal encoder; the command switches the excitation
 on, records a short multisine, estimates P, L, S, T and the margins, and switches the
-excitation off again. The same bag read again (``--bag``) gives the same figures."""
+excitation off again. The same bag read again (``--bag``, in this process) gives the
+same figures."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from pathlib import Path
 
 import pytest
 import rosutil
+
+from pso_tuner import measure_tool
 
 BIN = Path(sys.executable).parent
 S2_WC20 = dict(
@@ -66,5 +69,6 @@ def test_measure_the_loop_live_in_lockstep_as_the_analysis_predicts(processes, t
     assert now == {"excitation": "off"}  # switched back
     # the bag alone gives the same figures (what a bag from elsewhere goes through)
     again = tmp_path / "again.json"
-    _measure("--bag", str(bag), "--settle", "1", "--json", str(again), "--plot", str(plot))
+    argv = ["--bag", str(bag), "--settle", "1", "--json", str(again), "--plot", str(plot)]
+    assert measure_tool.main(argv) == 0
     assert json.loads(again.read_text()) == sm
