@@ -108,6 +108,10 @@ class Loop:
         req = SetParametersAtomically.Request(
             parameters=[parameter(k, v) for k, v in values.items()]
         )
+        if not self.ok():
+            # after Ctrl-C nothing spins to take the answer: the request still goes out
+            self._set.call_async(req)
+            raise EpisodeError("interrupted: the excitation was asked off, unconfirmed")
         result = self._call(self._set, req).result
         if not result.successful:
             raise EpisodeError(f"the controller refused {sorted(values)}: {result.reason}")
@@ -224,7 +228,7 @@ def _measure(loop, node, out, args) -> None:
             try:
                 loop.set(own)  # the excitation off again (as it was), also on failure
             except Exception as err:  # noqa: BLE001 (rclpy raises several kinds after Ctrl-C)
-                print(f"theodolite-analyze: the excitation is still on: {err}", file=sys.stderr)
+                print(f"theodolite-analyze: {err}", file=sys.stderr)
             raise
         loop.set(own)
 
@@ -247,7 +251,12 @@ def run_live(args) -> Path:
         # spin_once until told: a spin() thread shut down from outside can die in the
         # callback in progress
         while not halt.is_set():
-            executor.spin_once(timeout_sec=0.02)
+            try:
+                executor.spin_once(timeout_sec=0.02)
+            except Exception:
+                if node.context.ok():
+                    raise
+                return  # Ctrl-C shut the context down (rclpy raises several kinds)
 
     spin = threading.Thread(target=spin_until_halted, daemon=True)
     loop = Loop(node, args.controller, args.plant)
@@ -255,6 +264,8 @@ def run_live(args) -> Path:
     try:
         loop.wait_ready(60.0)
         _measure(loop, node, out, args)
+    except KeyboardInterrupt:
+        raise EpisodeError("interrupted") from None
     finally:
         halt.set()
         spin.join(10.0)
