@@ -29,13 +29,19 @@ PACKAGES = {
     "theodolite_report": [],
     "theodolite_common": [],
 }
+NODE_ARGS = {"live": ["-p", "port:=0"]}  # any free port: other runs may hold 8765
 
 
-def _pip_install(prefix: Path, pkg: str, editable: bool):
-    # build leftovers stay behind: the copy holds what a checkout of the package has
-    source = prefix.parent / f"{prefix.name}-src" / pkg
-    junk = shutil.ignore_patterns("build", "*.egg-info", "__pycache__")
-    shutil.copytree(ROOT / "src" / pkg, source, ignore=junk, symlinks=True)
+def _pip_install(prefix: Path, pkgs, editable: bool):
+    """Each package from a copy of its own folder, all in one pip command (one start-up
+    of pip; each is still built on its own, from its copy)."""
+    sources = []
+    for pkg in pkgs:
+        # build leftovers stay behind: the copy holds what a checkout of the package has
+        source = prefix.parent / f"{prefix.name}-src" / pkg
+        junk = shutil.ignore_patterns("build", "*.egg-info", "__pycache__")
+        shutil.copytree(ROOT / "src" / pkg, source, ignore=junk, symlinks=True)
+        sources += ["-e", str(source)] if editable else [str(source)]
     cmd = [
         sys.executable,
         "-m",
@@ -48,15 +54,13 @@ def _pip_install(prefix: Path, pkg: str, editable: bool):
         "--prefix",
         str(prefix),
     ]
-    cmd += ["-e", str(source)] if editable else [str(source)]
-    subprocess.run(cmd, check=True, cwd=prefix, capture_output=True)
+    subprocess.run(cmd + sources, check=True, cwd=prefix, capture_output=True)
 
 
 @pytest.fixture(scope="module", params=["normal", "editable"])
 def prefix(request, tmp_path_factory):
     prefix = tmp_path_factory.mktemp(f"prefix-{request.param}")
-    for pkg in PACKAGES:
-        _pip_install(prefix, pkg, request.param == "editable")
+    _pip_install(prefix, list(PACKAGES), request.param == "editable")
     return prefix
 
 
@@ -98,7 +102,8 @@ def test_executable_starts_node(prefix, pkg, exe, ros_graph, tmp_path):
     name = f"layout_probe_{exe}_{os.getpid()}"
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=_site_packages(prefix))
     proc = procutil.start(
-        [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"],
+        [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"]
+        + NODE_ARGS.get(exe, []),
         env=env,
         cwd=tmp_path,  # the tuner starts its default bag (bags/tune-DATE) where it runs
     )
