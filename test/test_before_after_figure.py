@@ -30,6 +30,7 @@ def _by_key(curves) -> dict:
     return {(c["panel"], c["episode"], c["series"]): c for c in curves}
 
 
+@pytest.mark.slow  # a live tuning, as test_tuner's: not --quick
 def test_the_tuner_figure_draws_what_the_bag_tool_draws(tuned, tmp_path, capsys):
     bag = tuned
     out = tmp_path / "overlay.png"
