@@ -124,6 +124,7 @@ def test_refuses_what_it_cannot_run():
         portfolio.minimize(narrow, settings(), False, "", restarts=0)
 
 
+@pytest.mark.filterwarnings("ignore:the portfolio tuning's best ESO gains")
 def test_tunes_an_episode_with_agreement_in_the_result():
     ref = np.full(400, np.radians(0.4))
     s = OptimizerSettings(iterations=12, particles=6, seed=2)
