@@ -66,7 +66,7 @@ def test_measure_the_loop_live_in_lockstep_as_the_analysis_predicts(processes, t
         probe = rosutil.Probe("measure_probe", ctx)
         with rosutil.Spinner(rosutil.executor(ctx, probe)):
             now = probe.get_parameters("controller", ["excitation"], timeout=30.0)
-    assert now == {"excitation": "off"}  # switched back
+    assert now == {"excitation": "none"}  # switched back
     # the bag alone gives the same figures (what a bag from elsewhere goes through)
     again = tmp_path / "again.json"
     argv = ["--bag", str(bag), "--settle", "1", "--json", str(again), "--plot", str(plot)]

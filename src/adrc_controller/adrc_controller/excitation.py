@@ -23,14 +23,15 @@ import numpy as np
 
 from theodolite_common.schema import ParameterError, ParamSpec
 
-KINDS = ("off", "multisine", "chirp")
+# "none", not "off": YAML (ros2 param set, -p excitation:=...) reads off as false
+KINDS = ("none", "multisine", "chirp")
 
 SPECS = [
     ParamSpec(
         "excitation",
-        "off",
+        "none",
         "excitation added to the output before the limit, for a frequency response "
-        "measurement (theodolite-analyze measure): off, multisine or chirp; played from "
+        "measurement (theodolite-analyze measure): none, multisine or chirp; played from "
         "the episode's first sample",
         "",
         choices=KINDS,
@@ -139,7 +140,7 @@ def _check(kind, amplitude, low, high, lines, period, sample_time, voltage_limit
 
 def check(cfg) -> None:
     """Refuse settings that give no excitation within the limit (ParameterError)."""
-    if cfg.excitation == "off":
+    if cfg.excitation == "none":
         return
     _check(
         cfg.excitation,
@@ -177,7 +178,7 @@ def chirp(low, high, amplitude, sample_time, period=0.0) -> Excitation:
 
 def design(cfg) -> Excitation | None:
     """The excitation of a controller configuration (None when off)."""
-    if cfg.excitation == "off":
+    if cfg.excitation == "none":
         return None
     if cfg.excitation == "multisine":
         return multisine(

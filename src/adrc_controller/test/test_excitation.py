@@ -75,11 +75,11 @@ def test_chirp_sweeps_the_band_once_a_period():
 def test_settings_without_a_usable_excitation_are_refused_with_the_reason(values, why):
     with pytest.raises(ParameterError, match=why):
         ControllerConfig(excitation="multisine", **values)
-    assert ControllerConfig(**values).excitation == "off"  # checked when it is switched on
+    assert ControllerConfig(**values).excitation == "none"  # checked when it is switched on
 
 
 def test_off_by_default_and_design_follows_the_config():
-    assert ControllerConfig().excitation == "off" and excitation.design(ControllerConfig()) is None
+    assert ControllerConfig().excitation == "none" and excitation.design(ControllerConfig()) is None
     cfg = ControllerConfig(excitation="chirp", excitation_low=5.0, excitation_high=50.0)
     e = excitation.design(cfg)
     assert e.kind == "chirp" and e.period == round(40 * math.pi / 5.0 / T)

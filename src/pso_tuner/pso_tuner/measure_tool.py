@@ -126,7 +126,7 @@ def from_episode(ep, args) -> dict:
     ua = np.append(s["true_u_applied"][1:], np.nan) if truth else None
     plant, cfg = _configs(ep, args)
     period, bins = args.period_samples, None
-    if period is None and cfg is not None and cfg.excitation != "off":
+    if period is None and cfg is not None and cfg.excitation != "none":
         from adrc_controller import excitation
 
         design = excitation.design(cfg)  # its lines: a chirp's band, not its leakage
