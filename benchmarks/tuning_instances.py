@@ -286,6 +286,13 @@ def main(argv=None) -> int:
     print(f"{len(insts)} instances ({len(missing)} without a run), seeds {list(seeds)}, "
           f"objective: ITAE, screened (model.md's rule); {os.cpu_count()} CPUs shared")  # fmt: skip
     print("\n".join(table(insts, runs, best, args.methods, seeds)))
+    found = [best[i.key]["found_by"].split(" ")[0] for i in insts]
+    print("best known found by: " + ", ".join(f"{m} {found.count(m)}" for m in sorted(set(found))))
+    for kind in ("ntsm-paper", "ntsm-si", "nlsef"):
+        some = [i for i in insts if i.key.startswith(kind)]
+        if some and len(some) < len(insts):
+            print(f"\n{kind}: {len(some)} instances")
+            print("\n".join(table(some, runs, best, args.methods, seeds)))
     return 0
 
 
