@@ -49,13 +49,14 @@ from adrc_controller.reference import identification_profile
 from theodolite_plant.config import PlantConfig
 
 from . import torque_balance as tb
-from .stiction import breakaway_torque, shoot_stiction
+from .stiction import breakaway_torque, shoot_stiction, stuck_drive
 
 #: the parameters the fit estimates, in PlantConfig's names
 FITTED = ("J", "kv", "fc", "fs", "omega_s", "ripple_amplitude", "ripple_phase", "load_torque")
 BLOCK_S = 1.0  # s: the bootstrap's block, longer than any correlation of the residuals
 SLOW_SLIDING_S = 1.0  # s of sliding below 2 ws that ws needs
 MIN_WINDOWS = 20
+DILATE = 10
 
 
 def random_plant(rng: np.random.Generator, base: PlantConfig, spread: float = 0.5) -> dict:
@@ -109,6 +110,7 @@ class Fit:
     noise: float = 0.0  # the encoder's noise, rad (1 sigma, quantisation included)
     lag: int = 0  # samples the voltage was shifted by to fit best
     draws: int = 0
+    sigma_parts: dict[str, tuple[float, float]] = field(default_factory=dict)  # (boot, window)
 
     def config(self, base: PlantConfig) -> PlantConfig:
         values = {k: v for k, v in self.values.items() if k in FITTED}
@@ -197,7 +199,11 @@ class _Problem:
         # the local fit's noise: sqrt(3 / (half (half + 1) (2 half + 1))) sigma / h
         self.threshold = 4.0 * noise * math.sqrt(3.0 / (10 * 11 * 21)) / g.h
         near_gap = np.convolve((~valid).astype(float), np.ones(21), mode="same") > 0
-        sliding = (np.abs(self.w) > self.threshold) & ~near_gap
+        # the local fit spreads a stop over +-10 samples: a window that reaches into
+        # one would hold static friction where the balance has the Stribeck curve
+        moving = np.abs(self.w) > self.threshold
+        near_stop = np.convolve((~moving).astype(float), np.ones(2 * DILATE + 1), mode="same") > 0
+        sliding = moving & ~near_gap & ~near_stop
         sign = np.sign(self.w).astype(np.int64)
         self.win = tb.windows(
             x, np.where(valid, u, 0.0), g.h, M, sliding, sign, base.kT / base.ra,
@@ -207,6 +213,8 @@ class _Problem:
         self.drop: tuple[int, ...] = ()  # columns left out (not identifiable)
         self.fixed_ws: float | None = None  # ws from elsewhere (the breakaways)
         self.fs_sliding = float("nan")  # the sliding fit's fs where fs is the breakaways'
+        self.fs_held: tuple[float, float] | None = None  # fs from the stops, and its step
+        self.x, self.u = x, np.where(valid, u, 0.0)
 
     def columns(self) -> list[int]:
         return [i for i in range(len(tb.COLUMNS)) if i not in self.drop]
@@ -368,10 +376,18 @@ def fit(
         if shot is not None:
             unidentified.pop("omega_s")
             values, sse = _with_breakaways(prob, base, *shot)
+        else:
+            held = stuck_drive(prob.x, prob.u, prob.w, prob.threshold, base, values)
+            if held is not None and held[0] > values["fc"]:
+                # without slow sliding the bump's height is an extrapolation; the stops
+                # bound it from below, as tightly as the drive rose before each breakaway
+                prob.fs_held = held
+                values["fs"] = held[0]
     _stand_in(values, unidentified, base)
     sigma = _uncertainty(
         prob, g, base, window, noise, lag, (lo, hi), values, bootstrap, seed, unidentified
     )
+    parts = sigma.pop("_parts")
     _unpinned(values, sigma, unidentified, base)
     return Fit(
         values=values,
@@ -384,6 +400,7 @@ def fit(
         noise=noise / base.model_per_rad,
         lag=lag,
         draws=bootstrap,
+        sigma_parts=parts,
     )
 
 
@@ -474,17 +491,24 @@ def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, see
     # discretisation and model error: what a window twice as long changes
     long = _Problem(g, base, 2 * window, noise, lag)
     long.drop, long.fixed_ws = prob.drop, prob.fixed_ws
+    parts = {}
     if len(long.win) >= MIN_WINDOWS:
         ws2, p2, *_ = _solve_all(long, *ws_range)
         other = _values(p2, ws2, base)
         for k in keys:
             if math.isfinite(other[k]) and math.isfinite(values[k]):
+                parts[k] = (sigma[k], other[k] - values[k])
                 sigma[k] = math.hypot(sigma[k], other[k] - values[k])
+    sigma["_parts"] = parts
     if prob.fixed_ws is not None:
         # fs from the breakaways: its distance from the sliding fit's is the spread
         # the two ways of seeing it leave; ws from the breakaways has none to state
         sigma["fs"] = math.hypot(sigma["fs"], values["fs"] - prob.fs_sliding)
         sigma["omega_s"] = float("nan")
+    if prob.fs_held is not None:
+        # a bound, tight to within the drive's step at a breakaway, and 2 % for the
+        # slowest sliding taken for a stop (+1.4..+2.7 % seen on the corpus of seed 2026)
+        sigma["fs"] = math.hypot(prob.fs_held[1], 0.02 * prob.fs_held[0])
     # a stand-in, or a minimum the data hardly see, is no estimate: no spread to state
     if "omega_s" in unidentified:
         sigma["omega_s"] = float("nan")

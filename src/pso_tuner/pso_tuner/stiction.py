@@ -122,3 +122,23 @@ def shoot_stiction(rec, config: PlantConfig, fs_hi: float, ws_range):
     # 16 points over the 2-3 decades of ws_range: ~2.5 a decade
     ws = _golden(cost, np.geomspace(*ws_range, 16), steps=10, log=True)
     return best_fs(ws), ws
+
+
+def stuck_drive(x, u, w, threshold, base: PlantConfig, values: dict, margin: int = 10):
+    """fs from a noisy encoder's stops: (the largest drive torque a stuck shaft
+    withstood, the median step of the drive torque over one sample at the stops'
+    ends) or None. Stuck: the local velocity ``w`` within half its noise threshold
+    for ``margin`` samples each way (the angle of a noisy encoder is never constant);
+    the shaft holds while |drive| <= fs, so every stuck sample's drive is a lower
+    bound of fs, tight where the drive rose slowly to the breakaway."""
+    still = np.abs(w) < 0.5 * threshold
+    run = np.convolve((~still).astype(float), np.ones(2 * margin + 1), mode="same") == 0
+    if run.sum() < 50:
+        return None
+    ripple = values["ripple_amplitude"] * np.sin(
+        base.ripple_teeth * x * base.rad_per_model + values["ripple_phase"]
+    )
+    drive = np.abs(base.kT * u / base.ra - ripple - values["load_torque"])
+    ends = np.flatnonzero(run[:-1] & ~run[1:])
+    steps = np.abs(np.diff(drive))[np.clip(ends, 0, len(drive) - 2)]
+    return float(np.max(drive[run])), float(np.median(steps)) if len(steps) else 0.0

@@ -29,6 +29,7 @@ import numpy as np
 
 #: the regression's unknowns in column order (Stribeck last: it depends on ws)
 COLUMNS = ("J", "D", "fc", "a1", "a2", "Tl", "dfs")
+STRIBECK_HALF, STRIBECK_ORDER = 5, 1
 
 
 @dataclass
@@ -72,10 +73,13 @@ class Windows:
         )  # fmt: skip
 
 
-def local_velocity(x: np.ndarray, h: float, half: int = 5) -> np.ndarray:
-    """Velocity from the angle by a centred linear fit over 2*half+1 samples."""
+def local_velocity(x: np.ndarray, h: float, half: int = 5, order: int = 1) -> np.ndarray:
+    """Velocity from the angle: the slope at the centre of a local polynomial fit of
+    ``order`` over 2*half+1 samples (order 3 is exact where the acceleration changes
+    linearly, as it does through the Stribeck curve after a breakaway)."""
     k = np.arange(-half, half + 1, dtype=float)
-    weights = k / (k @ k) / h
+    V = np.vander(k, order + 1, increasing=True)
+    weights = np.linalg.pinv(V)[1] / h
     w = np.convolve(x, weights[::-1], mode="same")
     w[:half] = w[half]
     w[-half:] = w[-half - 1]
@@ -134,7 +138,7 @@ def windows(
         np.cos(mid) @ g,  # a2: A*sin(phi) multiplies cos(N theta)
         np.full(len(starts), g.sum()),  # Tl
     ]
-    w = local_velocity(x, h)
+    w = local_velocity(x, h, STRIBECK_HALF, STRIBECK_ORDER)
     speed = np.abs(0.5 * (w[idx] + w[idx + 1]))
     b = torque_per_volt * (u[idx] @ g)
     return Windows(np.column_stack(cols), speed, g, s, b, starts, x[starts], x[starts + L], M)
