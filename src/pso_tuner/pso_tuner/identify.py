@@ -56,7 +56,6 @@ FITTED = ("J", "kv", "fc", "fs", "omega_s", "ripple_amplitude", "ripple_phase", 
 BLOCK_S = 1.0  # s: the bootstrap's block, longer than any correlation of the residuals
 SLOW_SLIDING_S = 1.0  # s of sliding below 2 ws that ws needs
 MIN_WINDOWS = 20
-DILATE = 10
 
 
 def random_plant(rng: np.random.Generator, base: PlantConfig, spread: float = 0.5) -> dict:
@@ -124,154 +123,6 @@ def smooth_velocity(theta: np.ndarray, h: float, half: int = 5) -> np.ndarray:
     return tb.local_velocity(np.asarray(theta, dtype=float), h, half)
 
 
-# -- the data, as the regression needs them ------------------------------------------
-
-
-@dataclass
-class _Grid:
-    x: np.ndarray  # model units, on the uniform sample grid (NaN where missing)
-    u: np.ndarray  # V, held over each interval (NaN where missing)
-    valid: np.ndarray  # bool: the sample and its voltage are there
-    h: float
-
-
-def _grid(rec: Recording, base: PlantConfig) -> _Grid:
-    h = base.sample_time
-    t = np.asarray(rec.t, dtype=float)
-    if len(t) < 2:
-        raise ValueError("the recording has fewer than two samples: nothing to fit")
-    k = np.rint((t - t[0]) / h).astype(np.int64)
-    ok = np.concatenate(([True], np.diff(k) > 0))  # a repeated or backward stamp: drop it
-    k = k[ok]
-    n = int(k[-1]) + 1
-    x = np.full(n, np.nan)
-    u = np.full(n, np.nan)
-    x[k] = np.asarray(rec.theta, dtype=float)[ok] * base.model_per_rad
-    u[k] = np.clip(np.asarray(rec.u, dtype=float)[ok], -base.U0, base.U0)
-    return _Grid(x, u, np.isfinite(x) & np.isfinite(u), h)
-
-
-def encoder_noise(x: np.ndarray, quantum: float, half: int = 10) -> float:
-    """The angle's noise (1 sigma, units of ``x``) from its residual around a local
-    cubic over 2*half+1 samples (the trajectory of a held voltage is smooth at that
-    scale: its residual is the encoder's), trimmed of the top 2 % (voltage switches,
-    the trimmed mean of a normal's square being 0.873 of its variance); at least the
-    quantisation's quantum/sqrt(12)."""
-    k = np.arange(-half, half + 1, dtype=float)
-    V = np.vander(k, 4, increasing=True)
-    c = (V @ np.linalg.pinv(V))[half]
-    finite = np.isfinite(x)
-    filled = np.where(finite, x, 0.0)
-    r = filled[half:-half] - np.convolve(filled, c[::-1], mode="valid")
-    good = np.convolve(finite.astype(float), np.ones(len(k)), mode="valid") == len(k)
-    r2 = np.sort(r[good] ** 2)
-    r2 = r2[: max(1, int(0.98 * len(r2)))]
-    var = float(r2.mean()) / (1.0 - c[half]) / 0.873 if len(r2) else 0.0
-    return math.sqrt(max(var, quantum * quantum / 12.0))
-
-
-def _noise_cov(M: int, h: float, var: float) -> np.ndarray:
-    """Covariance of the noise the angle puts into the J and D columns of one window."""
-    L = 2 * M
-    wJ = np.zeros(L + 1)
-    wJ[[0, M, L]] = (1.0, -2.0, 1.0)
-    wJ /= M * h
-    phi = tb.triangle_weights(M)
-    wD = np.zeros(L + 1)
-    wD[1:] += phi
-    wD[:-1] -= phi
-    return var * np.array([[wJ @ wJ, wJ @ wD], [wD @ wJ, wD @ wD]])
-
-
-class _Problem:
-    """The windows of one recording and the bias-compensated solve over them."""
-
-    def __init__(self, g: _Grid, base: PlantConfig, M: int, noise: float, lag: int):
-        self.base, self.M = base, M
-        u = g.u.copy()
-        if lag > 0:
-            u[:-lag], u[-lag:] = g.u[lag:], np.nan
-        elif lag < 0:
-            u[-lag:], u[:-lag] = g.u[:lag], np.nan
-        valid = g.valid & np.isfinite(u)
-        x = np.interp(np.arange(len(g.x)), np.flatnonzero(np.isfinite(g.x)), g.x[np.isfinite(g.x)])
-        self.w = tb.local_velocity(x, g.h, half=10)
-        # the local fit's noise: sqrt(3 / (half (half + 1) (2 half + 1))) sigma / h
-        self.threshold = 4.0 * noise * math.sqrt(3.0 / (10 * 11 * 21)) / g.h
-        near_gap = np.convolve((~valid).astype(float), np.ones(21), mode="same") > 0
-        # the local fit spreads a stop over +-10 samples: a window that reaches into
-        # one would hold static friction where the balance has the Stribeck curve
-        moving = np.abs(self.w) > self.threshold
-        near_stop = np.convolve((~moving).astype(float), np.ones(2 * DILATE + 1), mode="same") > 0
-        sliding = moving & ~near_gap & ~near_stop
-        sign = np.sign(self.w).astype(np.int64)
-        self.win = tb.windows(
-            x, np.where(valid, u, 0.0), g.h, M, sliding, sign, base.kT / base.ra,
-            base.ripple_teeth, base.rad_per_model,
-        )  # fmt: skip
-        self.cov = _noise_cov(M, g.h, noise * noise)
-        self.drop: tuple[int, ...] = ()  # columns left out (not identifiable)
-        self.fixed_ws: float | None = None  # ws from elsewhere (the breakaways)
-        self.fs_sliding = float("nan")  # the sliding fit's fs where fs is the breakaways'
-        self.fs_held: tuple[float, float] | None = None  # fs from the stops, and its step
-        self.x, self.u = x, np.where(valid, u, 0.0)
-
-    def columns(self) -> list[int]:
-        return [i for i in range(len(tb.COLUMNS)) if i not in self.drop]
-
-    def solve(self, ws: float, weights=None):
-        """(parameters in tb.COLUMNS order, NaN where dropped; SSE) at Stribeck speed
-        ws; ``weights``: each window's count (a bootstrap draw), else 1. The Stribeck
-        bump fs - fc is kept >= 0 (the model's friction never rises with speed): a
-        negative one is solved again without it."""
-        cols = self.columns()
-        A = self.win.matrix(ws)[:, cols]
-        p, sse = self._lsq(A, weights)
-        if p[-1] < 0.0 and cols[-1] == len(tb.COLUMNS) - 1:
-            cols = cols[:-1]
-            p, sse = self._lsq(A[:, :-1], weights)
-            p = np.append(p, 0.0)
-            cols = [*cols, len(tb.COLUMNS) - 1]
-        full = np.full(len(tb.COLUMNS), np.nan)
-        full[cols] = p
-        return full, sse
-
-    def _lsq(self, A: np.ndarray, weights):
-        b = self.win.b
-        scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
-        As = A / scale
-        wA = As if weights is None else As * weights[:, None]
-        n = len(b) if weights is None else float(weights.sum())
-        G = wA.T @ As
-        G[:2, :2] -= n * self.cov / np.outer(scale[:2], scale[:2])
-        p = np.linalg.lstsq(G, wA.T @ b, rcond=None)[0] / scale
-        r = b - A @ p
-        return p, float(r @ r if weights is None else r @ (weights * r))
-
-    def search_ws(self, lo: float, hi: float, weights=None, grid: int = 25, steps: int = 25):
-        if self.fixed_ws is not None:
-            return (
-                self.fixed_ws,
-                self.solve(self.fixed_ws, weights)[1],
-                np.array([self.fixed_ws]),
-                np.array([0.0]),
-            )
-        return tb.golden_min(lambda v: self.solve(v, weights)[1], lo, hi, grid, steps)
-
-    def trim(self, ws: float) -> int:
-        """Leave out the few windows the model does not describe (a stop inside, a
-        spike): beyond 6 robust sigmas, at most 2 % of them. Returns how many."""
-        p, _ = self.solve(ws)
-        cols = self.columns()
-        r = np.abs(self.win.b - self.win.matrix(ws)[:, cols] @ p[cols])
-        robust = 1.4826 * float(np.median(r))
-        worst = np.argsort(r)[::-1][: int(0.02 * len(r))]
-        out = worst[r[worst] > 6.0 * robust]
-        keep = np.setdiff1d(np.arange(len(r)), out)
-        self.win = self.win.take(keep)
-        return int(len(out))
-
-
 # -- the fit -------------------------------------------------------------------------
 
 
@@ -292,7 +143,7 @@ def _values(p: np.ndarray, ws: float, base: PlantConfig) -> dict[str, float]:
     }
 
 
-def _unexcited(prob: _Problem, ws: float, h: float) -> dict[str, str]:
+def _unexcited(prob: tb.Problem, ws: float, h: float) -> dict[str, str]:
     """The parameters the windows do not excite, each with the motion that would."""
     out = {}
     slow = float(np.sum(prob.win.speed < 2.0 * ws) * h)  # interval-seconds below 2 ws
@@ -317,7 +168,7 @@ def _unexcited(prob: _Problem, ws: float, h: float) -> dict[str, str]:
     return out
 
 
-def _solve_all(prob: _Problem, lo: float, hi: float):
+def _solve_all(prob: tb.Problem, lo: float, hi: float):
     ws, _, grid, costs = prob.search_ws(lo, hi)
     dropped = prob.trim(ws)
     ws, _, grid, costs = prob.search_ws(lo, hi)
@@ -325,11 +176,11 @@ def _solve_all(prob: _Problem, lo: float, hi: float):
     return ws, p, sse, grid, costs, dropped
 
 
-def _pick_lag(g: _Grid, base: PlantConfig, window: int, noise: float, lo: float, hi: float):
+def _pick_lag(g: tb.Grid, base: PlantConfig, window: int, noise: float, lo: float, hi: float):
     """The voltage lag (-1, 0, +1 samples) whose windows the balance fits best."""
     best = None
     for lag in (0, 1, -1):
-        prob = _Problem(g, base, window, noise, lag)
+        prob = tb.Problem(g, base, window, noise, lag)
         if len(prob.win) < MIN_WINDOWS:
             continue
         ws, _, _, _ = prob.search_ws(lo, hi, grid=9, steps=8)
@@ -351,11 +202,11 @@ def fit(
     ``base`` (its other parameters stand in for what the recording does not excite)."""
     if window < 2:
         raise ValueError(f"window must be at least 2 samples, not {window}")
-    g = _grid(rec, base)
+    g = tb.grid_of(rec.t, rec.theta, rec.u, base)
     quantum = base.encoder_resolution * base.model_per_rad
-    noise = encoder_noise(g.x, quantum)
+    noise = tb.encoder_noise(g.x, quantum)
     speed_hi = float(np.nanmax(np.abs(np.diff(g.x)))) / g.h if len(g.x) > 1 else 0.0
-    probe = _Problem(g, base, window, noise, 0)
+    probe = tb.Problem(g, base, window, noise, 0)
     if len(probe.win) < MIN_WINDOWS:
         raise ValueError(
             f"only {len(probe.win)} windows of {2 * window} sliding samples: the recording "
@@ -363,12 +214,17 @@ def fit(
         )
     lo, hi = ws_range or (max(probe.threshold, 1e-9), max(speed_hi, 10 * probe.threshold))
     lag = _pick_lag(g, base, window, noise, lo, hi)
-    prob = _Problem(g, base, window, noise, lag)
+    prob = tb.Problem(g, base, window, noise, lag)
     ws, p, sse, grid, costs, _ = _solve_all(prob, lo, hi)
     unidentified = _unexcited(prob, ws, g.h)
     if unidentified:
+        full = _values(p, ws, base)  # the whole model, ripple included however unsure
         prob.drop = tuple(tb.COLUMNS.index(c) for c in _columns_of(unidentified))
         ws, p, sse, grid, costs, _ = _solve_all(prob, lo, hi)
+        # the ripple left out is a torque the balance no longer has: how far the
+        # others move when it is put back is part of their uncertainty
+        if prob.drop:
+            prob.structural = {k: v - _values(p, ws, base)[k] for k, v in full.items()}
     values = _values(p, ws, base)
     if "omega_s" in unidentified:
         # below one count per sample a breakaway cannot show the Stribeck speed
@@ -412,7 +268,7 @@ def _columns_of(unidentified: dict) -> list[str]:
     return [c for key in unidentified for c in cols.get(key, [])]
 
 
-def _with_breakaways(prob: _Problem, base: PlantConfig, fs: float, ws: float):
+def _with_breakaways(prob: tb.Problem, base: PlantConfig, fs: float, ws: float):
     """The breakaways show what slow sliding did not: solve again with the Stribeck
     column at their ws, and take their fs. Returns (values, SSE)."""
     prob.drop = tuple(i for i in prob.drop if i != tb.COLUMNS.index("dfs"))
@@ -489,7 +345,7 @@ def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, see
     ph = np.array([s["ripple_phase"] for s in samples])
     sigma["ripple_phase"] = float(np.std(np.angle(np.exp(1j * (ph - values["ripple_phase"])))))
     # discretisation and model error: what a window twice as long changes
-    long = _Problem(g, base, 2 * window, noise, lag)
+    long = tb.Problem(g, base, 2 * window, noise, lag)
     long.drop, long.fixed_ws = prob.drop, prob.fixed_ws
     parts = {}
     if len(long.win) >= MIN_WINDOWS:
@@ -499,6 +355,9 @@ def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, see
             if math.isfinite(other[k]) and math.isfinite(values[k]):
                 parts[k] = (sigma[k], other[k] - values[k])
                 sigma[k] = math.hypot(sigma[k], other[k] - values[k])
+    for k, d in prob.structural.items():
+        if k in keys and k not in ("ripple_amplitude", "omega_s") and math.isfinite(d):
+            sigma[k] = math.hypot(sigma[k], d)
     sigma["_parts"] = parts
     if prob.fixed_ws is not None:
         # fs from the breakaways: its distance from the sliding fit's is the spread

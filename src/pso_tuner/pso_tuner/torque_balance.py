@@ -18,6 +18,11 @@ the damping term is phi's mean times each interval's angle difference, the rippl
 taken at each interval's mid-angle. For a fixed Stribeck speed ws the balance is
 linear in (J, D, fc, fs - fc, A*cos(phi), A*sin(phi), Tl). Only the Stribeck term
 needs a velocity, inside the exponential: the angle's local linear fit.
+
+:class:`Problem` holds one recording's windows (on the uniform grid of
+:func:`grid_of`) and solves the balance with the encoder noise's covariance taken out
+of the normal equations (:func:`encoder_noise`, :func:`noise_cov`): least squares on
+columns made of noisy angles would otherwise bias J and the damping low.
 """
 
 from __future__ import annotations
@@ -27,9 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from theodolite_plant.config import PlantConfig
+
 #: the regression's unknowns in column order (Stribeck last: it depends on ws)
 COLUMNS = ("J", "D", "fc", "a1", "a2", "Tl", "dfs")
 STRIBECK_HALF, STRIBECK_ORDER = 5, 1
+DILATE = 10  # samples kept off a stop on each side (the local fit's half-width)
 
 
 @dataclass
@@ -178,3 +186,154 @@ def golden_min(cost, lo: float, hi: float, grid: int = 25, steps: int = 30):
     if cs[i] < f:  # the grid point itself (at an end of the range, say)
         return float(xs[i]), float(cs[i]), xs, cs
     return math.exp(best), f, xs, cs
+
+
+# -- a recording, as the regression needs it ---------------------------------------
+
+
+@dataclass
+class Grid:
+    x: np.ndarray  # model units, on the uniform sample grid (NaN where missing)
+    u: np.ndarray  # V, held over each interval (NaN where missing)
+    valid: np.ndarray  # bool: the sample and its voltage are there
+    h: float
+
+
+def grid_of(t, theta, u, base: PlantConfig) -> Grid:
+    """The samples on the uniform grid of ``base.sample_time`` (angle in model units,
+    the voltage limited to U0); a repeated or backward stamp is dropped."""
+    h = base.sample_time
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2:
+        raise ValueError("the recording has fewer than two samples: nothing to fit")
+    k = np.rint((t - t[0]) / h).astype(np.int64)
+    ok = np.concatenate(([True], np.diff(k) > 0))
+    k = k[ok]
+    n = int(k[-1]) + 1
+    xg = np.full(n, np.nan)
+    ug = np.full(n, np.nan)
+    xg[k] = np.asarray(theta, dtype=float)[ok] * base.model_per_rad
+    ug[k] = np.clip(np.asarray(u, dtype=float)[ok], -base.U0, base.U0)
+    return Grid(xg, ug, np.isfinite(xg) & np.isfinite(ug), h)
+
+
+def encoder_noise(x: np.ndarray, quantum: float, half: int = 10) -> float:
+    """The angle's noise (1 sigma, units of ``x``) from its residual around a local
+    cubic over 2*half+1 samples (the trajectory of a held voltage is smooth at that
+    scale: its residual is the encoder's), trimmed of the top 2 % (voltage switches,
+    the trimmed mean of a normal's square being 0.873 of its variance); at least the
+    quantisation's quantum/sqrt(12)."""
+    k = np.arange(-half, half + 1, dtype=float)
+    V = np.vander(k, 4, increasing=True)
+    c = (V @ np.linalg.pinv(V))[half]
+    finite = np.isfinite(x)
+    filled = np.where(finite, x, 0.0)
+    r = filled[half:-half] - np.convolve(filled, c[::-1], mode="valid")
+    good = np.convolve(finite.astype(float), np.ones(len(k)), mode="valid") == len(k)
+    r2 = np.sort(r[good] ** 2)
+    r2 = r2[: max(1, int(0.98 * len(r2)))]
+    var = float(r2.mean()) / (1.0 - c[half]) / 0.873 if len(r2) else 0.0
+    return math.sqrt(max(var, quantum * quantum / 12.0))
+
+
+def noise_cov(M: int, h: float, var: float) -> np.ndarray:
+    """Covariance of the noise the angle puts into the J and D columns of one window."""
+    L = 2 * M
+    wJ = np.zeros(L + 1)
+    wJ[[0, M, L]] = (1.0, -2.0, 1.0)
+    wJ /= M * h
+    phi = triangle_weights(M)
+    wD = np.zeros(L + 1)
+    wD[1:] += phi
+    wD[:-1] -= phi
+    return var * np.array([[wJ @ wJ, wJ @ wD], [wD @ wJ, wD @ wD]])
+
+
+class Problem:
+    """The windows of one recording and the bias-compensated solve over them."""
+
+    def __init__(self, g: Grid, base: PlantConfig, M: int, noise: float, lag: int):
+        self.base, self.M = base, M
+        u = g.u.copy()
+        if lag > 0:
+            u[:-lag], u[-lag:] = g.u[lag:], np.nan
+        elif lag < 0:
+            u[-lag:], u[:-lag] = g.u[:lag], np.nan
+        valid = g.valid & np.isfinite(u)
+        x = np.interp(np.arange(len(g.x)), np.flatnonzero(np.isfinite(g.x)), g.x[np.isfinite(g.x)])
+        self.w = local_velocity(x, g.h, half=10)
+        # the local fit's noise: sqrt(3 / (half (half + 1) (2 half + 1))) sigma / h
+        self.threshold = 4.0 * noise * math.sqrt(3.0 / (10 * 11 * 21)) / g.h
+        near_gap = np.convolve((~valid).astype(float), np.ones(21), mode="same") > 0
+        # the local fit spreads a stop over +-10 samples: a window that reaches into
+        # one would hold static friction where the balance has the Stribeck curve
+        moving = np.abs(self.w) > self.threshold
+        near_stop = np.convolve((~moving).astype(float), np.ones(2 * DILATE + 1), mode="same") > 0
+        sliding = moving & ~near_gap & ~near_stop
+        sign = np.sign(self.w).astype(np.int64)
+        self.win = windows(
+            x, np.where(valid, u, 0.0), g.h, M, sliding, sign, base.kT / base.ra,
+            base.ripple_teeth, base.rad_per_model,
+        )  # fmt: skip
+        self.cov = noise_cov(M, g.h, noise * noise)
+        self.drop: tuple[int, ...] = ()  # columns left out (not identifiable)
+        self.fixed_ws: float | None = None  # ws from elsewhere (the breakaways)
+        self.fs_sliding = float("nan")  # the sliding fit's fs where fs is the breakaways'
+        self.fs_held: tuple[float, float] | None = None  # fs from the stops, and its step
+        self.structural: dict[str, float] = {}  # what a column left out moves, per parameter
+        self.x, self.u = x, np.where(valid, u, 0.0)
+
+    def columns(self) -> list[int]:
+        return [i for i in range(len(COLUMNS)) if i not in self.drop]
+
+    def solve(self, ws: float, weights=None):
+        """(parameters in COLUMNS order, NaN where dropped; SSE) at Stribeck speed
+        ws; ``weights``: each window's count (a bootstrap draw), else 1. The Stribeck
+        bump fs - fc is kept >= 0 (the model's friction never rises with speed): a
+        negative one is solved again without it."""
+        cols = self.columns()
+        A = self.win.matrix(ws)[:, cols]
+        p, sse = self._lsq(A, weights)
+        if p[-1] < 0.0 and cols[-1] == len(COLUMNS) - 1:
+            cols = cols[:-1]
+            p, sse = self._lsq(A[:, :-1], weights)
+            p = np.append(p, 0.0)
+            cols = [*cols, len(COLUMNS) - 1]
+        full = np.full(len(COLUMNS), np.nan)
+        full[cols] = p
+        return full, sse
+
+    def _lsq(self, A: np.ndarray, weights):
+        b = self.win.b
+        scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
+        As = A / scale
+        wA = As if weights is None else As * weights[:, None]
+        n = len(b) if weights is None else float(weights.sum())
+        G = wA.T @ As
+        G[:2, :2] -= n * self.cov / np.outer(scale[:2], scale[:2])
+        p = np.linalg.lstsq(G, wA.T @ b, rcond=None)[0] / scale
+        r = b - A @ p
+        return p, float(r @ r if weights is None else r @ (weights * r))
+
+    def search_ws(self, lo: float, hi: float, weights=None, grid: int = 25, steps: int = 25):
+        if self.fixed_ws is not None:
+            return (
+                self.fixed_ws,
+                self.solve(self.fixed_ws, weights)[1],
+                np.array([self.fixed_ws]),
+                np.array([0.0]),
+            )
+        return golden_min(lambda v: self.solve(v, weights)[1], lo, hi, grid, steps)
+
+    def trim(self, ws: float) -> int:
+        """Leave out the few windows the model does not describe (a stop inside, a
+        spike): beyond 6 robust sigmas, at most 2 % of them. Returns how many."""
+        p, _ = self.solve(ws)
+        cols = self.columns()
+        r = np.abs(self.win.b - self.win.matrix(ws)[:, cols] @ p[cols])
+        robust = 1.4826 * float(np.median(r))
+        worst = np.argsort(r)[::-1][: int(0.02 * len(r))]
+        out = worst[r[worst] > 6.0 * robust]
+        keep = np.setdiff1d(np.arange(len(r)), out)
+        self.win = self.win.take(keep)
+        return int(len(out))
