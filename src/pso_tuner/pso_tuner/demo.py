@@ -49,9 +49,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=None, help="bag folder (default bags/demo-DATE)")
     ap.add_argument(
-        "--iterations", type=int, default=250, help="offline PSO iterations (paper: 250)"
+        "--iterations",
+        type=int,
+        default=250,
+        help="offline optimiser generations (the portfolio by default; paper: 250)",
     )
-    ap.add_argument("--particles", type=int, default=30, help="PSO swarm size (paper: 30)")
+    ap.add_argument(
+        "--particles", type=int, default=30, help="candidates per generation (paper: 30 particles)"
+    )
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
     args = ap.parse_args(argv)
