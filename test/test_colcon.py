@@ -63,6 +63,7 @@ ROSDEP = {
     "scipy": "python3-scipy",
     "control": "python-control-pip",
     "rosbags": "python3-rosbags-pip",
+    "PIL": "python3-pil",
     "websockets": "python3-websockets",
     "hypothesis": "python3-hypothesis",
     "pytest": "python3-pytest",

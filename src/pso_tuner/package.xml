@@ -18,6 +18,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-scipy</exec_depend>  <!-- differential evolution (optimizers.py) -->
   <exec_depend>python-control-pip</exec_depend>  <!-- rosdep key: pip install control (brings scipy) -->
+  <exec_depend>python3-rosbags-pip</exec_depend>  <!-- identify_corpus writes its bags as another tool would -->
   <!-- robust campaigns on a cluster (pso_tuner.distribute), no rosdep key: pip install dask[distributed] -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

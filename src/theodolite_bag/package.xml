@@ -12,6 +12,7 @@
   <exec_depend>adrc_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>  <!-- Pillow: a figure's data read back from its PNG (plot.curves_of) -->
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>  <!-- rosdep key: pip install rosbags -->
   <exec_depend>rclpy</exec_depend>
