@@ -32,7 +32,9 @@ uneven content are resampled as they are, ws searched again in every draw), comb
 with the change of the estimate when the window length is doubled (what the
 discretisation and the model's small errors move). A parameter the recording does
 not excite is reported as such (:attr:`Fit.unidentified`) with the motion that would
-excite it, and left at the given plant's value; the others are still estimated.
+excite it: the ripple, J, kv or fc are then left at the given plant's value, the
+Stribeck speed at the cost's minimum (stated unreliable, no sigma); the others are
+still estimated, and only a recording that hardly moves is refused.
 
 Everything is in the plant's model units (``model_units``), as PlantConfig holds
 them, so the result is a parameter set the plant node takes.
