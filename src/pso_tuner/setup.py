@@ -49,6 +49,7 @@ setup(
             "theodolite-demo = pso_tuner.demo:main",
             "theodolite-identify = pso_tuner.identify_tool:main",
             "theodolite-analyze = pso_tuner.analyze_tool:_main_safe",
+            "theodolite-commission = pso_tuner.commission_tool:main",
         ]
     },
     cmdclass={"editable_wheel": EditableWheel},
