@@ -16,16 +16,18 @@ import sys
 import time
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from pso_tuner import scenario
 from theodolite_common.outputs import OutputError, check_dir
 
-from . import figures as plots
-from .claims import Study
-from .evidence import assess
-from .runs import run_noise_free, run_s4, run_sweep
 from .study import ALL_SCENARIOS, FULL, QUICK, SWEEPS, Mode
-from .writer import results_json, write_report
+
+if TYPE_CHECKING:
+    from .claims import Study
+
+# The study's own modules (scenario, runs, figures, claims, writer) are imported where
+# they are used: through numba, scipy and control they take seconds to import, and a
+# refused command (unknown scenario, unusable --out) answers before any of that.
 
 __all__ = ["FULL", "QUICK", "main"]
 
@@ -58,6 +60,11 @@ def parse(argv) -> argparse.Namespace:
 
 def run_all(names, mode: Mode, progress: bool, wall: dict) -> Study:
     """Every scenario asked for, timed into ``wall``."""
+    from pso_tuner import scenario
+
+    from .claims import Study
+    from .runs import run_noise_free, run_s4, run_sweep
+
     sweeps, s4, noise_free = {}, {}, {}
     for name in names:
         if name in SWEEPS:
@@ -79,9 +86,19 @@ def main(argv=None) -> int:
     args = parse(argv)
     try:
         args.out = check_dir(args.out or Path(f"report-{datetime.now():%Y%m%d-%H%M%S}"))
+    except OutputError as err:
+        print(f"theodolite-reproduce: {err}", file=sys.stderr)
+        return 2
+    from pso_tuner import scenario
+
+    from . import figures as plots
+    from .evidence import assess
+    from .writer import results_json, write_report
+
+    try:
         for name in args.scenarios:
             scenario.load(name)  # a broken packaged file fails here, before any work
-    except (OutputError, scenario.ScenarioError) as err:
+    except scenario.ScenarioError as err:
         print(f"theodolite-reproduce: {err}", file=sys.stderr)
         return 2
     mode = QUICK if args.quick else FULL
