@@ -29,6 +29,7 @@ imports rclpy.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -39,7 +40,7 @@ from theodolite_plant.config import PlantConfig
 
 from . import robust, sim
 from .analysis import MarginRequirement, analyse
-from .identify import Fit
+from .identify import BLOCK_S, Fit
 from .scenario import Scenario, ScenarioError, Spread, SpreadEntry
 from .settings import OptimizerResult, OptimizerSettings
 
@@ -59,6 +60,7 @@ NLSEF_BOX = (
     (500.0, 100.0, 200.0, 5000.0, 20000.0),
 )
 LAWS = ("ntsm", "nlsef")
+MIN_RECORDING_S = 5.0  # s: five of the bootstrap's blocks, the least its 1 sigma is told by
 
 
 class CommissionError(ValueError):
@@ -119,13 +121,21 @@ class Problem:
 # -- 1. identify ------------------------------------------------------------------------
 
 
-def check_fit(fit: Fit) -> None:
-    """CommissionError unless the fit identified J, kv, fc and fs with a finite sigma."""
+def check_fit(fit: Fit, duration: float) -> None:
+    """CommissionError unless the recording is long enough for the fit's 1 sigma and
+    the fit identified J, kv, fc and fs, each with a sigma > 0."""
+    if not duration >= MIN_RECORDING_S:
+        raise CommissionError(
+            "identify",
+            f"the recording holds {duration:.3g} s: too short to tune from (the fit's 1 "
+            f"sigma is a bootstrap over {BLOCK_S:g} s blocks and needs at least "
+            f"{MIN_RECORDING_S:g} s of them); record longer",
+        )
     for key in MUST_IDENTIFY:
         if key in fit.unidentified:
             raise CommissionError("identify", f"{key} is not identifiable: {fit.unidentified[key]}")
         v, s = fit.values.get(key, math.nan), fit.sigma.get(key, math.nan)
-        if not (math.isfinite(v) and math.isfinite(s)):
+        if not (math.isfinite(v) and math.isfinite(s) and s > 0):
             raise CommissionError("identify", f"{key} has no estimate with an uncertainty")
 
 
@@ -155,7 +165,10 @@ def fit_entries(fit: Fit, plant: PlantConfig, opts: Options) -> tuple[list[Sprea
     missing = set(fit.unidentified)
     for name in DRAWN:
         value = getattr(plant, name)
-        stand_in = name in missing or (name == "ripple_phase" and "ripple_amplitude" in missing)
+        sd = fit.sigma.get(name, math.nan) * opts.sigma_scale
+        unsure = name in SPREADABLE and not (math.isfinite(sd) and sd > 0)  # no sigma
+        stand_in = name in missing or unsure
+        stand_in |= name == "ripple_phase" and "ripple_amplitude" in missing
         if stand_in:
             if name == "ripple_phase":
                 entries.append(SpreadEntry(name, (name,), "uniform", False, 0.0, 2 * math.pi))
@@ -163,9 +176,9 @@ def fit_entries(fit: Fit, plant: PlantConfig, opts: Options) -> tuple[list[Sprea
                 continue
             r = opts.unidentified_spread
             entries.append(SpreadEntry(name, (name,), "uniform", True, 1.0 - r, 1.0 + r))
-            notes.append(f"{name}: not identified, uniform within +-{100 * r:g} % of {value:.6g}")
+            why = "not identified" if name in missing else "no sigma"
+            notes.append(f"{name}: {why}, uniform within +-{100 * r:g} % of {value:.6g}")
             continue
-        sd = fit.sigma.get(name, math.nan) * opts.sigma_scale
         if not (math.isfinite(sd) and sd > 0):
             notes.append(f"{name}: no sigma, held at {value:.6g}")
             continue
@@ -175,22 +188,20 @@ def fit_entries(fit: Fit, plant: PlantConfig, opts: Options) -> tuple[list[Sprea
 
 
 def _friction_apart(entries, notes, plant: PlantConfig):
-    """fs drawn below fc would be no plant: where their 3 sigma ranges meet, fc and fs
-    are drawn as one factor (the larger relative sigma)."""
+    """fs drawn below fc would be no plant: where their 3 sigma ranges meet, fc's draws
+    are truncated above and fs's below at the midpoint between the two."""
     by = {e.name: e for e in entries}
     fc, fs = by.get("fc"), by.get("fs")
-    if fc is None or fs is None:
+    if fc is None or fs is None or fs.bounds(plant.fs)[0] >= fc.bounds(plant.fc)[1]:
         return entries, notes
-    if fs.bounds(plant.fs)[0] >= fc.bounds(plant.fc)[1]:
-        return entries, notes
-    rel = max(fc.sd / plant.fc, fs.sd / plant.fs)
-    group = SpreadEntry("friction", ("fc", "fs"), "normal", True, 0.05, math.inf, None, rel)
-    keep = [e for e in entries if e.name not in ("fc", "fs")] + [group]
-    notes = [n for n in notes if not n.startswith(("fc:", "fs:"))]
-    notes.append(
-        f"fc, fs: their 3 sigma ranges meet, so one factor for both: normal 1 +- {rel:.3g}, "
-        "truncated at 3 sigma"
-    )
+    mid = 0.5 * (plant.fc + plant.fs)
+    fc = dataclasses.replace(fc, high=mid)
+    fs = dataclasses.replace(fs, low=max(fs.low, mid))
+    keep = [e for e in entries if e.name not in ("fc", "fs")] + [fc, fs]
+    notes = notes + [
+        f"fc, fs: their 3 sigma ranges meet: fc truncated above and fs below at {mid:.6g} "
+        "N*m, so that every variation keeps fs >= fc"
+    ]
     return keep, notes
 
 
@@ -267,7 +278,23 @@ def problem(sc: Scenario, fit: Fit, plant: PlantConfig, opts: Options) -> Proble
 def tune(p: Problem, progress: bool = True, backend=None) -> OptimizerResult:
     """The robust tuning; CommissionError (step ``check`` for the margins) if no gains
     within the box keep the required margins, or none gives a finite score."""
-    res = robust.robust_tune(
+    try:
+        res = _robust_tune(p, progress, backend)
+    except (RuntimeError, ValueError) as err:
+        raise CommissionError("tune", f"the {p.settings.method} optimiser failed: {err}") from None
+    if not math.isfinite(res.best_fitness):
+        if p.margins is not None and p.margins.active:
+            raise CommissionError(
+                "check",
+                f"margins not met: no {p.settings.budget} candidates within the box keep "
+                f"{_need(p.margins)} on the fitted plant",
+            )
+        raise CommissionError("tune", "no candidate gave a finite worst ITAE over the spread")
+    return res
+
+
+def _robust_tune(p: Problem, progress: bool, backend) -> OptimizerResult:
+    return robust.robust_tune(
         p.plant,
         p.base,
         p.reference,
@@ -278,15 +305,6 @@ def tune(p: Problem, progress: bool = True, backend=None) -> OptimizerResult:
         backend=backend,
         desc=f"commission {p.settings.method} x{p.spread.samples}",
     )
-    if not math.isfinite(res.best_fitness):
-        if p.margins is not None and p.margins.active:
-            raise CommissionError(
-                "check",
-                f"margins not met: no {p.settings.budget} candidates within the box keep "
-                f"{_need(p.margins)} on the fitted plant",
-            )
-        raise CommissionError("tune", "no candidate gave a finite worst ITAE over the spread")
-    return res
 
 
 def _need(m: MarginRequirement) -> str:

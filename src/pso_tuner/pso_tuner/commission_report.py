@@ -18,6 +18,8 @@ from . import analysis
 from .commission import Problem
 
 DEG = 180.0 / math.pi
+#: drawn in % of the fitted value (the others, offsets and phases, as values)
+RELATIVE = ("J", "kv", "fc", "fs", "omega_s", "ripple_amplitude", "encoder_noise")
 
 
 def _save(fig, plt, out: Path) -> None:
@@ -40,12 +42,13 @@ def spread_figure(p: Problem, out: Path) -> None:
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
     for ax, name in zip(axes.flat, fields, strict=False):
         nominal = getattr(p.plant, name)
+        share = name in RELATIVE and nominal > 0  # an offset or a phase: its value
         for label, plants, style in (("tuning", tuning, "o"), ("fresh", fresh, "x")):
             v = np.array([getattr(q, name) for q in plants])
-            y = 100 * (v / nominal - 1) if nominal else v
+            y = 100 * (v / nominal - 1) if share else v
             ax.plot(np.arange(len(v)), y, style, ms=3, label=f"{label} ({len(v)})")
         ax.set_title(name, fontsize=9)
-        ax.set_ylabel("% of fitted" if nominal else "value", fontsize=8)
+        ax.set_ylabel("% off the fitted value" if share else "value (SI)", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
     for ax in list(axes.flat)[len(fields) :]:

@@ -95,7 +95,7 @@ def identify_step(args):
     print(f"      {len(rec.t)} samples ({rec.t[-1] - rec.t[0]:.1f} s), bootstrap {args.bootstrap}")
     result = fit(rec, base, bootstrap=args.bootstrap, seed=0)
     print("\n".join("      " + line for line in report(result, base).splitlines()))
-    cm.check_fit(result)
+    cm.check_fit(result, float(rec.t[-1] - rec.t[0]))
     return rec, base, result
 
 
