@@ -30,7 +30,9 @@ The uncertainty (1 sigma) is a moving-block bootstrap over the windows in 1 s bl
 (whole stretches of the recording, so the residuals' correlation and the experiment's
 uneven content are resampled as they are, ws searched again in every draw), combined
 with the change of the estimate when the window length is doubled (what the
-discretisation and the model's small errors move). A parameter the recording does
+discretisation and the model's small errors move), less the part of that change that
+is noise: the bootstrap draws solve the doubled window on the same stretches too, and
+their spread of the change is taken out of its square. A parameter the recording does
 not excite is reported as such (:attr:`Fit.unidentified`) with the motion that would
 excite it: the ripple, J, kv or fc are then left at the given plant's value, the
 Stribeck speed at the cost's minimum (stated unreliable, no sigma); the others are
@@ -111,7 +113,8 @@ class Fit:
     noise: float = 0.0  # the encoder's noise, rad (1 sigma, quantisation included)
     lag: int = 0  # samples the voltage was shifted by to fit best
     draws: int = 0
-    sigma_parts: dict[str, tuple[float, float]] = field(default_factory=dict)  # (boot, window)
+    # per parameter (bootstrap, window doubling's change, that change's bootstrap spread)
+    sigma_parts: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
     def config(self, base: PlantConfig) -> PlantConfig:
         values = {k: v for k, v in self.values.items() if k in FITTED}
@@ -324,39 +327,67 @@ def _stand_in(values: dict, unidentified: dict, base: PlantConfig) -> None:
         values["ripple_phase"] = base.ripple_phase
 
 
-def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, seed, unidentified):
-    """1 sigma: a moving-block bootstrap over 1 s blocks of windows, ws searched again
-    in each draw; combined with the change when the window is doubled."""
-    win = prob.win
-    block = max(1, int(round(BLOCK_S / (window * g.h))))
+def _draw_rows(win, block: int, n_blocks: int, rng) -> np.ndarray:
+    """One moving-block draw: how often each window is taken."""
     starts = np.arange(0, max(len(win) - block, 0) + 1)
+    first = rng.choice(starts, n_blocks)
+    rows = (first[:, None] + np.arange(block)[None, :]).ravel()
+    return np.bincount(rows[rows < len(win)], minlength=len(win)).astype(float)
+
+
+def _bootstrap(prob, long, base, window, h, ws_range, values, draws, seed):
+    """The estimate of every draw, and (where the doubled window has windows enough)
+    the doubled window's estimate of the same stretches of the recording."""
+    win = prob.win
+    block = max(1, int(round(BLOCK_S / (window * h))))
     n_blocks = max(1, int(math.ceil(len(win) / block)))
     rng = np.random.default_rng(seed)
-    keys = [k for k in FITTED if k != "ripple_phase"]
-    samples = []
+    # ws near the full data's: a bracket of a factor 4 each way, within the range
+    near = (max(ws_range[0], values["omega_s"] / 4), min(ws_range[1], values["omega_s"] * 4))
+    # the long windows take the count of the short one that starts where they do
+    at = None
+    if long is not None:
+        at = np.clip(np.searchsorted(win.start, long.win.start), 0, len(win) - 1)
+    samples, doubled = [], []
     for _ in range(draws):
-        first = rng.choice(starts, n_blocks)
-        rows = (first[:, None] + np.arange(block)[None, :]).ravel()
-        counts = np.bincount(rows[rows < len(win)], minlength=len(win)).astype(float)
-        # ws near the full data's: a bracket of a factor 4 each way, within the range
-        near = (max(ws_range[0], values["omega_s"] / 4), min(ws_range[1], values["omega_s"] * 4))
+        counts = _draw_rows(win, block, n_blocks, rng)
         ws, _, _, _ = prob.search_ws(*near, weights=counts, grid=5, steps=14)
-        p, _ = prob.solve(ws, counts)
-        samples.append(_values(p, ws, base))
+        samples.append(_values(prob.solve(ws, counts)[0], ws, base))
+        if at is not None:
+            wl, _, _, _ = long.search_ws(*near, weights=counts[at], grid=5, steps=14)
+            doubled.append(_values(long.solve(wl, counts[at])[0], wl, base))
+    return samples, doubled
+
+
+def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, seed, unidentified):
+    """1 sigma: a moving-block bootstrap over 1 s blocks of windows, ws searched again
+    in each draw; combined with the change when the window is doubled, less the part
+    of that change the bootstrap shows to be noise."""
+    keys = [k for k in FITTED if k != "ripple_phase"]
+    long = tb.Problem(g, base, 2 * window, noise, lag)
+    long.drop, long.fixed_ws = prob.drop, prob.fixed_ws
+    other = None
+    if len(long.win) >= MIN_WINDOWS:
+        # discretisation and model error: what a window twice as long changes
+        ws2, p2, *_ = _solve_all(long, *ws_range)  # trimmed before the draws take it
+        other = _values(p2, ws2, base)
+    else:
+        long = None
+    samples, doubled = _bootstrap(prob, long, base, window, g.h, ws_range, values, draws, seed)
     sigma = {k: _spread([s[k] for s in samples]) for k in keys}
     ph = np.array([s["ripple_phase"] for s in samples])
     sigma["ripple_phase"] = float(np.std(np.angle(np.exp(1j * (ph - values["ripple_phase"])))))
-    # discretisation and model error: what a window twice as long changes
-    long = tb.Problem(g, base, 2 * window, noise, lag)
-    long.drop, long.fixed_ws = prob.drop, prob.fixed_ws
     parts = {}
-    if len(long.win) >= MIN_WINDOWS:
-        ws2, p2, *_ = _solve_all(long, *ws_range)
-        other = _values(p2, ws2, base)
+    if other is not None:
         for k in keys:
             if math.isfinite(other[k]) and math.isfinite(values[k]):
-                parts[k] = (sigma[k], other[k] - values[k])
-                sigma[k] = math.hypot(sigma[k], other[k] - values[k])
+                d = other[k] - values[k]
+                noise_d = _spread([b[k] - s[k] for s, b in zip(samples, doubled, strict=True)])
+                parts[k] = (sigma[k], d, noise_d)
+                # the change holds the noise of both estimates (the bootstrap's spread
+                # of it); only what stands above that is the window's bias
+                bias2 = d * d - (noise_d * noise_d if math.isfinite(noise_d) else 0.0)
+                sigma[k] = math.hypot(sigma[k], math.sqrt(max(bias2, 0.0)))
     for k, d in prob.structural.items():
         if k in keys and k not in ("ripple_amplitude", "omega_s") and math.isfinite(d):
             sigma[k] = math.hypot(sigma[k], d)

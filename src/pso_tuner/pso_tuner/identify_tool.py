@@ -131,7 +131,7 @@ def report(result: Fit, base, truth: dict | None = None) -> str:
         f"torque-balance residual rms {result.residual_rms:.3g} N*m; encoder noise "
         f"{result.noise:.3g} rad ({counts:.2g} counts); voltage lag {result.lag:+d} sample",
         f"+- is 1 sigma: a block bootstrap over 1 s of windows ({result.draws} draws) "
-        "combined with the change at twice the window length",
+        "combined with what twice the window length changes beyond its noise",
         f"{'parameter':18} {'estimate':>12} {'+-':>10}  unit",
     ]
     for key in FITTED:
