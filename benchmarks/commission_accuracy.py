@@ -14,10 +14,13 @@ given), and is timed as a whole.
 Its tuned gains then run on the *true* plant (the batch simulator, the scenario's
 episode): ITAE_true. The anchor is the best of ``--anchor-seeds`` seeds (1..5) of the
 same tuning (law, scenario, strategy, budget) handed the true plant itself, with no
-spread; the goal is ITAE_true <= 1.10 x the anchor's in every recording, and the
-margin requirement (NLSEF: gain margin >= 6 dB, phase margin >= 30 deg at one sample of
-delay) holding on the true plant. The load average is printed at start and end: the
-commissioning's wall time is measured on a machine others share.
+spread. With ``--seeds K`` the commissioning runs K seeds (1..K) of budget / K each and
+keeps the best over its spread, and each anchor run has budget / K: the same runs, one
+handed the recording, the other the truth. The goal is ITAE_true <= 1.10 x the
+anchor's in every recording, and the margin requirement (NLSEF: gain margin >= 6 dB,
+phase margin >= 30 deg at one sample of delay) holding on the true plant. The load
+average is printed at start and end: the commissioning's wall time is measured on a
+machine others share.
 """
 
 from __future__ import annotations
@@ -48,6 +51,8 @@ def commission(case, bag: Path, out: Path, args) -> tuple[dict, float]:
         cmd += ["--budget", str(args.budget)]
     if args.method:
         cmd += ["--method", args.method]
+    if args.seeds > 1:
+        cmd += ["--seeds", str(args.seeds)]
     t0 = time.monotonic()
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=7200)
     wall = time.monotonic() - t0
@@ -68,8 +73,8 @@ def true_problem(case, args):
         s = s.replace(min_gain_margin_db=6.0, min_phase_margin_deg=30.0, margin_delay=1)
     if args.method:
         s = s.replace(method=args.method)
-    if args.budget:
-        s = s.replace(iterations=max(1, -(-args.budget // s.particles)))
+    total = args.budget or s.budget
+    s = s.replace(iterations=max(1, -(-total // (s.particles * args.seeds))))
     ref = sc.reference.series(sc.n_samples(sc.pso_duration), sc.sample_time)
     return true, sc.candidate(key).controller, s, ref
 
@@ -133,11 +138,18 @@ def main() -> int:
     ap.add_argument("--budget", type=int, help="candidates (default: the scenario's 7500)")
     ap.add_argument("--method", help="default: the scenario's (portfolio)")
     ap.add_argument("--anchor-seeds", type=int, default=5)
+    ap.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="the commissioning's runs sharing its budget (each run's budget: the anchor's)",
+    )
     ap.add_argument("--json", type=Path, help="write the rows here as they come")
     args = ap.parse_args()
     print(
         f"commission_accuracy: {args.recordings} recordings (corpus seed {args.corpus_seed}), "
-        f"law {args.law}, budget {args.budget or 'default'}, method {args.method or 'default'}; "
+        f"law {args.law}, budget {args.budget or 'default'}, method {args.method or 'default'}, "
+        f"commissioning seeds {args.seeds} (each run, and each anchor run, budget / seeds); "
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
         flush=True,
     )

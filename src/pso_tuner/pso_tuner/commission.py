@@ -79,6 +79,7 @@ class Options:
     method: str | None = None  # None: the scenario's [tuning] method (the portfolio)
     budget: int | None = None  # candidates; None: the scenario's iterations x particles
     seed: int | None = None  # optimiser seed; None: the scenario's
+    seeds: int = 1  # independent runs (seed, seed + 1, ...) sharing the budget; the best wins
     samples: int = 16  # variations the tuning scores a candidate on
     check_samples: int = 64  # fresh variations the check scores the gains on
     spread_seed: int = 0
@@ -97,6 +98,8 @@ class Options:
             raise ValueError("sigma_scale must be > 0, unidentified_spread in (0, 1)")
         if self.budget is not None and self.budget < 1:
             raise ValueError("the budget must be at least 1 candidate")
+        if self.seeds < 1:
+            raise ValueError("seeds must be at least 1")
 
 
 @dataclass
@@ -112,6 +115,7 @@ class Problem:
     spread: Spread
     margins: MarginRequirement | None  # None: the law has no linear model
     notes: list[str] = field(default_factory=list)  # how the spread was made, per entry
+    seeds: int = 1  # runs of ``settings`` (budget each: settings.budget), seeds in a row
 
     @property
     def initial_angle(self) -> float:
@@ -257,8 +261,8 @@ def problem(sc: Scenario, fit: Fit, plant: PlantConfig, opts: Options) -> Proble
         s = s.replace(method=opts.method)
     if opts.seed is not None:
         s = s.replace(seed=opts.seed)
-    if opts.budget is not None:
-        s = s.replace(iterations=max(1, math.ceil(opts.budget / s.particles)))
+    total = s.budget if opts.budget is None else opts.budget
+    s = s.replace(iterations=max(1, math.ceil(total / (s.particles * opts.seeds))))
     margins = None
     if opts.law == "nlsef":
         margins = MarginRequirement(
@@ -272,33 +276,46 @@ def problem(sc: Scenario, fit: Fit, plant: PlantConfig, opts: Options) -> Proble
     spread, notes = fit_spread(fit, plant, opts)
     ref = sc.reference.series(sc.n_samples(sc.pso_duration or None), sc.sample_time)
     base = sc.candidate(key).controller
-    return Problem(sc, plant, key, base, s, ref, spread, margins, notes)
+    return Problem(sc, plant, key, base, s, ref, spread, margins, notes, opts.seeds)
 
 
 def tune(p: Problem, progress: bool = True, backend=None) -> OptimizerResult:
     """The robust tuning; CommissionError (step ``check`` for the margins) if no gains
     within the box keep the required margins, or none gives a finite score."""
     try:
-        res = _robust_tune(p, progress, backend)
+        runs = [_robust_tune(p, i, progress, backend) for i in range(p.seeds)]
     except (RuntimeError, ValueError) as err:
         raise CommissionError("tune", f"the {p.settings.method} optimiser failed: {err}") from None
+    res = _best_run(runs)
     if not math.isfinite(res.best_fitness):
         if p.margins is not None and p.margins.active:
             raise CommissionError(
                 "check",
-                f"margins not met: no {p.settings.budget} candidates within the box keep "
+                f"margins not met: no {p.settings.budget * p.seeds} candidates within the box keep "
                 f"{_need(p.margins)} on the fitted plant",
             )
         raise CommissionError("tune", "no candidate gave a finite worst ITAE over the spread")
     return res
 
 
-def _robust_tune(p: Problem, progress: bool, backend) -> OptimizerResult:
+def _best_run(runs: list[OptimizerResult]) -> OptimizerResult:
+    """The run with the lowest worst ITAE (the first on a tie); its info says what each
+    seed reached and how many came within 10 % of the best."""
+    res = min(runs, key=lambda r: r.best_fitness)
+    scores = [float(r.best_fitness) for r in runs]
+    res.info["seed_scores"] = scores
+    res.info["seeds"] = [int(r.settings.seed) for r in runs]
+    res.info["seeds_agreed"] = sum(f <= 1.1 * res.best_fitness for f in scores)
+    res.wall_time = sum(r.wall_time for r in runs)
+    return res
+
+
+def _robust_tune(p: Problem, i: int, progress: bool, backend) -> OptimizerResult:
     return robust.robust_tune(
         p.plant,
         p.base,
         p.reference,
-        p.settings,
+        p.settings.replace(seed=p.settings.seed + i),
         p.spread,
         initial_angle=p.initial_angle,
         progress=progress,

@@ -105,6 +105,7 @@ def _options(args, extra) -> cm.Options:
         method=args.method,
         budget=args.budget,
         seed=args.seed,
+        seeds=args.seeds,
         samples=args.samples,
         check_samples=args.check_samples,
         spread_seed=args.spread_seed,
@@ -177,7 +178,9 @@ def tune_step(args, p: cm.Problem):
     s = p.settings
     print(
         f"      {s.method}: {s.iterations} x {s.particles} candidates over {p.spread.samples} "
-        f"variations, seed {s.seed}" + (f", on {args.dask}" if args.dask else ""),
+        f"variations, seed {s.seed}"
+        + (f" and the next {p.seeds - 1} (the best run wins)" if p.seeds > 1 else "")
+        + (f", on {args.dask}" if args.dask else ""),
         flush=True,
     )
     with warnings.catch_warnings(record=True) as caught, distribute.backend(args.dask) as where:
@@ -188,6 +191,12 @@ def tune_step(args, p: cm.Problem):
     agreed = portfolio.agreement(res.info)
     if agreed:
         print(f"      {'warning: ' if agreed[0] else ''}{agreed[1]}")
+    if p.seeds > 1:
+        worst = ", ".join(f"{f:.4g}" for f in res.info["seed_scores"])
+        n = res.info["seeds_agreed"]
+        text = f"{n} of {p.seeds} seeds within 10 % of the best (worst ITAE per seed: {worst})"
+        print(f"      {'warning: ' if n < 2 else ''}{text}")
+        agreed = (n < 2, f"{agreed[1]}; {text}" if agreed else text)
     gains = ", ".join(f"{k}={v:.5g}" for k, v in res.best_values().items())
     print(f"      tuned {gains}: worst ITAE {res.best_fitness:.6g} rad*s^2")
     return res, agreed[1] if agreed else ""
@@ -254,8 +263,10 @@ def summary_of(args, p, fit, res, agreement, tuned, checked, live) -> dict:
         },
         "tune": {
             "method": s.method,
-            "candidates": s.budget,
+            "candidates": s.budget * p.seeds,
             "seed": s.seed,
+            "seeds": p.seeds,
+            "seed_scores": res.info.get("seed_scores"),
             "box": {k: (lo, hi) for k, lo, hi in zip(s.parameters, s.lower, s.upper, strict=True)},
             "start": {k: float(getattr(p.base, k)) for k in s.parameters},
             "tuned": {k: float(getattr(tuned, k)) for k in s.parameters},
@@ -356,6 +367,12 @@ def parser() -> argparse.ArgumentParser:
         help="candidates the tuning may start (default: the scenario's 250 x 30)",
     )
     p.add_argument("--seed", type=int, help="optimiser seed (default: the scenario's)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="independent runs (seed, seed+1, ...) sharing the budget, the best kept (1)",
+    )
     p.add_argument("--samples", type=int, default=16, help="variations tuned over (default 16)")
     p.add_argument("--check-samples", type=int, default=64, help="fresh variations checked (64)")
     p.add_argument("--spread-seed", type=int, default=0, help="seed of the variations (fresh: +1)")
