@@ -28,6 +28,7 @@ File layout (see ``scenarios/S1.toml`` .. ``S4.toml``)::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 import tomllib
@@ -101,13 +102,22 @@ class Reference:
 
     def series(self, n_samples: int, sample_time: float) -> np.ndarray:
         """Reference (rad) at episode times ``t_k = k*T``, from the controller's own
-        :func:`reference_at` so the node and the simulator agree."""
-        return np.array(
-            [
-                reference_at(self.mode, k * sample_time, self.target, self.rate, self.initial)
-                for k in range(n_samples)
-            ]
-        )
+        :func:`reference_at` so the node and the simulator agree (read-only: one
+        array serves every plant a study simulates, and building it costs as much as
+        simulating a candidate)."""
+        return _series(self, n_samples, sample_time)
+
+
+@functools.lru_cache(maxsize=32)
+def _series(ref: Reference, n_samples: int, sample_time: float) -> np.ndarray:
+    out = np.array(
+        [
+            reference_at(ref.mode, k * sample_time, ref.target, ref.rate, ref.initial)
+            for k in range(n_samples)
+        ]
+    )
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)
