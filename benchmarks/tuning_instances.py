@@ -24,10 +24,13 @@ not, and the run is refused if it exceeds the budget.
 
 Each instance's best-known point is the minimum over every run ever made on it, kept in
 ``benchmarks/tuning_instances/best_known.json`` with how it was found, and replaced
-when a run beats it. ``--search`` first makes sure each instance had a search of at
-least 10x the default budget (250 x 30): DE and the portfolio at 5x each, seeds no
-benchmark run uses. Every run's outcome is cached in ``runs.jsonl`` next to it (keyed
-by instance, method, seed and budget), so an interrupted benchmark resumes and a rerun
+when a run beats it. ``--search`` first makes sure each instance's runs total at least
+10x the default budget (250 x 30): where the cached runs (every method, seed and
+version, the benchmark's own 3 seeds of 1x + 1x + 2x included) total less, it runs DE,
+the portfolio, PSO and DE again at 5x each, on seeds no benchmark run uses, until they
+do; the report prints the fewest and most default budgets an instance had. Every
+run's outcome is cached in ``runs.jsonl`` next to it (keyed by instance, method, seed,
+budget and the method's version), so an interrupted benchmark resumes and a rerun
 prints from the cache. Printed per method: the share of (instance, seed) runs within
 10 % of the best known, the median and worst ratio to it, and the wall time (median and
 total, with the machine shared: compare methods of one invocation).
@@ -63,9 +66,11 @@ NLSEF_BOX = (("kp", "kd", "beta1", "beta2", "beta3"),
 #: method name -> (optimizers method, budget factor of DEFAULT's iterations)
 METHODS = {"portfolio": ("portfolio", 2), "pso": ("pso", 1), "de": ("de", 1)}
 #: a method's version in the cache key: bumped when its code changes what it finds
-VERSION = {"portfolio": "3", "pso": "1", "de": "1"}
-#: the best-known search: (method, budget factor, seed), seeds no benchmark run uses
-SEARCH = (("de", 5, 1000), ("portfolio", 5, 1001))
+VERSION = {"portfolio": "4", "pso": "1", "de": "1"}
+#: the best-known search: (method, budget factor, seed), seeds no benchmark run uses,
+#: run in turn until an instance's runs total SEARCHED x the default budget
+SEARCH = (("de", 5, 1000), ("portfolio", 5, 1001), ("pso", 5, 1002), ("de", 5, 1003))
+SEARCHED = 10
 
 
 @dataclass(frozen=True)
@@ -217,12 +222,24 @@ def how_found(r: dict) -> str:
             f"({r['budget']} candidates), seed {r['seed']}")  # fmt: skip
 
 
+def searched(runs: dict, key: str) -> float:
+    """The candidates every cached run on instance ``key`` started (any method, seed or
+    version), in default budgets: how hard its best known was looked for."""
+    return sum(r["started"] for r in runs.values() if r["instance"] == key) / (
+        DEFAULT[0] * DEFAULT[1]
+    )
+
+
 def search(insts, runs, best, log) -> None:
-    """Each instance's first best-known search: SEARCH's runs, >= 10x the default."""
+    """Each instance's best-known search: SEARCH's runs in turn until the runs made on
+    it total SEARCHED x the default budget (the benchmark's own 3 seeds count)."""
     for n, inst in enumerate(insts):
         for method, factor, seed in SEARCH:
+            if searched(runs, inst.key) >= SEARCHED:
+                break
             cached_run(runs, best, inst, method, factor, seed, log)
-        log(f"search {n + 1}/{len(insts)} {inst.key}: best known {best[inst.key]['best']:.4g}")
+        log(f"search {n + 1}/{len(insts)} {inst.key}: best known {best[inst.key]['best']:.4g} "
+            f"from {searched(runs, inst.key):.0f}x the default budget")  # fmt: skip
 
 
 def table(insts, runs, best, methods, seeds) -> list[str]:
@@ -286,6 +303,10 @@ def main(argv=None) -> int:
     print(f"{len(insts)} instances ({len(missing)} without a run), seeds {list(seeds)}, "
           f"objective: ITAE, screened (model.md's rule); {os.cpu_count()} CPUs shared")  # fmt: skip
     print("\n".join(table(insts, runs, best, args.methods, seeds)))
+    looked = [searched(runs, i.key) for i in insts]
+    if looked:
+        print(f"best known: the minimum of runs totalling {min(looked):.0f}x (fewest) to "
+              f"{max(looked):.0f}x the default budget per instance")  # fmt: skip
     found = [best[i.key]["found_by"].split(" ")[0] for i in insts]
     print("best known found by: " + ", ".join(f"{m} {found.count(m)}" for m in sorted(set(found))))
     for kind in ("ntsm-paper", "ntsm-si", "nlsef"):

@@ -1,23 +1,30 @@
-"""A portfolio on one budget: restarts of DE, then a pattern-search polish of the best.
+"""A portfolio on one budget: restarts of DE, then random points and a pattern-search polish.
 
 One run of any global optimiser lands in a wide poor basin most of the time where the
 good gains are rare (a narrow well of the ITAE): the issue the tuning benchmark
-measures over many plants (BENCHMARKS.md "Tuning over problem instances"). The
-portfolio spends the ``iterations x particles`` budget in three parts (``shares``):
+measures over many plants (BENCHMARKS.md "Tuning over problem instances"). On NTSM
+plants in SI units the good gains lie in thin slabs: the shaft's first stop lands
+within a count of the target and the loop holds it, a few thousandths of the log box
+off that the ESO winds up, the shaft breaks away and hunts (a plateau 1000x higher).
+About one random point in a thousand lands in such a slab, and inside it the score is
+a V whose floor is some 1e-6 of the box wide. The portfolio spends the
+``iterations x particles`` budget in three parts (``shares``):
 
-1. explore (36 %): ``restarts`` independent differential evolutions (:mod:`de`,
+1. explore (20 %): ``restarts`` independent differential evolutions (:mod:`de`,
    log-scaled gains), each from its own Latin hypercube and seed, ``rand1bin`` then
-   ``best1bin``: independent chances at a narrow well;
-2. main (49 %): one DE run whose first population holds the best distinct points the
+   ``best1bin``: independent chances at a well, and the wide wells of paper units;
+2. main (20 %): one DE run whose first population holds the best distinct points the
    restarts reached (a third of it) and fresh Latin-hypercube points: it takes the best
    well found to its floor and keeps looking;
-3. polish (15 %): a compass (pattern) search from each search's best point, in the same
-   log box: poll ``2 D`` points at +-step along each axis, move to the best poll point
-   that improves, halve the step where none does, until the step is below
-   ``min_step``. Stick-slip makes the ITAE rough at small scales, which a pattern
-   search tolerates and a gradient does not. Rows a generation has left over go to
-   fresh random points (one that leads is polished too), and once every search has
-   ended the next distinct good point is polished.
+3. sample and polish (60 %): a compass (pattern) search from each search's best point,
+   in the same log box: poll ``2 D`` points at +-step along each axis, move to the best
+   poll point that improves, halve the step where none does. A centre within ``agree``
+   of the run's best goes on down to ``deep_step`` (1e-7: a slab's floor), any other
+   stops at ``min_step``. Stick-slip makes the ITAE rough at small scales, which a
+   pattern search tolerates and a gradient does not. Rows a generation has left over go
+   to random points, drawn a little beyond the box and clipped so that some lie on its
+   faces (where the best gains of many plants are); one that leads is polished, and
+   once every search has ended the next distinct good point is polished.
 
 Every candidate counts against the budget, pruned or not, and the run never exceeds it.
 Pruning is exact: a DE trial is bounded by its target, a poll point by its centre's
@@ -48,8 +55,11 @@ class Polish:
     once a centre's whole poll is scored, :meth:`scored` moves it or halves its step.
     """
 
-    def __init__(self, dims: int, step: float, min_step: float, apart: float):
+    def __init__(self, dims: int, step: float, min_step: float, apart: float,
+                 deep_step: float, lead: float):  # fmt: skip
         self.d, self.step0, self.min_step, self.apart = dims, step, min_step, apart
+        self.deep_step, self.lead = deep_step, lead
+        self.best = math.inf  # the run's best score, which decides how deep a centre goes
         self.centres: list[dict] = []
         self.pending: list[tuple[int, np.ndarray]] = []  # (centre, point) not yet handed out
 
@@ -78,7 +88,8 @@ class Polish:
         pts = np.array([p for _, p in take]).reshape(len(take), self.d)
         return owners, pts, np.array([self.centres[i]["f"] for i in owners])
 
-    def scored(self, owners: list[int], pts: np.ndarray, f: np.ndarray) -> None:
+    def scored(self, owners: list[int], pts: np.ndarray, f: np.ndarray, best: float) -> None:
+        self.best = best
         for i, p, fi in zip(owners, pts, f, strict=True):
             c = self.centres[i]
             c["polls"].append((fi, p))
@@ -93,7 +104,8 @@ class Polish:
             c["u"], c["f"] = pb.copy(), float(fb)
         else:
             c["step"] /= 2
-        if c["step"] < self.min_step or not math.isfinite(c["f"]):
+        leads = c["f"] <= self.best * (1 + self.lead)
+        if c["step"] < (self.deep_step if leads else self.min_step) or not math.isfinite(c["f"]):
             c["done"] = True
         else:
             self._poll(i)
@@ -119,9 +131,10 @@ def minimize(
     progress: bool,
     desc: str,
     restarts: int = 3,
-    shares: tuple[float, float, float] = (0.36, 0.49, 0.15),
+    shares: tuple[float, float, float] = (0.2, 0.2, 0.6),
     step: float = 0.05,
     min_step: float = 2e-4,
+    deep_step: float = 1e-7,
     apart: float = 0.05,
     agree: float = 0.1,
     mutation: float | tuple[float, float] = (0.5, 1.0),
@@ -164,7 +177,7 @@ def minimize(
         population = latin_hypercube(rng, s.particles, s.dimensions)
     _de_run(budget, rng, population, min(main, budget.left), mutation, recombination)
     ends.append(_best_since(budget, g0))
-    polish = Polish(s.dimensions, step, min_step, apart)
+    polish = Polish(s.dimensions, step, min_step, apart, deep_step, agree)
     for r, (u, f) in enumerate(ends):
         polish.start(u, f, r)
     _polish(budget, polish, np.random.default_rng(seeds[-1]))
@@ -241,16 +254,22 @@ def _best_since(budget: Budget, g0: int) -> tuple[np.ndarray, float]:
     return budget.unit(x[j : j + 1])[0], float(f[j])
 
 
+def _sample(rng, n: int, d: int, reach: float = 0.1) -> np.ndarray:
+    """``n`` random points of the unit box, drawn from ``[-reach, 1 + reach]`` and
+    clipped: a share on the box's faces and edges, where good gains often lie."""
+    return np.clip(rng.uniform(-reach, 1.0 + reach, (n, d)), 0.0, 1.0)
+
+
 def _polish(budget: Budget, polish: Polish, rng) -> None:
     """The compass searches on the generations left; spare rows go to random points."""
     m, d = budget.s.particles, budget.s.dimensions
     while budget.left > 0:
         owners, pts, bounds = polish.rows(m)
         spare = m - len(owners)
-        u = np.concatenate([pts, rng.random((spare, d))]) if spare else pts
+        u = np.concatenate([pts, _sample(rng, spare, d)]) if spare else pts
         bound = np.concatenate([bounds, np.full(spare, budget.best_f)])
         f = budget.evaluate(u, bound=bound)
-        polish.scored(owners, pts, f[: len(owners)])
+        polish.scored(owners, pts, f[: len(owners)], budget.best_f)
         if spare and np.min(f[len(owners) :]) <= budget.best_f:
             j = len(owners) + int(np.argmin(f[len(owners) :]))
             polish.start(u[j], float(f[j]), -1)  # a random point that leads: polish it

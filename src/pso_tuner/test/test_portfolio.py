@@ -28,6 +28,23 @@ def narrow(pos: np.ndarray) -> np.ndarray:
     return np.minimum(wide, well)
 
 
+SLAB = (0.4, 0.38, 0.9)  # the slab's best point, unit log coordinates
+SLAB_WIDTH = 0.003  # half its width along u1: 0.6 % of the box's volume
+
+
+def slab(pos: np.ndarray) -> np.ndarray:
+    """A plateau (1.0 and more) but for a thin slab |u1 - 0.38| < 0.003, inside which
+    the score is a V along u1 (FLOOR at its centre, 0.5 at its edges) on a bowl in u0,
+    u2: the shape of an NTSM tuning whose shaft stops by chance within a count of the
+    target (BENCHMARKS.md "Tuning over problem instances"). Within 10 % of the optimum
+    FLOOR needs |u1 - 0.38| < 6e-6."""
+    u = np.log(pos / 1.0) / np.log(1000.0)
+    plateau = 1.0 + np.sum((u - 0.7) ** 2, axis=1)
+    s = np.abs(u[:, 1] - SLAB[1])
+    bowl = FLOOR * (1 + 4 * ((u[:, 0] - SLAB[0]) ** 2 + (u[:, 2] - SLAB[2]) ** 2))
+    return np.where(s < SLAB_WIDTH, bowl + (0.5 - FLOOR) * s / SLAB_WIDTH, plateau)
+
+
 def settings(method: str = "portfolio", seed: int = 0, **kw) -> OptimizerSettings:
     values = {"iterations": 100, "particles": 30, "lower": LOWER, "upper": UPPER, **kw}
     return OptimizerSettings(seed=seed, method=method, **values)
@@ -51,6 +68,18 @@ def test_finds_the_narrow_well(seed):
     u = np.log(res.best) / np.log(1000.0)
     assert np.max(np.abs(u - WELL)) < 0.01
     assert res.info["agreed"] >= 2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_finds_the_bottom_of_a_thin_slab(seed):
+    # random points (some on the box's faces) find the slab; the polish of the leader
+    # goes on to steps of 1e-7 and reaches its centre line
+    res = run(slab, settings(seed=seed))
+    assert res.best_fitness <= FLOOR * 1.1
+    u = np.log(res.best) / np.log(1000.0)
+    assert abs(u[1] - SLAB[1]) < 6e-6
+    # the paper's PSO at the same budget stays on the plateau or the slab's flanks
+    assert run(slab, settings("pso", seed)).best_fitness > 1.1 * FLOOR
 
 
 def test_pso_misses_it_at_the_same_budget():
@@ -94,18 +123,18 @@ def test_pruning_changes_nothing():
 
 def test_warns_when_one_search_alone_found_the_best():
     # the wide basin everywhere but at one point the main DE run happens to try (its
-    # seventh generation): the restarts cannot agree with it
+    # fourth generation): the restarts cannot agree with it
     calls = []
 
     def lucky(pos):
         calls.append(1)
         f = 1.0 + np.sum((np.log(pos) / np.log(1000.0) - 0.7) ** 2, axis=1)
-        if len(calls) == 21:  # 14 generations of restarts, then the main run's
+        if len(calls) == 20:  # 16 generations of restarts (20 % of 80), then the main run's
             f[0] = 0.01
         return f
 
     with pytest.warns(RuntimeWarning, match=r"only 1 of 4 searches"):
-        res = optimizers.minimize(lucky, settings(iterations=40), progress=False)
+        res = optimizers.minimize(lucky, settings(iterations=80), progress=False)
     assert res.best_fitness == 0.01
     assert res.info["agreed"] == 1 and res.info["restarts"] == 4
     assert portfolio.agreement(res.info)[0]  # the tuner logs it as a warning
