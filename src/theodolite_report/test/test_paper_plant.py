@@ -55,3 +55,16 @@ def test_a_fit_is_never_worse_than_table1_and_its_page_follows_its_numbers():
     assert "## The best fit: paper units, stick friction" in text
     off = dataclasses.replace(perfect, ours=[1.2 * t.paper for t in pp.targets()])
     assert not page.hits(off)[0]  # 20 % off a 15 % claim
+
+
+def test_a_batch_of_plants_measures_as_each_plant_alone():
+    ev = pp.Evaluator(pp.targets(), "si", "stick", quick=True)
+    x = pp.table1_point("si")
+    plants = [
+        pp.plant_values(x * f) for f in ([1.0, 1.0, 1.0, 1.0, 1.0], [0.6, 1.4, 0.7, 1.2, 2.0])
+    ]
+    alone = [ev.measure(p) for p in plants]
+    together = ev.measure_many(plants, chunk=2)
+    for a, b in zip(alone, together, strict=True):
+        assert [v == w or (v != v and w != w) for v, w in zip(a, b, strict=True)] == [True] * len(a)
+    assert alone[0] != alone[1]  # the two plants differ, so a mixed-up row would show

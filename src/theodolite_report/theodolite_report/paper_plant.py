@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pso_tuner import scenario as scenarios
+from pso_tuner import sim
 
 from .claims import CLAIMS
 
@@ -126,6 +127,30 @@ class Evaluator:
             plant = v.replace(plant=v.plant.replace(**values))
             tr = plant.simulate(duration=duration, candidates=cands)
             metrics[name] = [tr.metrics(j) for j in range(tr.n)]
+        return self._targets_of(metrics)
+
+    def measure_many(self, plants: list[dict], chunk: int = 8) -> list[list[float]]:
+        """:meth:`measure` of each plant, simulated ``chunk`` plants to a batch (every
+        candidate of every plant a row of one kernel call: the cores share the rows,
+        where one plant's few candidates leave them idle)."""
+        metrics = [{} for _ in plants]
+        for name, (v, cands, _where, _keys, duration) in self.runs.items():
+            n = v.n_samples(duration)
+            ref = v.reference.series(n, v.sample_time)
+            for lo in range(0, len(plants), chunk):
+                group = [v.plant.replace(**values) for values in plants[lo : lo + chunk]]
+                rows = [p for p in group for _ in cands]
+                batch = sim.make_batch(
+                    rows, [c.controller for c in cands] * len(group), ref, n,
+                    initial_angle=v.reference.initial,
+                )  # fmt: skip
+                tr = sim.run_traces(batch)
+                for j in range(len(group)):
+                    k = j * len(cands)
+                    metrics[lo + j][name] = [tr.metrics(k + i) for i in range(len(cands))]
+        return [self._targets_of(m) for m in metrics]
+
+    def _targets_of(self, metrics: dict) -> list[float]:
         out = []
         for t in self.targets:
             _v, _c, where, keys, _d = self.runs[t.scenario]
@@ -134,7 +159,9 @@ class Evaluator:
         return out
 
     def misfit(self, values: dict) -> float:
-        ours = self.measure(values)
+        return self.misfit_of(self.measure(values))
+
+    def misfit_of(self, ours: list[float]) -> float:
         return float(np.mean([t.misfit(o) for t, o in zip(self.targets, ours, strict=True)]))
 
 
@@ -154,6 +181,18 @@ def _to_search(x) -> np.ndarray:
 
 def _from_search(z) -> np.ndarray:
     return np.array([10.0**v if log else v for v, (*_, log) in zip(z, PARAMETERS, strict=True)])
+
+
+class _BatchMap:
+    """A ``workers`` map for differential evolution that takes the whole population
+    to :meth:`Evaluator.measure_many` (scipy hands it every point of a generation)."""
+
+    def __init__(self, evaluator: Evaluator):
+        self.evaluator = evaluator
+
+    def __call__(self, _func, points) -> list[float]:
+        plants = [plant_values(_from_search(z)) for z in points]
+        return [self.evaluator.misfit_of(o) for o in self.evaluator.measure_many(plants)]
 
 
 class _Objective:
@@ -223,12 +262,13 @@ def fit(
         maxiter=maxiter,
         tol=0.0,
         polish=False,
-        workers=map_fn or 1,
-        updating="deferred" if map_fn else "immediate",
+        workers=map_fn or _BatchMap(ev),
+        updating="deferred",
         callback=callback,
     )
     values = plant_values(_from_search(res.x))
-    ours, table1 = (map_fn or map)(ev.measure, [values, plant_values(x1)])
+    pair = [values, plant_values(x1)]
+    ours, table1 = map_fn(ev.measure, pair) if map_fn else ev.measure_many(pair)
     misfit1 = float(np.mean([t.misfit(o) for t, o in zip(tgts, table1, strict=True)]))
     return Fit(
         model_units,
