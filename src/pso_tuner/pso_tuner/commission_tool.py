@@ -94,9 +94,11 @@ def identify_step(args):
     base = _base_config(params, args)
     print(f"      {len(rec.t)} samples ({rec.t[-1] - rec.t[0]:.1f} s), bootstrap {args.bootstrap}")
     result = fit(rec, base, bootstrap=args.bootstrap, seed=0)
-    print("\n".join("      " + line for line in report(result, base).splitlines()))
+    lines = report(result, base).splitlines()
+    print("\n".join("      " + line for line in lines))
     cm.check_fit(result, float(rec.t[-1] - rec.t[0]))
-    return rec, base, result
+    how = lines[1].removeprefix("+- is 1 sigma: ")  # the fit's own words on its 1 sigma
+    return rec, base, result, how
 
 
 def _options(args, extra) -> cm.Options:
@@ -224,7 +226,7 @@ def check_step(p: cm.Problem, tuned) -> dict:
     return checked
 
 
-def summary_of(args, p, fit, res, agreement, tuned, checked, live) -> dict:
+def summary_of(args, p, fit, how, res, agreement, tuned, checked, live) -> dict:
     s = p.settings
     return {
         "recording": str(args.bag),
@@ -236,8 +238,7 @@ def summary_of(args, p, fit, res, agreement, tuned, checked, live) -> dict:
             "values": dict(fit.values),
             "sigma": dict(fit.sigma),
             "unidentified": dict(fit.unidentified),
-            "how_sigma": f"a block bootstrap over 1 s of windows ({fit.draws} draws) combined "
-            "with the change at twice the window length",
+            "how_sigma": how,
             "windows": fit.windows,
             "residual_rms": fit.residual_rms,
         },
@@ -317,7 +318,7 @@ def run(args) -> int:
     stage.mkdir(parents=True)
     try:
         with step("identify", 1, f"fitting the plant to {args.bag}"):
-            rec, base, fit = identify_step(args)
+            rec, base, fit, how = identify_step(args)
         with step("spread", 2, "the robust scenario from the fit's 1 sigma"):
             sc = scenario.load(args.scenario)
             plant = cm.fitted_plant(fit, base, sc)
@@ -335,7 +336,7 @@ def run(args) -> int:
             with step("live", 5, "confirming in lockstep through real processes"):
                 live = live_step(args, p, tuned, stage, checked["after"]["itae_fitted"])
         with step("write", 6, f"{args.out}/"):
-            summary = summary_of(args, p, fit, res, agreement, tuned, checked, live)
+            summary = summary_of(args, p, fit, how, res, agreement, tuned, checked, live)
             write_step(args, stage, p, rec, base, fit, tuned, summary)
             stage.rename(args.out) if not args.out.exists() else _move_into(stage, args.out)
     finally:
