@@ -132,58 +132,47 @@ def _num(x: float) -> str:
     return f"{x:.6g}"
 
 
-def markdown(summary: dict, figures: dict[str, str]) -> str:
-    """COMMISSION.md from ``summary`` (what commission.json holds)."""
-    s = summary
-    ident, ch, tuning = s["identify"], s["check"], s["tune"]
-    lines = [
-        f"# Commissioning of {s['recording']}",
-        "",
-        f"Law {s['law']} ({s['candidate']} of scenario {s['scenario']}), model units "
-        f"{s['model_units']}; {tuning['method']} over {tuning['candidates']} candidates, "
-        f"seed {tuning['seed']}; written by `theodolite-commission`.",
-        "",
-        "## 1. The fit",
-        "",
-        f"± is 1 sigma ({ident['how_sigma']}).",
-        "",
-        "| parameter | estimate | ± (1 sigma) |",
-        "|---|---|---|",
-    ]
+def _fit_section(s: dict, figures: dict) -> list[str]:
+    ident = s["identify"]
+    lines = ["## 1. The fit", "", f"± is 1 sigma ({ident['how_sigma']}).", ""]
+    lines += ["| parameter | estimate | ± (1 sigma) |", "|---|---|---|"]
     for k, v in ident["values"].items():
         sig = ident["sigma"].get(k)
         shown = "not identified" if k in ident["unidentified"] else (_num(sig) if sig else "")
         lines.append(f"| {k} | {_num(v)} | {shown} |")
     lines += [f"- not identifiable: {k}: {why}" for k, why in ident["unidentified"].items()]
-    lines += ["", f"![fit]({figures['fit']})", "", "## 2. The spread", ""]
-    lines += [f"- {n}" for n in s["spread"]["notes"]]
-    lines += [
+    return lines + ["", f"![fit]({figures['fit']})"]
+
+
+def _spread_section(s: dict, figures: dict) -> list[str]:
+    sp = s["spread"]
+    return [
+        "## 2. The spread",
         "",
-        f"{s['spread']['samples']} variations (seed {s['spread']['seed']}, the first the "
-        f"fitted plant) for the tuning, {s['spread']['check_samples']} fresh ones (seed "
-        f"{s['spread']['check_seed']}) for the check.",
+        *[f"- {n}" for n in sp["notes"]],
+        "",
+        f"{sp['samples']} variations (seed {sp['seed']}, the first the fitted plant) for the "
+        f"tuning, {sp['check_samples']} fresh ones (seed {sp['check_seed']}) for the check.",
         "",
         f"![spread]({figures['spread']})",
-        "",
-        "## 3. The tuning",
-        "",
-        "| gain | start | tuned | box |",
-        "|---|---|---|---|",
     ]
-    for k, (lo, hi) in tuning["box"].items():
-        lines.append(
-            f"| {k} | {_num(tuning['start'][k])} | {_num(tuning['tuned'][k])} | {lo:g}..{hi:g} |"
-        )
-    lines += [
+
+
+def _tune_section(s: dict) -> list[str]:
+    t = s["tune"]
+    lines = ["## 3. The tuning", "", "| gain | start | tuned | box |", "|---|---|---|---|"]
+    for k, (lo, hi) in t["box"].items():
+        lines.append(f"| {k} | {_num(t['start'][k])} | {_num(t['tuned'][k])} | {lo:g}..{hi:g} |")
+    return lines + [
         "",
-        f"Worst ITAE over the tuning variations {_num(tuning['best_worst_itae'])} rad s^2; "
-        f"{tuning['wall_time']:.1f} s. {tuning.get('agreement') or ''}",
-        "",
-        "## 4. The check",
-        "",
-        "| | start gains | tuned gains |",
-        "|---|---|---|",
+        f"Worst ITAE over the tuning variations {_num(t['best_worst_itae'])} rad s^2; "
+        f"{t['wall_time']:.1f} s. {t.get('agreement') or ''}",
     ]
+
+
+def _check_section(s: dict, figures: dict) -> list[str]:
+    ch = s["check"]
+    lines = ["## 4. The check", "", "| | start gains | tuned gains |", "|---|---|---|"]
     for key, label in (
         ("itae_fitted", "ITAE on the fitted plant (rad s^2)"),
         ("itae_fresh_worst", "worst ITAE, fresh draws"),
@@ -192,17 +181,12 @@ def markdown(summary: dict, figures: dict[str, str]) -> str:
         lines.append(f"| {label} | {_num(ch['before'][key])} | {_num(ch['after'][key])} |")
     m = ch["margins"]
     if m:
-        for key, label in (
-            ("gain_margin_db", "gain margin (dB)"),
-            ("phase_margin_deg", "phase margin (deg)"),
-        ):
+        rows = (("gain_margin_db", "gain margin (dB)"), ("phase_margin_deg", "phase margin (deg)"))
+        for key, label in rows:
             lines.append(f"| {label} | {m['before'][key]:.2f} | {m['after'][key]:.2f} |")
         lines += ["", f"Required on the fitted plant: {m['required']}: met."]
     else:
-        lines += [
-            "",
-            f"Margins: the {s['law']} law has no linear model (its sign term): none required.",
-        ]
+        lines += ["", f"Margins: the {s['law']} law has no linear model (its sign term): none."]
     lines += [
         "",
         f"![before and after]({figures['step']})",
@@ -211,18 +195,42 @@ def markdown(summary: dict, figures: dict[str, str]) -> str:
     ]
     if "margins" in figures:
         lines += ["", f"![margins]({figures['margins']})"]
+    return lines
+
+
+def _live_section(s: dict) -> list[str]:
     live = s.get("live")
-    lines += ["", "## 5. Live, in lockstep", ""]
-    if live:
-        lines.append(
-            f"Plant process with `{s['files']['plant']}`, controller with `tuned.yaml`: "
-            f"{live['samples']} samples, live ITAE {_num(live['itae_live'])} rad s^2, "
-            f"simulated {_num(live['itae_simulated'])} (relative difference "
-            f"{live['relative_difference']:.2g}, allowed {live['tolerance']:g})."
-        )
-    else:
-        lines.append("Not run (--no-live).")
-    return "\n".join(lines) + "\n"
+    if not live:
+        return ["## 5. Live, in lockstep", "", "Not run (--no-live)."]
+    return [
+        "## 5. Live, in lockstep",
+        "",
+        f"Plant process with `{s['files']['plant']}`, controller with `tuned.yaml`: "
+        f"{live['samples']} samples, live ITAE {_num(live['itae_live'])} rad s^2, "
+        f"simulated {_num(live['itae_simulated'])} (relative difference "
+        f"{live['relative_difference']:.2g}, allowed {live['tolerance']:g}).",
+    ]
+
+
+def markdown(summary: dict, figures: dict[str, str]) -> str:
+    """COMMISSION.md from ``summary`` (what commission.json holds)."""
+    s, t = summary, summary["tune"]
+    head = [
+        f"# Commissioning of {s['recording']}",
+        "",
+        f"Law {s['law']} ({s['candidate']} of scenario {s['scenario']}), model units "
+        f"{s['model_units']}; {t['method']} over {t['candidates']} candidates, seed "
+        f"{t['seed']}; written by `theodolite-commission`.",
+    ]
+    parts = [
+        head,
+        _fit_section(s, figures),
+        _spread_section(s, figures),
+        _tune_section(s),
+        _check_section(s, figures),
+        _live_section(s),
+    ]
+    return "\n\n".join("\n".join(p) for p in parts) + "\n"
 
 
 def write_json(summary: dict, out: Path) -> None:

@@ -188,10 +188,12 @@ def tune_step(args, p: cm.Problem):
     with warnings.catch_warnings(record=True) as caught, distribute.backend(args.dask) as where:
         warnings.simplefilter("always", RuntimeWarning)
         res = cm.tune(p, progress=not args.quiet, backend=where)
-    for w in {str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)}:
+    said = {str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)}
+    for w in said:
         print(f"      warning: {w}")
     agreed = portfolio.agreement(res.info)
-    if agreed:
+    told = any("searches" in w for w in said)  # the portfolio's own warning said it
+    if agreed and not (agreed[0] and told):
         print(f"      {'warning: ' if agreed[0] else ''}{agreed[1]}")
     if p.seeds > 1:
         worst = ", ".join(f"{f:.4g}" for f in res.info["seed_scores"])

@@ -150,3 +150,22 @@ def test_a_spread_that_gives_no_plant_fails_the_spread_step(tmp_path, capsys):
     args = ["--no-live", "--bootstrap", "10", "--vary", "J=1.5"]
     err = _fails(tmp_path, capsys, _bag(tmp_path, 8.0), *args)
     assert err.startswith("theodolite-commission: spread: "), err
+
+
+def test_the_check_reports_margins_and_fails_gains_short_of_them():
+    sc = scenario.load("S4")
+    fit = a_fit()
+    plant = cm.fitted_plant(fit, PLANT, sc)
+    easy = cm.Options(
+        law="nlsef", min_gain_margin_db=1.0, min_phase_margin_deg=10.0, check_samples=4
+    )
+    p = cm.problem(sc, fit, plant, easy)
+    out = cm.check(p, p.base)
+    fig = out["margins"]["after"]
+    assert out["margins"]["before"] == fig and fig["stable"]
+    assert fig["gain_margin_db"] >= 1.0 and fig["phase_margin_deg"] >= 10.0
+    assert len(out["after"]["itae_fresh"]) == 4
+    assert out["after"]["itae_fresh_worst"] >= out["after"]["itae_fresh_median"]
+    hard = cm.Options(law="nlsef", min_gain_margin_db=fig["gain_margin_db"] + 1.0)
+    with pytest.raises(cm.CommissionError, match="^check: margins not met on the fitted plant"):
+        cm.check(cm.problem(sc, fit, plant, hard), p.base)
