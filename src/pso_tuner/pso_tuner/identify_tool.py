@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -238,6 +237,7 @@ def run_cmd(args) -> int:
 
     from theodolite_bag.recorder import Recorder
     from theodolite_common.outputs import check_new_dir
+    from theodolite_common.spinner import Spinner
 
     from .live import EpisodeClient, EpisodeError
 
@@ -247,15 +247,7 @@ def run_cmd(args) -> int:
     node = rclpy.create_node("identify")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    halt = threading.Event()
-
-    def spin_until_halted():
-        # spin_once until told: a plain spin() thread shut down from outside can die
-        # in the callback in progress (rclpy 7.1: shutdown does not wait for it)
-        while not halt.is_set():
-            executor.spin_once(timeout_sec=0.02)
-
-    spin = threading.Thread(target=spin_until_halted, daemon=True)
+    spin = Spinner(executor, node)
     client = EpisodeClient(node, args.controller, args.plant, timeout=30.0)
     feed = _TopicFeed(node, ref, args.sample_time) if args.reference == "topic" else None
     topics = ["encoder", "motor_voltage", "controller_state", "plant_truth", "reference"]
@@ -286,8 +278,7 @@ def run_cmd(args) -> int:
             except EpisodeError as err:
                 print(f"theodolite-identify: could not restore {restore}: {err}", file=sys.stderr)
                 rc = 1
-        halt.set()
-        spin.join(10.0)
+        spin.stop()
         recorder.close()
         executor.shutdown(2.0)
         node.destroy_node()

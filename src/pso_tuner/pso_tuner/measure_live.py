@@ -239,26 +239,14 @@ def run_live(args) -> Path:
     from rclpy.executors import SingleThreadedExecutor
 
     from theodolite_common.outputs import check_new_dir
+    from theodolite_common.spinner import Spinner
 
     out = check_new_dir(args.output)
     rclpy.init(args=args.ros_args)
     node = rclpy.create_node("measure")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    halt = threading.Event()
-
-    def spin_until_halted():
-        # spin_once until told: a spin() thread shut down from outside can die in the
-        # callback in progress
-        while not halt.is_set():
-            try:
-                executor.spin_once(timeout_sec=0.02)
-            except Exception:
-                if node.context.ok():
-                    raise
-                return  # Ctrl-C shut the context down (rclpy raises several kinds)
-
-    spin = threading.Thread(target=spin_until_halted, daemon=True)
+    spin = Spinner(executor, node)
     loop = Loop(node, args.controller, args.plant)
     spin.start()
     try:
@@ -267,8 +255,7 @@ def run_live(args) -> Path:
     except KeyboardInterrupt:
         raise EpisodeError("interrupted") from None
     finally:
-        halt.set()
-        spin.join(10.0)
+        spin.stop()
         executor.shutdown(2.0)
         node.destroy_node()
         rclpy.try_shutdown()
