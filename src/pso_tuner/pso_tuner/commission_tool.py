@@ -406,6 +406,23 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _bad_numbers(args) -> str:
+    """What is wrong with the numbers given, '' if nothing."""
+    for name in ("budget", "seeds", "samples", "check_samples", "bootstrap"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            return f"--{name.replace('_', '-')} must be at least 1, got {v}"
+    if not args.sigma_scale > 0:
+        return f"--sigma-scale must be > 0, got {args.sigma_scale:g}"
+    if not 0 < args.unidentified_spread < 1:
+        return f"--unidentified-spread must be within (0, 1), got {args.unidentified_spread:g}"
+    if not (args.min_gain_margin >= 0 and args.min_phase_margin >= 0):
+        return "--min-gain-margin and --min-phase-margin must be >= 0"
+    if not args.live_tolerance >= 0:
+        return f"--live-tolerance must be >= 0, got {args.live_tolerance:g}"
+    return ""
+
+
 def main(argv=None) -> int:
     from theodolite_bag.reader import BagError
     from theodolite_common.cli import one_line
@@ -413,6 +430,10 @@ def main(argv=None) -> int:
 
     args = parser().parse_args(argv)
     args.out = args.out or Path(f"{args.bag.name}-commission")
+    bad = _bad_numbers(args)
+    if bad:
+        print(f"{PROG}: {bad}", file=sys.stderr)
+        return 2
     errors = (cm.CommissionError, BagError, OutputError, ValueError)
     try:
         return one_line(PROG, lambda: run(args), errors)

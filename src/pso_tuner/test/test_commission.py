@@ -169,3 +169,22 @@ def test_the_check_reports_margins_and_fails_gains_short_of_them():
     hard = cm.Options(law="nlsef", min_gain_margin_db=fig["gain_margin_db"] + 1.0)
     with pytest.raises(cm.CommissionError, match="^check: margins not met on the fitted plant"):
         cm.check(cm.problem(sc, fit, plant, hard), p.base)
+
+
+def test_help_states_the_bounds_the_tuning_uses():
+    text = commission_tool.parser().format_help()
+    s4 = scenario.load("S4").pso
+    for names, lo, hi in ((s4.parameters, s4.lower, s4.upper), cm.NLSEF_BOX):
+        for name, a, b in zip(names, lo, hi, strict=True):
+            assert f"{name} {a:g}..{b:g}" in text.replace("beta1..3 as above", ""), name
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["--budget", "0"], ["--seeds", "0"], ["--sigma-scale", "0"], ["--unidentified-spread", "1"]],
+)
+def test_bad_numbers_are_refused_before_any_work(tmp_path, capsys, args):
+    rc = commission_tool.main([str(tmp_path / "none"), "-o", str(tmp_path / "out"), *args])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and args[0] in err
+    assert not (tmp_path / "out").exists()
