@@ -51,14 +51,15 @@ PROG = "theodolite-commission"
 
 @contextlib.contextmanager
 def step(name: str, number: int, what: str):
-    """Print the step, time it; a ValueError inside becomes the step's CommissionError."""
+    """Print the step, time it; a ValueError or OSError inside becomes the step's
+    CommissionError."""
     print(f"[{number}/6] {name}: {what}", flush=True)
     t0 = time.monotonic()
     try:
         yield
     except cm.CommissionError:
         raise
-    except ValueError as err:
+    except (ValueError, OSError) as err:  # a bad input, a scheduler out of reach
         raise cm.CommissionError(name, str(err)) from None
     print(f"      {name} done in {time.monotonic() - t0:.1f} s", flush=True)
 
@@ -92,11 +93,12 @@ def identify_step(args):
 
     rec, params, _ep = recording_from_bag(args.bag, args.episode)
     base = _base_config(params, args)
-    print(f"      {len(rec.t)} samples ({rec.t[-1] - rec.t[0]:.1f} s), bootstrap {args.bootstrap}")
+    span = len(rec.t) * base.sample_time
+    print(f"      {len(rec.t)} samples ({span:.1f} s), bootstrap {args.bootstrap}")
     result = fit(rec, base, bootstrap=args.bootstrap, seed=0)
     lines = report(result, base).splitlines()
     print("\n".join("      " + line for line in lines))
-    cm.check_fit(result, float(rec.t[-1] - rec.t[0]))
+    cm.check_fit(result, len(rec.t) * base.sample_time)  # n samples cover n intervals
     how = lines[1].removeprefix("+- is 1 sigma: ")  # the fit's own words on its 1 sigma
     return rec, base, result, how
 
