@@ -3,9 +3,10 @@
 :func:`minimize` runs the method ``settings.method`` names on a batch fitness
 (m x D positions -> m scores) inside the box ``settings.lower .. upper``:
 
-- ``"portfolio"`` (the default): DE restarts, a main DE run from their best points and
-  a pattern-search polish on one budget (:mod:`portfolio`): it finds the narrow good
-  wells a single run misses (BENCHMARKS.md "Tuning over problem instances").
+- ``"portfolio"`` (the default): DE restarts, a main DE run from their best points,
+  then random points and a pattern-search polish on one budget (:mod:`portfolio`): it
+  finds the narrow good wells and thin slabs a single run misses (BENCHMARKS.md "Tuning
+  over problem instances").
 - ``"pso"``: the paper's PSO, :func:`pso.minimize` itself (for the reproduction;
   bit-identical to calling it directly).
 - ``"de"``: scipy's differential evolution on log-scaled gains (:mod:`de`).
