@@ -86,15 +86,18 @@ def recording_from_bag(path, episode=None):
 
 def _answers(rec, d: dict, role: str) -> np.ndarray:
     """Per encoder sample, the first message of ``role`` received at or after it (the
-    voltage that answers it); the fit's lag search corrects a recorder that logs the
-    voltage of an interval with the sample that ends it."""
+    voltage that answers it; a burst of samples takes its answers in order); the fit's
+    lag search corrects a recorder that logs the voltage of an interval with the
+    sample that ends it."""
+    from theodolite_bag.episodes import answer_positions
+
     enc = rec.streams["encoder"]
     order = np.argsort(enc.cols["stamp_ns"], kind="stable")
     stamps = np.rint(d["stamp"] * 1e9).astype(np.int64)
     pos = np.clip(np.searchsorted(enc.cols["stamp_ns"][order], stamps), 0, len(order) - 1)
     log = enc.log[order][pos]
     v = rec.streams[role]
-    at = np.searchsorted(v.log, log, side="left")
+    at = answer_positions(v.log, log)
     out = np.full(len(log), np.nan)
     ok = at < len(v.log)
     out[ok] = v.cols["value"][at[ok]]

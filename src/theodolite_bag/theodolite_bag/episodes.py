@@ -206,6 +206,18 @@ def _take(col: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return out
 
 
+def answer_positions(answer_log: np.ndarray, log: np.ndarray) -> np.ndarray:
+    """Per sample (receive times ``log``, in order), the index of the first answer
+    received at or after it. Samples that arrived in one burst (equal receive times)
+    were answered one after the other: each takes the answer after its
+    predecessor's (by receive time alone the whole burst would take the first; 5 % of
+    a jittered realtime recording's voltages were paired one sample early so)."""
+    pos = np.searchsorted(answer_log, log, side="left")
+    for i in np.flatnonzero(np.diff(log) == 0) + 1:
+        pos[i] = max(pos[i], pos[i - 1] + 1)
+    return pos
+
+
 def _by_log(stream: Stream | None, log: np.ndarray, how: str) -> np.ndarray | None:
     """Value of a Float64 stream at each receive time: ``last`` message at or before
     (held values like the reference), ``next`` at or after (an answer), ``nearest``."""
@@ -216,7 +228,7 @@ def _by_log(stream: Stream | None, log: np.ndarray, how: str) -> np.ndarray | No
         pos = np.searchsorted(stream.log, log, side="right") - 1
         return v[np.clip(pos, 0, len(v) - 1)]  # before the first message: the first
     if how == "next":
-        pos = np.searchsorted(stream.log, log, side="left")
+        pos = answer_positions(stream.log, log)
         out = np.full(len(log), np.nan)
         ok = pos < len(v)
         out[ok] = v[pos[ok]]
