@@ -39,6 +39,7 @@ import numpy as np
 from pso_tuner import commission as cm
 from pso_tuner import robust, scenario
 from pso_tuner.identify_corpus import corpus, simulate, write_bag
+from pso_tuner.spread import Spread, SpreadEntry
 
 BIN = Path(sys.executable).parent
 GOAL_RATIO, GOAL_MINUTES = 1.10, 10.0
@@ -89,6 +90,37 @@ def anchor(true, base, s, ref, seeds: int) -> tuple[float, list[float], float]:
     return min(scores), scores, time.monotonic() - t0
 
 
+def spread_of(summary: dict) -> Spread:
+    """The commissioning's spread, from its commission.json."""
+    sp = summary["spread"]
+    entries = [
+        SpreadEntry(
+            e["name"],
+            tuple(e["fields"]),
+            e["dist"],
+            e["relative"],
+            float(e["low"]),
+            float(e["high"]),
+            e["mean"],
+            float(e["sd"]),
+        )  # fmt: skip
+        for e in sp["entries"]
+    ]
+    return Spread(tuple(entries), sp["samples"], sp["seed"], sp["check_samples"],
+                  sp["check_seed"], include_nominal=True)  # fmt: skip
+
+
+def robust_anchor(true, base, s, ref, spread: Spread, seeds: int) -> tuple[float, list[float]]:
+    """Best ITAE on the true plant over ``seeds`` seeds of the commissioning's own robust
+    tuning, its spread drawn around the true plant instead of the fitted one."""
+    scores = []
+    for seed in range(1, seeds + 1):
+        res = robust.robust_tune(true, base, ref, s.replace(seed=seed), spread, progress=False)
+        cfg = base.replace(**res.best_values())
+        scores.append(float(robust.evaluate(cfg, [true], ref)[0]))
+    return min(scores), scores
+
+
 def one(case, tmp: Path, args) -> dict:
     bag = tmp / f"bag-{case.name}"
     write_bag(simulate(case), case, bag)
@@ -110,6 +142,14 @@ def one(case, tmp: Path, args) -> dict:
         true, base, s, ref, args.anchor_seeds
     )
     row["ratio"] = row["itae_true"] / row["anchor"]
+    row["tuned"] = summary["tune"]["tuned"]
+    row["seed_scores"] = summary["tune"].get("seed_scores")
+    if args.robust_anchor:
+        spread = spread_of(summary)
+        row["anchor_robust"], row["anchor_robust_seeds"] = robust_anchor(
+            true, base, s, ref, spread, args.anchor_seeds
+        )
+        row["ratio_robust"] = row["itae_true"] / row["anchor_robust"]
     return row
 
 
@@ -122,6 +162,10 @@ def line(r: dict) -> str:
         f"(seeds {seeds})  ratio {r['ratio']:.3f}  commission {r['wall']:.0f} s "
         f"(live rel. diff {r['live']:.1g})"
     )
+    if "anchor_robust" in r:
+        seeds = " ".join(f"{x:.4g}" for x in r["anchor_robust_seeds"])
+        text += f"\n{'':22} robust anchor {r['anchor_robust']:.5g} (seeds {seeds})  ratio "
+        text += f"{r['ratio_robust']:.3f}"
     if "margins_true" in r:
         gm, pm = r["margins_true"]
         text += (
@@ -145,6 +189,11 @@ def main() -> int:
         help="the commissioning's runs sharing its budget (each run's budget: the anchor's)",
     )
     ap.add_argument("--json", type=Path, help="write the rows here as they come")
+    ap.add_argument(
+        "--robust-anchor",
+        action="store_true",
+        help="also the anchor of the same robust tuning, its spread drawn around the true plant",
+    )
     args = ap.parse_args()
     print(
         f"commission_accuracy: {args.recordings} recordings (corpus seed {args.corpus_seed}), "
@@ -171,6 +220,12 @@ def main() -> int:
         f"recording: {'met' if met else 'NOT met'}); margins on the true plant: "
         f"{'held' if held else 'NOT held'}"
     )
+    if args.robust_anchor and ok:
+        rr = np.array([r["ratio_robust"] for r in ok])
+        print(
+            f"ratio ITAE_true / robust anchor: worst {rr.max():.3f}, median {np.median(rr):.3f} "
+            f"({'met' if np.all(rr <= GOAL_RATIO) else 'NOT met'} at {GOAL_RATIO:g})"
+        )
     print(
         f"commissioning wall time: worst {walls.max() / 60:.1f} min, median "
         f"{np.median(walls) / 60:.1f} min (goal <= {GOAL_MINUTES:g} min at the default budget: "

@@ -160,7 +160,8 @@ def _normal(name: str, value: float, sd: float) -> SpreadEntry:
         if name in POSITIVE
         else (0.0 if name in ("kv", "ripple_amplitude") else -math.inf)
     )
-    return SpreadEntry(name, (name,), "normal", False, low, math.inf, value, sd)
+    # centred on the plant it is drawn around (mean None): the fitted one here
+    return SpreadEntry(name, (name,), "normal", False, low, math.inf, None, sd)
 
 
 def fit_entries(fit: Fit, plant: PlantConfig, opts: Options) -> tuple[list[SpreadEntry], list[str]]:

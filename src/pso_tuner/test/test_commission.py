@@ -40,7 +40,7 @@ def test_spread_is_a_normal_of_each_sigma_truncated_at_3_sigma():
         assert (e.dist, e.relative, e.mean, e.sd) == (
             "normal",
             False,
-            fit.values[name],
+            None,  # centred on the plant drawn around: the fitted one
             fit.sigma[name],
         )
         assert e.bounds(fit.values[name]) == pytest.approx(
