@@ -190,12 +190,10 @@ def tune_step(args, p: cm.Problem):
     with warnings.catch_warnings(record=True) as caught, distribute.backend(args.dask) as where:
         warnings.simplefilter("always", RuntimeWarning)
         res = cm.tune(p, progress=not args.quiet, backend=where)
-    said = {str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)}
-    for w in said:
+    for w in {str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)}:
         print(f"      warning: {w}")
     agreed = portfolio.agreement(res.info)
-    told = any("searches" in w for w in said)  # the portfolio's own warning said it
-    if agreed and not (agreed[0] and told):
+    if agreed:
         print(f"      {'warning: ' if agreed[0] else ''}{agreed[1]}")
     if p.seeds > 1:
         worst = ", ".join(f"{f:.4g}" for f in res.info["seed_scores"])
