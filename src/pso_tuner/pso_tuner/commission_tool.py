@@ -190,7 +190,7 @@ def tune_step(args, p: cm.Problem):
     with warnings.catch_warnings(record=True) as caught, distribute.backend(args.dask) as where:
         warnings.simplefilter("always", RuntimeWarning)
         res = cm.tune(p, progress=not args.quiet, backend=where)
-    for w in {str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)}:
+    for w in dict.fromkeys(str(w.message) for w in caught if w.category is RuntimeWarning):
         print(f"      warning: {w}")
     agreed = portfolio.agreement(res.info)
     if agreed:
