@@ -28,9 +28,9 @@ keep publishing. Each example starts from the defaults. A node callback that rai
 stops the executor: that example fails (NodeCrashed, with the exception) and the next
 one gets fresh nodes, so that hypothesis shrinks to the set that did it.
 
-The last two properties need no ROS: whatever the libraries accept (and so the nodes
-accept), the loop must be able to run (configure, step), or the node dies at its next
-tick with the set already accepted.
+That whatever the libraries accept (and so the nodes accept) the loop can run needs
+no ROS: test_accepted_configs_run, away from these nodes' realtime loop, which shares
+this process's interpreter with whatever runs beside it.
 """
 
 from __future__ import annotations
@@ -486,69 +486,3 @@ def test_plant_several_parameters_in_one_request(rig, pairs):
 @example(pairs=[("J", 0.5), ("clock_mode", "realtime")])
 def test_plant_atomic_sets(rig, pairs):
     _atomic(rig, PLANT, pairs)
-
-
-# --- the libraries alone: what a schema accepts, the loop can run ---------------------------
-
-
-def _valid_values(spec: ParamSpec):
-    if spec.choices is not None:
-        return st.sampled_from(spec.choices)
-    if spec.kind is bool:
-        return st.booleans()
-    if spec.kind is int:
-        return st.integers(int(spec.lo), min(int(spec.hi), int(spec.lo) + 50))
-    lo = spec.lo if spec.lo is not None else -1e300
-    hi = spec.hi if spec.hi is not None else 1e300
-    extremes = [v for v in (5e-324, 1e-300, 1e-200, 1e200, 1e300) if lo <= v <= hi]
-    return st.one_of(st.floats(lo, hi), st.sampled_from(extremes or [float(spec.default)]))
-
-
-def _valid_sets(schema: Schema):
-    optional = {s.name: _valid_values(s) for s in schema if not s.read_only}
-    return st.fixed_dictionaries({}, optional=optional)
-
-
-@settings(HYPOTHESIS, max_examples=300)
-@given(values=_valid_sets(controller_config.SCHEMA))
-@example(values={"r": 5e-324})
-@example(values={"h0": 1e-200})
-@example(values={"omega_c": 1e200})
-@example(values={"eso": "linear", "omega_o": 1e200})
-def test_every_controller_config_the_library_accepts_runs(values):
-    """What ControllerConfig accepts (and so the node accepts), the node's tick must be
-    able to run: configure, reset, step. Anything raised there kills the node."""
-    from adrc_controller.controller import Controller
-
-    try:
-        config = ControllerConfig.from_values(values)
-    except ParameterError:
-        return
-    ctl = Controller(config)
-    ctl.reset(0.1)
-    for y, ref in ((0.1, 0.2), (0.12, 0.2), (0.0, -1.0), (1e3, 0.0)):
-        ctl.update(y, ref)
-
-
-@settings(HYPOTHESIS, max_examples=300)
-@given(values=_valid_sets(plant_config.SCHEMA))
-@example(values={"ra": 5e-324})
-@example(values={"ra": 1e-300, "J": 1e-300})
-def test_every_plant_config_the_library_accepts_runs(values):
-    """What PlantConfig accepts, the plant node's loop must be able to run:
-    reconfigure, step, measure, truth."""
-    import numpy as np
-
-    from theodolite_plant.model import TRUTH_FIELDS, Plant
-
-    try:
-        config = PlantConfig.from_values(values)
-    except ParameterError:
-        return
-    plant = Plant(PlantConfig())
-    plant.reconfigure(config)  # what the node does with an accepted set
-    out = np.empty(len(TRUTH_FIELDS))
-    for u in (9.0, -9.0, 0.0, 3.0):
-        plant.step_one(u)
-        plant.measure_one()
-        plant.truth_into(out)
