@@ -226,10 +226,13 @@ def main() -> int:
             f"ratio ITAE_true / robust anchor: worst {rr.max():.3f}, median {np.median(rr):.3f} "
             f"({'met' if np.all(rr <= GOAL_RATIO) else 'NOT met'} at {GOAL_RATIO:g})"
         )
+    judged = "the goal, <= 10 min, is at the default budget"
+    if not args.budget:
+        verdict = "met" if walls.max() <= GOAL_MINUTES * 60 else "NOT met"
+        judged = f"goal <= {GOAL_MINUTES:g} min at the default budget: {verdict}"
     print(
         f"commissioning wall time: worst {walls.max() / 60:.1f} min, median "
-        f"{np.median(walls) / 60:.1f} min (goal <= {GOAL_MINUTES:g} min at the default budget: "
-        f"{'met' if walls.max() <= GOAL_MINUTES * 60 else 'NOT met'}); load average now "
+        f"{np.median(walls) / 60:.1f} min ({judged}); load average now "
         f"{os.getloadavg()[0]:.1f}"
     )
     return 0 if met and held else 1
