@@ -1,6 +1,6 @@
 """Identification accuracy, honesty of its +- and fit time, on recordings it did not make.
 
-    .venv/bin/python benchmarks/identify_accuracy.py              # corpus of 24, 3 live draws
+    .venv/bin/python benchmarks/identify_accuracy.py              # corpus of 60, 3 live draws
     .venv/bin/python benchmarks/identify_accuracy.py --corpus 8 --draws 0
     .venv/bin/python benchmarks/identify_accuracy.py --corpus 0 --draws 3 --scale 0.3
 
@@ -198,7 +198,13 @@ def time_fit_command(seed: int) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--corpus", type=int, default=24, help="recordings of other designs (0: none)")
+    ap.add_argument(
+        "--corpus",
+        type=int,
+        default=60,
+        help="recordings of other designs (0: none); 60 tell a 2 sigma coverage of 95 %% "
+        "from 100 %% (all 24 of 24 has a chance of 29 %% at 95 %%)",
+    )
     ap.add_argument("--corpus-seed", type=int, default=2026)
     ap.add_argument("--draws", type=int, default=3, help="live runs of the project's experiment")
     ap.add_argument("--seed", type=int, default=1)
