@@ -68,3 +68,22 @@ def test_a_batch_of_plants_measures_as_each_plant_alone():
     for a, b in zip(alone, together, strict=True):
         assert [v == w or (v != v and w != w) for v, w in zip(a, b, strict=True)] == [True] * len(a)
     assert alone[0] != alone[1]  # the two plants differ, so a mixed-up row would show
+
+
+def test_restarts_each_search_and_the_best_is_kept():
+    fit = pp.fit("si", "stick", popsize=2, maxiter=1, restarts=3, quick=True)
+    assert len(fit.restarts) == 3
+    assert fit.misfit == min(fit.restarts)
+    assert fit.misfit <= fit.table1_misfit + 1e-12  # the first restart holds Table 1's plant
+    # agreement: three within 5 % confirm, a spread of 6 % or fewer than three do not
+    assert dataclasses.replace(fit, restarts=[1.0, 1.02, 1.049]).confirmed
+    assert not dataclasses.replace(fit, restarts=[1.0, 1.02, 1.06]).confirmed
+    assert not dataclasses.replace(fit, restarts=[1.0, 1.0]).confirmed
+    assert "unconfirmed" in page._agreement(dataclasses.replace(fit, restarts=[1.0, 2.0, 1.0]))
+
+
+def test_a_search_count_below_one_is_refused_in_one_line(tmp_path, capsys):
+    assert page.main(["--out", str(tmp_path), "--restarts", "0"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--restarts must be at least 1" in err[0]
+    assert list(tmp_path.iterdir()) == []

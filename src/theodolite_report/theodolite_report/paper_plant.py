@@ -20,7 +20,7 @@ evolution (scipy), seeded, for each model-units reading and friction model.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -107,7 +107,7 @@ class Evaluator:
     scenario simulates only the candidates some target needs."""
 
     def __init__(self, tgts: list[Target], model_units: str, friction: str, quick=False):
-        self.targets = tgts
+        self.targets, self.model_units = tgts, model_units
         self.runs = {}
         for name in dict.fromkeys(t.scenario for t in tgts):
             sc = scenarios.load(name)
@@ -216,35 +216,29 @@ class Fit:
     table1: list[float]  # per target, Table 1's plant
     evaluations: int
     wall_time: float
+    #: every restart's best misfit (the first seeded with Table 1's plant, the others
+    #: from a random population), after the polish
+    restarts: list[float] = field(default_factory=list)
+
+    @property
+    def confirmed(self) -> bool:
+        """At least three restarts agree on the optimum: (max - min) / min <= 5 %."""
+        r = self.restarts
+        return len(r) >= 3 and (max(r) - min(r)) <= CONFIRM * max(min(r), 1e-12)
 
 
-def fit(
-    model_units: str,
-    friction: str,
-    *,
-    seed: int = 1,
-    popsize: int = 8,
-    maxiter: int = 25,
-    map_fn=None,
-    quick: bool = False,
-    progress=None,
-) -> Fit:
-    """Differential evolution from a population that holds Table 1's plant, so the fit
-    is never worse than it; ``progress(generation, best misfit)`` after each generation.
+CONFIRM = 0.05  # the restarts' best misfits within 5 % of each other confirm the optimum
 
-    ``map_fn`` (e.g. a pool's ``map``) evaluates plants elsewhere, the final ones too:
-    give it a pool of *spawned* processes, since a process that has run the compiled
-    kernels (OpenMP) cannot safely fork."""
-    import time
 
-    from scipy.optimize import differential_evolution
+def _search(ev: Evaluator, seed: int, popsize: int, maxiter: int, map_fn, from_table1, progress):
+    """One restart: differential evolution (from Table 1's plant or a random Latin
+    hypercube), then a Nelder-Mead polish of its best point. Returns (z, misfit, nfev)."""
+    from scipy.optimize import differential_evolution, minimize
 
-    tgts = targets()
-    ev = Evaluator(tgts, model_units, friction, quick=quick)
-    x1 = table1_point(model_units)
     bounds = [
         (math.log10(lo), math.log10(hi)) if log else (lo, hi) for _, lo, hi, log in PARAMETERS
     ]
+    lo, hi = np.array(bounds).T
     generation = [0]
 
     def callback(intermediate_result):
@@ -252,11 +246,11 @@ def fit(
         if progress:
             progress(generation[0], float(intermediate_result.fun))
 
-    t0 = time.perf_counter()
+    x1 = np.clip(_to_search(table1_point(ev.model_units)), lo, hi)
     res = differential_evolution(
         _Objective(ev),
         bounds,
-        x0=np.clip(_to_search(x1), [b[0] for b in bounds], [b[1] for b in bounds]),
+        x0=x1 if from_table1 else None,
         seed=seed,
         popsize=popsize,
         maxiter=maxiter,
@@ -266,18 +260,66 @@ def fit(
         updating="deferred",
         callback=callback,
     )
-    values = plant_values(_from_search(res.x))
-    pair = [values, plant_values(x1)]
+    # the misfit is stepwise (times in whole samples): a simplex still finds the
+    # floor of the basin DE ended in, where a gradient would see none
+    step = 0.05 * (hi - lo)
+    simplex = np.vstack([res.x, res.x + np.diag(step) * np.where(res.x + step > hi, -1, 1)])
+    pol = minimize(
+        _Objective(ev),
+        res.x,
+        method="Nelder-Mead",
+        bounds=bounds,
+        options={"initial_simplex": simplex, "maxfev": 20 * len(bounds), "xatol": 1e-4},
+    )
+    if pol.fun < res.fun:
+        return pol.x, float(pol.fun), int(res.nfev + pol.nfev)
+    return res.x, float(res.fun), int(res.nfev + pol.nfev)
+
+
+def fit(
+    model_units: str,
+    friction: str,
+    *,
+    seed: int = 1,
+    popsize: int = 8,
+    maxiter: int = 25,
+    restarts: int = 3,
+    map_fn=None,
+    quick: bool = False,
+    progress=None,
+) -> Fit:
+    """The best of ``restarts`` independent searches (seeds ``seed``, ``seed + 1``, ...;
+    the first from a population that holds Table 1's plant, so the fit is never worse
+    than it, the others from random ones), each polished; ``progress(restart,
+    generation, best misfit)`` after each generation.
+
+    ``map_fn`` (e.g. a pool's ``map``) evaluates plants elsewhere, the final ones too:
+    give it a pool of *spawned* processes, since a process that has run the compiled
+    kernels (OpenMP) cannot safely fork."""
+    import time
+
+    tgts = targets()
+    ev = Evaluator(tgts, model_units, friction, quick=quick)
+    t0 = time.perf_counter()
+    found, nfev = [], 0
+    for r in range(max(1, restarts)):
+        report = (lambda g, m, r=r: progress(r, g, m)) if progress else None
+        z, misfit, n = _search(ev, seed + r, popsize, maxiter, map_fn, r == 0, report)
+        found.append((misfit, z))
+        nfev += n
+    misfit, z = min(found, key=lambda f: f[0])
+    values = plant_values(_from_search(z))
+    pair = [values, plant_values(table1_point(model_units))]
     ours, table1 = map_fn(ev.measure, pair) if map_fn else ev.measure_many(pair)
-    misfit1 = float(np.mean([t.misfit(o) for t, o in zip(tgts, table1, strict=True)]))
     return Fit(
         model_units,
         friction,
         values,
-        float(res.fun),
-        misfit1,
+        misfit,
+        ev.misfit_of(table1),
         list(ours),
         list(table1),
-        int(res.nfev),
+        nfev,
         time.perf_counter() - t0,
+        [f[0] for f in found],
     )

@@ -53,8 +53,9 @@ def fits_table(fits: list[pp.Fit]) -> list[str]:
     md = [
         "| model units | friction | "
         + " | ".join(NAMES.values())
-        + " | ωs | misfit Table 1 → fitted | targets within tolerance | claims reproduced |",
-        "|---|---|" + "---|" * (len(NAMES) + 4),
+        + " | ωs | misfit Table 1 → fitted | restarts' misfits | optimum "
+        "| targets within tolerance | claims reproduced |",
+        "|---|---|" + "---|" * (len(NAMES) + 6),
     ]
     for f in fits:
         n_t1, n_fit = sum(hits(f, "table1")), sum(hits(f))
@@ -62,10 +63,20 @@ def fits_table(fits: list[pp.Fit]) -> list[str]:
         md.append(
             f"| {f.model_units} | {f.friction} | "
             + " | ".join(fnum(f.values[k]) for k in NAMES)
-            + f" | {ws} | {f.table1_misfit:.3f} → {f.misfit:.3f} | {n_t1} → {n_fit} of "
+            + f" | {ws} | {f.table1_misfit:.3f} → {f.misfit:.3f} | "
+            + ", ".join(f"{m:.3f}" for m in f.restarts)
+            + f" | {_agreement(f)} | {n_t1} → {n_fit} of "
             f"{len(f.ours)} | {', '.join(claims_reproduced(f)) or 'none'} |"
         )
     return md
+
+
+def _agreement(f: pp.Fit) -> str:
+    r = f.restarts
+    if len(r) < 3:
+        return f"unconfirmed ({len(r)} restart{'s' if len(r) != 1 else ''}, 3 needed)"
+    spread = (max(r) - min(r)) / max(min(r), 1e-12)
+    return f"{'confirmed' if f.confirmed else 'unconfirmed'} (spread {100 * spread:.1f} %)"
 
 
 def targets_table(best: pp.Fit) -> list[str]:
@@ -98,9 +109,13 @@ def page(fits: list[pp.Fit], settings: dict) -> str:
         + f" ({len(best.ours)} numbers; Table 2's tracking errors are left out, as no "
         "error definition gives them, S3-3). Free: J, kv, fc, fs/fc and the Stribeck "
         "velocity ωs. Misfit: the mean of |ln(ours/paper)| over the targets, a target never "
-        "reached counting as ×10; minimised by differential evolution "
-        f"(scipy, seed {settings['seed']}, population {settings['popsize']} per parameter, "
-        f"{settings['maxiter']} generations, Table 1's plant in the first one). A target "
+        "reached counting as ×10; minimised by "
+        f"{settings.get('restarts', 1)} independent restarts of differential evolution "
+        f"(scipy, seeds {settings['seed']} on, population {settings['popsize']} per "
+        f"parameter, {settings['maxiter']} generations; the first restart's population "
+        "holds Table 1's plant, the others are random), each best point polished by "
+        "Nelder-Mead; an optimum counts as confirmed when the restarts' best misfits lie "
+        f"within {100 * pp.CONFIRM:.0f} % of each other. A target "
         "counts as reproduced within its claim's tolerance (15 % unless the claim says "
         "otherwise), a claim when all its targets are. Sweeps as the claims judge them: "
         "no voltage limit; S4 with ±9 V and the paper's own PSO gains (candidate "
@@ -175,6 +190,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--popsize", type=int, default=8, help="per free parameter (scipy)")
     ap.add_argument("--maxiter", type=int, default=25, help="generations")
+    ap.add_argument(
+        "--restarts", type=int, default=3, help="independent searches (3 confirm an optimum)"
+    )
     ap.add_argument("--workers", type=int, default=1, help="processes evaluating plants")
     ap.add_argument("--quick", action="store_true", help="3 s episodes: a smoke test only")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
@@ -182,8 +200,11 @@ def main(argv=None) -> int:
 
 
 def run(args) -> int:
+    for name in ("popsize", "maxiter", "restarts", "workers"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be at least 1, not {getattr(args, name)}")
     out = check_dir(args.out)
-    settings = {k: getattr(args, k) for k in ("seed", "popsize", "maxiter", "quick")}
+    settings = {k: getattr(args, k) for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
     with _pool(args.workers) as map_fn:
         fits = _fits(args, map_fn)
     best = min(fits, key=lambda f: f.misfit)
@@ -191,7 +212,12 @@ def run(args) -> int:
     with replacing(out / "paper_plant.json") as tmp:
         tmp.write_text(
             json.dumps(
-                {"settings": settings, "fits": [vars(f) for f in fits]}, indent=1, default=float
+                {
+                    "settings": settings,
+                    "fits": [dict(vars(f), confirmed=f.confirmed) for f in fits],
+                },
+                indent=1,
+                default=float,
             )
         )
     with replacing(out / "PAPER_PLANT.md") as tmp:
@@ -215,8 +241,11 @@ def _fits(args, map_fn) -> list:
     for units in UNITS:
         for friction in FRICTIONS:
 
-            def progress(g, best, units=units, friction=friction):
-                print(f"{units}/{friction}: generation {g}, misfit {best:.4f}", file=sys.stderr)
+            def progress(r, g, best, units=units, friction=friction):
+                print(
+                    f"{units}/{friction}: restart {r + 1}, generation {g}, misfit {best:.4f}",
+                    file=sys.stderr,
+                )
 
             fits.append(
                 pp.fit(
@@ -225,6 +254,7 @@ def _fits(args, map_fn) -> list:
                     seed=args.seed,
                     popsize=args.popsize,
                     maxiter=args.maxiter,
+                    restarts=args.restarts,
                     map_fn=map_fn,
                     quick=args.quick,
                     progress=progress,
