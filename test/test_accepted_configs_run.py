@@ -3,8 +3,9 @@ accept what ``ControllerConfig`` and ``PlantConfig`` accept (test_reliability_pa
 checks that on the live nodes), and a set accepted that the loop cannot run (configure,
 step) kills the node at its next tick with the set already in force.
 
-No ROS here: apart from the live nodes of test_reliability_params, whose realtime loop
-in the same process would take the interpreter from these examples.
+No ROS here, and apart from the live nodes of test_reliability_params: their realtime
+loop, spinning in the same process for as long as that module runs, took the
+interpreter from these 600 examples.
 """
 
 from __future__ import annotations

@@ -258,10 +258,16 @@ def test_every_bag_the_writer_makes_passes_the_mcap_validator(tmp_path):
     w.close()
     small_bag(tmp_path / "killed", close=False)
     assert run("theodolite-bag", "recover", "killed", cwd=tmp_path).returncode == 0
-    for name in ("plain", "no_topics", "silent_topic", "late_topic", "killed"):
-        assert doctor_errors(tmp_path / name / f"{name}_0.mcap") == [], name
-    assert converted_counts(tmp_path / "late_topic", tmp_path) == {"/x": 20, "/late": 0}
-    assert converted_counts(tmp_path / "killed", tmp_path) == {"/x": 20}
+    names = ("plain", "no_topics", "silent_topic", "late_topic", "killed")
+    # the validators at once (each reads one bag; the converts write beside them only)
+    with ThreadPoolExecutor(len(names) + 2) as pool:
+        errors = pool.map(lambda name: doctor_errors(tmp_path / name / f"{name}_0.mcap"), names)
+        late = pool.submit(converted_counts, tmp_path / "late_topic", tmp_path)
+        killed = pool.submit(converted_counts, tmp_path / "killed", tmp_path)
+        for name, found in zip(names, errors, strict=True):
+            assert found == [], name
+        assert late.result() == {"/x": 20, "/late": 0}
+        assert killed.result() == {"/x": 20}
 
 
 @pytest.mark.skipif(not (SAMPLE / "metadata.yaml").exists(), reason="no bags/sample")
