@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import os
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,35 +45,22 @@ class LiveResult:
     tolerance: float = 1e-6
 
 
-def _spinning(node):
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    halt = threading.Event()
-
-    def spin():
-        # spin_once until told (identify_tool's reason: a spin() thread shut down from
-        # outside can die in the callback in progress)
-        while not halt.is_set():
-            executor.spin_once(timeout_sec=0.02)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    return executor, halt, thread
-
-
 def _episode(tuned, sc, n: int, timeout: float):
     """One episode driven from a node of this process; (encoder episode, its ITAE)."""
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+
+    from theodolite_common.spinner import Spinner
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, args=[])
     node = rclpy.create_node(
         "commission", context=ctx, parameter_overrides=[Parameter("use_sim_time", value=True)]
     )
-    executor, halt, thread = _spinning(node)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    spinner = Spinner(executor, node).start()
     try:
         client = EpisodeClient(node, timeout=60.0)
         client.wait_ready(START_TIMEOUT)
@@ -93,8 +79,7 @@ def _episode(tuned, sc, n: int, timeout: float):
             raise EpisodeError(f"the controller refused the reference: {why}")
         ep = client.run(n, timeout=timeout)
     finally:
-        halt.set()
-        thread.join(10.0)
+        spinner.stop()
         executor.shutdown(2.0)
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
