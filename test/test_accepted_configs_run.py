@@ -10,6 +10,10 @@ interpreter from these 600 examples.
 
 from __future__ import annotations
 
+import signal
+from contextlib import contextmanager
+
+import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -18,6 +22,14 @@ from adrc_controller.config import ControllerConfig
 from theodolite_common.schema import ParameterError, ParamSpec, Schema
 from theodolite_plant import config as plant_config
 from theodolite_plant.config import PlantConfig
+
+# shrinking a set that runs out of CPU_LIMIT takes CPU_LIMIT per attempt
+pytestmark = pytest.mark.timeout(600)
+
+#: s of CPU for one set's validation (milliseconds): a set the library needs longer for
+#: holds the node's parameter service that long, or for ever; it fails here instead of
+#: hanging the run (the ticks are left out: numba compiles on the first of each kind)
+CPU_LIMIT = 5.0
 
 HYPOTHESIS = settings(
     max_examples=300,
@@ -28,6 +40,23 @@ HYPOTHESIS = settings(
 
 
 # --- the libraries alone: what a schema accepts, the loop can run ---------------------------
+
+
+@contextmanager
+def cpu_limit(values: dict):
+    """TimeoutError once this process has spent CPU_LIMIT s of CPU in the block (a CPU
+    timer: pytest-timeout holds SIGALRM, and a loaded machine stretches wall time)."""
+
+    def expire(signum, frame):
+        raise TimeoutError(f"over {CPU_LIMIT:g} s of CPU for {values}")
+
+    old = signal.signal(signal.SIGVTALRM, expire)
+    signal.setitimer(signal.ITIMER_VIRTUAL, CPU_LIMIT)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_VIRTUAL, 0)
+        signal.signal(signal.SIGVTALRM, old)
 
 
 def _valid_values(spec: ParamSpec):
@@ -54,13 +83,18 @@ def _valid_sets(schema: Schema):
 @example(values={"h0": 1e-200})
 @example(values={"omega_c": 1e200})
 @example(values={"eso": "linear", "omega_o": 1e200})
+@example(values={"excitation": "multisine", "excitation_low": 1e-300})  # high/low is inf
+@example(values={"excitation": "multisine", "excitation_high": 2.01, "excitation_lines": 2000})
 def test_every_controller_config_the_library_accepts_runs(values):
     """What ControllerConfig accepts (and so the node accepts), the node's tick must be
-    able to run: configure, reset, step. Anything raised there kills the node."""
+    able to run: configure, reset, step. Anything raised there kills the node; a set
+    that takes the library seconds to judge holds the node's parameter service as
+    long."""
     from adrc_controller.controller import Controller
 
     try:
-        config = ControllerConfig.from_values(values)
+        with cpu_limit(values):
+            config = ControllerConfig.from_values(values)
     except ParameterError:
         return
     ctl = Controller(config)
@@ -81,7 +115,8 @@ def test_every_plant_config_the_library_accepts_runs(values):
     from theodolite_plant.model import TRUTH_FIELDS, Plant
 
     try:
-        config = PlantConfig.from_values(values)
+        with cpu_limit(values):
+            config = PlantConfig.from_values(values)
     except ParameterError:
         return
     plant = Plant(PlantConfig())
