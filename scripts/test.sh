@@ -37,7 +37,8 @@ fi
 # whole on one of them (its module fixtures made once); every test has a ROS domain of
 # its own (test/conftest.py), so two at once never meet. Not the default: on the 2-core
 # machine, shared with other jobs, two workers took the quick set from 138 s to 361 s
-# and starved lockstep loops past their 30 s bound.
+# and starved lockstep loops past their 30 s bound; at load 8-10 a frozen-reader test
+# (test_lockstep_backpressure) ran past its 120 s timeout and took its worker down.
 workers=()
 if [ "${THEODOLITE_TEST_WORKERS:-0}" -gt 1 ]; then
   workers=(-n "$THEODOLITE_TEST_WORKERS" --dist loadfile)
