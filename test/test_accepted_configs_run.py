@@ -3,9 +3,8 @@ accept what ``ControllerConfig`` and ``PlantConfig`` accept (test_reliability_pa
 checks that on the live nodes), and a set accepted that the loop cannot run (configure,
 step) kills the node at its next tick with the set already in force.
 
-No ROS here, and apart from the live nodes of test_reliability_params: their realtime
-loop, spinning in the same process for as long as that module runs, took the
-interpreter from these 600 examples.
+No ROS here: apart from the live nodes of test_reliability_params, these run in the
+quick set (pytest --quick).
 """
 
 from __future__ import annotations

@@ -29,8 +29,7 @@ stops the executor: that example fails (NodeCrashed, with the exception) and the
 one gets fresh nodes, so that hypothesis shrinks to the set that did it.
 
 That whatever the libraries accept (and so the nodes accept) the loop can run needs
-no ROS: test_accepted_configs_run, away from these nodes' realtime loop, which shares
-this process's interpreter with whatever runs beside it.
+no ROS: test_accepted_configs_run.
 """
 
 from __future__ import annotations
