@@ -102,10 +102,18 @@ def line_bins(low: float, high: float, lines: int, sample_time: float, period: f
     """(N, bins): the shortest period (at least ``period`` s) whose DFT grid holds
     ``lines`` distinct log-spaced bins from ``low`` to ``high`` rad/s."""
     ratio = high / low
-    k_lo = 1
+    # the first bin is k_lo itself, so the second rounds onto it while k_lo (step - 1)
+    # < 1/2 (step: the lines' ratio): the search starts there (counting up from 1 took
+    # minutes for 2000 lines over 0.5 %) and ends where the period would be too long to
+    # hold, or where none can (high / low beyond floats)
+    k_max = MAX_PERIOD_SAMPLES * low * sample_time / (2 * math.pi)
+    step = ratio ** (1.0 / (lines - 1)) if lines > 1 else math.inf
+    k_lo = max(1, int(0.5 / (step - 1.0))) if step > 1.0 else 1
+    if not (math.isfinite(ratio) and k_lo <= k_max):
+        return MAX_PERIOD_SAMPLES + 1, np.array([0], dtype=np.int64)  # no period holds it
     while True:
         bins = np.unique(np.rint(np.geomspace(k_lo, k_lo * ratio, lines)).astype(np.int64))
-        if len(bins) == lines:
+        if len(bins) == lines or k_lo > k_max:
             break
         k_lo += 1
     n = max(round(2 * math.pi * k_lo / (low * sample_time)), round(period / sample_time))
