@@ -76,6 +76,10 @@ def stage(budget, rng, population, strategy, generations, mutation, recombinatio
 
     def generation(x: np.ndarray) -> np.ndarray:  # scipy passes D x S
         nonlocal targets
+        if budget.left <= 0:
+            # scipy scores a population that is all inf again (it takes it for one
+            # not yet scored): with the budget spent, nothing is started for it
+            return np.full(x.shape[1], np.inf)
         if targets is None:
             f = budget.evaluate(x.T)
             targets = f.copy()

@@ -233,7 +233,8 @@ def _elite_population(budget: Budget, rng, apart: float) -> np.ndarray:
     m, d = budget.s.particles, budget.s.dimensions
     elite = [u for u, _ in _distinct_best(budget, max(1, m // 3), apart, [])]
     fresh = latin_hypercube(rng, m, d)
-    fresh[: len(elite)] = elite
+    if elite:  # none where every candidate so far scored inf (all screened out)
+        fresh[: len(elite)] = np.asarray(elite)
     return fresh
 
 

@@ -110,6 +110,22 @@ def test_budget_counts_every_candidate_started():
     assert set(started) == {7}
 
 
+@pytest.mark.parametrize("iterations", [2, 20])
+def test_every_candidate_screened_out_ends_in_a_result_not_a_crash(iterations):
+    # every gain set refused (e.g. by the margins): no elite for the main run, and
+    # scipy scores an all-inf population twice; the budget still holds
+    started = []
+
+    def refused(pos, bound=None):
+        started.append(len(pos))
+        return np.full(len(pos), np.inf)
+
+    s = settings(iterations=iterations, particles=7)
+    res = run(refused, s)
+    assert res.best_fitness == np.inf and res.info["agreed"] == 0
+    assert sum(started) <= s.iterations * s.particles
+
+
 def test_pruning_changes_nothing():
     def pruned(pos, bound):
         f = narrow(pos)
