@@ -181,7 +181,9 @@ class Tuner(Node):
         self.guard = ParameterGuard(self, SCHEMA, dict, lambda *_: None)
         p = self.guard.values
         load_scenario(p["scenario"], p["candidate"])  # before a bag folder exists
-        self.client = EpisodeClient(self, p["controller"], p["plant"])
+        # patient, as identify's: on a busy 2-core machine a lockstep episode's services
+        # answered in more than 10 s (the client's default)
+        self.client = EpisodeClient(self, p["controller"], p["plant"], timeout=30.0)
         self._plant_params = self.create_client(
             SetParametersAtomically, f"{p['plant']}/set_parameters_atomically"
         )
