@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from theodolite_common.outputs import replacing
+from theodolite_common.outputs import finite_json, replacing
 
 from . import analysis
 from .commission import Problem
@@ -234,14 +234,5 @@ def markdown(summary: dict, figures: dict[str, str]) -> str:
 
 
 def write_json(summary: dict, out: Path) -> None:
-    def clean(x):
-        if isinstance(x, float) and not math.isfinite(x):
-            return str(x)
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, list | tuple):
-            return [clean(v) for v in x]
-        return x
-
     with replacing(out) as tmp:
-        tmp.write_text(json.dumps(clean(summary), indent=2), encoding="utf-8")
+        tmp.write_text(json.dumps(finite_json(summary), indent=2), encoding="utf-8")

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import math
 import re
 import threading
 import time
@@ -51,6 +50,7 @@ from rclpy.qos import (
 from rclpy.serialization import serialize_message
 
 from theodolite_common.intake import Intake
+from theodolite_common.outputs import finite_json
 
 from . import derived
 from .sinks import Sink, TopicStats, subscription_qos
@@ -246,7 +246,7 @@ class Recorder:
         payload.update(data or {})
         if self._closed:
             return payload  # a mark racing the shutdown: the bag is already finished
-        text = json.dumps(_finite(payload), default=_jsonable, allow_nan=False)
+        text = json.dumps(finite_json(payload), default=_jsonable, allow_nan=False)
         msg = message_class("std_msgs/msg/String")(data=text)
         qos = [MARKER_QOS] if self._marker_pub is not None else []
         channel = self.writer.add_topic(self.marker_topic, "std_msgs/msg/String", qos)
@@ -415,20 +415,8 @@ class Recorder:
         self.close()
 
 
-def _finite(value):
-    """Strict JSON has no NaN or infinity (a refused candidate's ITAE is inf): such
-    floats become the strings "nan", "inf", "-inf"."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
-
-
 def _jsonable(value):
     """numpy scalars/arrays and other odd values in marker payloads."""
     if hasattr(value, "tolist"):
-        return _finite(value.tolist())
+        return finite_json(value.tolist())
     return str(value)

@@ -6,9 +6,23 @@ truncates the file it was about to replace.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from pathlib import Path
+
+
+def finite_json(value):
+    """``value`` with every non-finite float as the string "nan", "inf" or "-inf",
+    through dicts, lists and tuples: strict JSON has no NaN or infinity (a refused
+    candidate's ITAE is inf)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_json(v) for v in value]
+    return value
 
 
 class OutputError(ValueError):
