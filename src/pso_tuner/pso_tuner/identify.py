@@ -9,9 +9,14 @@ plays, but the fit assumes nothing about it.
 The estimate (:func:`fit`) is an equation-error fit of the torque balance (paper eqs.
 1-6) over windows in which the shaft slides one way, weighted by a triangle so that
 the inertia term needs angles only (:mod:`pso_tuner.torque_balance`): nothing is
-differentiated out of quantised or noisy data. For a fixed Stribeck speed ws the
-balance is linear in (J, kv, fc, fs, the ripple's two phases, a constant load); ws is
-the minimum of the least-squares cost over a log grid, refined by golden section.
+differentiated out of quantised or noisy data. The windows come in four lengths
+(``window`` samples x 2, 4, 8, 16), each length weighted by its own residual variance:
+the angle's noise weighs 4x less in a window twice as long, so long sliding stretches
+(slow constant-speed runs, where the Stribeck speed shows) are used whole. For a fixed
+Stribeck speed ws the balance is linear in (J, kv, fc, fs, the ripple's two phases, a
+constant load); ws is the minimum of the least-squares cost over a log grid, refined
+by golden section. The Stribeck term's speed is a local cubic's slope, its noise
+undone in the exponential (a corrected score).
 
 What the regression needs of the data, the fit takes from the data:
 
@@ -23,16 +28,18 @@ What the regression needs of the data, the fit takes from the data:
   equations (bias-compensated least squares);
 - the voltage's alignment (which sample's voltage is held over which interval) as the
   lag of -1, 0 or +1 sample that fits best: a recorder's convention is not known;
-- windows that break the model (a stop inside, a spike) by their residual: beyond 4
-  robust sigmas they are left out.
+- windows that break the model (a stop inside, a spike) by their residual: beyond 6
+  robust sigmas they are left out (2 % at most).
 
-The uncertainty (1 sigma) is a moving-block bootstrap over the windows in 1 s blocks
-(whole stretches of the recording, so the residuals' correlation and the experiment's
-uneven content are resampled as they are, ws searched again in every draw), combined
-with the change of the estimate when the window length is doubled (what the
-discretisation and the model's small errors move), less the part of that change that
-is noise: the bootstrap draws solve the doubled window on the same stretches too, and
-their spread of the change is taken out of its square. A parameter the recording does
+The uncertainty (1 sigma) is a moving-block bootstrap of the recording's time in 1 s
+blocks (whole stretches, so the residuals' correlation and the experiment's uneven
+content are resampled as they are, windows of every length alike, ws searched again
+in every draw), combined with two terms for what the window length itself moves (the
+discretisation, the model's small errors): the spread between the four lengths'
+estimates that their noise does not explain (DerSimonian-Laird's between-study
+variance), and the change when every length is doubled less the part of that change
+that is noise (the draws solve the doubled windows on the same stretches, and their
+spread of the change is taken out of its square). A parameter the recording does
 not excite is reported as such (:attr:`Fit.unidentified`) with the motion that would
 excite it: the ripple, J, kv or fc are then left at the given plant's value, the
 Stribeck speed at the cost's minimum (stated unreliable, no sigma); the others are
@@ -151,13 +158,25 @@ def _values(p: np.ndarray, ws: float, base: PlantConfig) -> dict[str, float]:
 def _unexcited(prob: tb.Problem, ws: float, h: float) -> dict[str, str]:
     """The parameters the windows do not excite, each with the motion that would."""
     out = {}
-    slow = float(np.sum(prob.win.speed < 2.0 * ws) * h)  # interval-seconds below 2 ws
-    # each interval is in up to two windows (stride M, length 2M)
+    # interval-seconds below 2 ws in the shortest windows; each interval is in up to
+    # two of them (stride M, length 2M)
+    speed = prob.win.parts[0].speed
+    slow = float(np.sum(speed < 2.0 * ws) * h)
+    fast = float(np.sum(speed > 3.0 * ws) * h)
     if slow / 2.0 < SLOW_SLIDING_S:
         out["omega_s"] = (
             f"{slow / 2:.2g} s of sliding below twice the Stribeck speed (needs "
             f"{SLOW_SLIDING_S:g} s): the Stribeck speed is not identifiable from this "
             "recording; add slow ramps through zero velocity"
+        )
+    elif fast / 2.0 < SLOW_SLIDING_S:
+        # a Stribeck curve that spans every speed the shaft slid at is a friction
+        # shape the data cannot tell from fc and kv: a minimum there is no estimate
+        out["omega_s"] = (
+            f"{fast / 2:.2g} s of sliding above three times the Stribeck speed found "
+            f"({ws:.3g}, needs {SLOW_SLIDING_S:g} s): the Stribeck speed is not "
+            "identifiable from this recording; add slow ramps through zero velocity "
+            "and runs at constant speed"
         )
     period = 2.0 * math.pi / max(prob.base.ripple_teeth, 1) * prob.base.model_per_rad
     ends = np.concatenate((prob.win.x_start, prob.win.x_end))
@@ -175,6 +194,7 @@ def _unexcited(prob: tb.Problem, ws: float, h: float) -> dict[str, str]:
 
 def _solve_all(prob: tb.Problem, lo: float, hi: float):
     ws, _, grid, costs = prob.search_ws(lo, hi)
+    prob.calibrate(ws)
     dropped = prob.trim(ws)
     ws, _, grid, costs = prob.search_ws(lo, hi)
     p, sse = prob.solve(ws)
@@ -185,7 +205,7 @@ def _pick_lag(g: tb.Grid, base: PlantConfig, window: int, noise: float, lo: floa
     """The voltage lag (-1, 0, +1 samples) whose windows the balance fits best."""
     best = None
     for lag in (0, 1, -1):
-        prob = tb.Problem(g, base, window, noise, lag)
+        prob = tb.Problem(g, base, window, noise, lag, scales=1)
         if len(prob.win) < MIN_WINDOWS:
             continue
         ws, _, _, _ = prob.search_ws(lo, hi, grid=9, steps=8)
@@ -211,7 +231,7 @@ def fit(
     quantum = base.encoder_resolution * base.model_per_rad
     noise = tb.encoder_noise(g.x, quantum)
     speed_hi = float(np.nanmax(np.abs(np.diff(g.x)))) / g.h if len(g.x) > 1 else 0.0
-    probe = tb.Problem(g, base, window, noise, 0)
+    probe = tb.Problem(g, base, window, noise, 0, scales=1)
     if len(probe.win) < MIN_WINDOWS:
         raise ValueError(
             f"only {len(probe.win)} windows of {2 * window} sliding samples: the recording "
@@ -232,8 +252,11 @@ def fit(
             prob.structural = {k: v - _values(p, ws, base)[k] for k, v in full.items()}
     values = _values(p, ws, base)
     if "omega_s" in unidentified:
-        # below one count per sample a breakaway cannot show the Stribeck speed
-        shot = _from_breakaways(rec, base, values, (max(lo, quantum / g.h), hi))
+        # below one count per sample a breakaway cannot show the Stribeck speed; a
+        # noisy encoder's angle is constant only by chance, and never a stop
+        shot = None
+        if noise < 0.5 * quantum:
+            shot = _from_breakaways(rec, base, values, (max(lo, quantum / g.h), hi))
         if shot is not None:
             unidentified.pop("omega_s")
             values, sse = _with_breakaways(prob, base, *shot)
@@ -255,7 +278,7 @@ def fit(
         sigma=sigma,
         residual_rms=math.sqrt(sse / len(prob.win)) / (window * g.h),
         windows=len(prob.win),
-        intervals=int(2 * window * len(prob.win)),
+        intervals=int(sum(2 * w.M * len(w) for w in prob.win.parts)),
         omega_s_grid=[(float(a), float(b)) for a, b in zip(grid, costs, strict=True)],
         unidentified=unidentified,
         noise=noise / base.model_per_rad,
@@ -327,36 +350,63 @@ def _stand_in(values: dict, unidentified: dict, base: PlantConfig) -> None:
         values["ripple_phase"] = base.ripple_phase
 
 
-def _draw_rows(win, block: int, n_blocks: int, rng) -> np.ndarray:
-    """One moving-block draw: how often each window is taken."""
-    starts = np.arange(0, max(len(win) - block, 0) + 1)
-    first = rng.choice(starts, n_blocks)
-    rows = (first[:, None] + np.arange(block)[None, :]).ravel()
-    return np.bincount(rows[rows < len(win)], minlength=len(win)).astype(float)
+def _block_counts(start: np.ndarray, chosen: np.ndarray, block: int) -> np.ndarray:
+    """How many of the ``chosen`` blocks (first samples, sorted) hold each window's
+    first sample."""
+    hi = np.searchsorted(chosen, start, side="right")
+    return (hi - np.searchsorted(chosen, start - block, side="right")).astype(float)
 
 
-def _bootstrap(prob, long, base, window, h, ws_range, values, draws, seed):
+def _bootstrap(prob, long, base, h, ws_range, values, draws, seed):
     """The estimate of every draw, and (where the doubled window has windows enough)
-    the doubled window's estimate of the same stretches of the recording."""
-    win = prob.win
-    block = max(1, int(round(BLOCK_S / (window * h))))
-    n_blocks = max(1, int(math.ceil(len(win) / block)))
+    the doubled window's estimate of the same stretches of the recording. A draw is
+    a moving-block resample of the recording's time: blocks of BLOCK_S starting
+    anywhere, as many as cover it, each window counted once per block holding its
+    first sample (windows of every length alike)."""
+    block = max(1, int(round(BLOCK_S / h)))
+    lo, hi = int(prob.win.start.min()), int(prob.win.start.max())
+    n_blocks = max(1, int(math.ceil((hi - lo + 1) / block)))
     rng = np.random.default_rng(seed)
     # ws near the full data's: a bracket of a factor 4 each way, within the range
     near = (max(ws_range[0], values["omega_s"] / 4), min(ws_range[1], values["omega_s"] * 4))
-    # the long windows take the count of the short one that starts where they do
-    at = None
-    if long is not None:
-        at = np.clip(np.searchsorted(win.start, long.win.start), 0, len(win) - 1)
-    samples, doubled = [], []
+    samples, doubled, lengths = [], [], []
     for _ in range(draws):
-        counts = _draw_rows(win, block, n_blocks, rng)
+        chosen = np.sort(rng.integers(lo, max(hi - block + 1, lo) + 1, n_blocks))
+        counts = _block_counts(prob.win.start, chosen, block)
         ws, _, _, _ = prob.search_ws(*near, weights=counts, grid=5, steps=14)
         samples.append(_values(prob.solve(ws, counts)[0], ws, base))
-        if at is not None:
-            wl, _, _, _ = long.search_ws(*near, weights=counts[at], grid=5, steps=14)
-            doubled.append(_values(long.solve(wl, counts[at])[0], wl, base))
-    return samples, doubled
+        lengths.append(
+            [_values(prob.solve(ws, counts, [k])[0], ws, base) for k in range(len(prob.win.parts))]
+        )
+        if long is not None:
+            c2 = _block_counts(long.win.start, chosen, block)
+            wl, _, _, _ = long.search_ws(*near, weights=c2, grid=5, steps=14)
+            doubled.append(_values(long.solve(wl, c2)[0], wl, base))
+    return samples, doubled, lengths
+
+
+def _between_lengths(prob, values, lengths, base, keys) -> dict[str, float]:
+    """Per parameter, the spread between the estimates of each window length alone
+    that their noise does not explain (DerSimonian-Laird's between-study variance, the
+    lengths taken as studies, each one's sigma from the bootstrap draws): what the
+    window length itself moves (discretisation, the model's small errors)."""
+    K = len(prob.win.parts)
+    if K < 2 or not lengths:
+        return {}
+    ws = values["omega_s"]
+    alone = [_values(prob.solve(ws, None, [k])[0], ws, base) for k in range(K)]
+    out = {}
+    for key in keys:
+        e = np.array([a[key] for a in alone])
+        s = np.array([_spread([d[k][key] for d in lengths]) for k in range(K)])
+        ok = np.isfinite(e) & np.isfinite(s) & (s > 0)
+        if ok.sum() < 2:
+            continue
+        w = 1.0 / s[ok] ** 2
+        mean = float(w @ e[ok] / w.sum())
+        q = float(w @ (e[ok] - mean) ** 2)
+        out[key] = math.sqrt(max(0.0, (q - (ok.sum() - 1)) / (w.sum() - (w @ w) / w.sum())))
+    return out
 
 
 def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, seed, unidentified):
@@ -367,14 +417,18 @@ def _uncertainty(prob, g, base, window, noise, lag, ws_range, values, draws, see
     long = tb.Problem(g, base, 2 * window, noise, lag)
     long.drop, long.fixed_ws = prob.drop, prob.fixed_ws
     other = None
-    if len(long.win) >= MIN_WINDOWS:
+    if long.count >= MIN_WINDOWS:
         # discretisation and model error: what a window twice as long changes
         ws2, p2, *_ = _solve_all(long, *ws_range)  # trimmed before the draws take it
         other = _values(p2, ws2, base)
     else:
         long = None
-    samples, doubled = _bootstrap(prob, long, base, window, g.h, ws_range, values, draws, seed)
+    samples, doubled, lengths = _bootstrap(prob, long, base, g.h, ws_range, values, draws, seed)
     sigma = {k: _spread([s[k] for s in samples]) for k in keys}
+    tau = _between_lengths(prob, values, lengths, base, keys)
+    for k, v in tau.items():
+        if k != "omega_s":
+            sigma[k] = math.hypot(sigma[k], v)
     ph = np.array([s["ripple_phase"] for s in samples])
     sigma["ripple_phase"] = float(np.std(np.angle(np.exp(1j * (ph - values["ripple_phase"])))))
     parts = {}

@@ -17,12 +17,21 @@ term is exact for a held voltage (phi's mean over each interval times its length
 the damping term is phi's mean times each interval's angle difference, the ripple is
 taken at each interval's mid-angle. For a fixed Stribeck speed ws the balance is
 linear in (J, D, fc, fs - fc, A*cos(phi), A*sin(phi), Tl). Only the Stribeck term
-needs a velocity, inside the exponential: the angle's local linear fit.
+needs a velocity, inside the exponential: the slope of a local cubic through the
+angle (a line's is biased where the acceleration changes, as at every breakaway: kv
+came out 0.02 % low on exact data), its noise undone by a corrected score.
 
 :class:`Problem` holds one recording's windows (on the uniform grid of
 :func:`grid_of`) and solves the balance with the encoder noise's covariance taken out
 of the normal equations (:func:`encoder_noise`, :func:`noise_cov`): least squares on
 columns made of noisy angles would otherwise bias J and the damping low.
+
+The windows come in several lengths (:class:`Stack`: 2M, 4M, 8M and 16M intervals), each
+length's rows weighted by the inverse of its own residual variance. The angle's noise enters
+the inertia column as noise/(M*h) while the torques grow with M*h, so a window twice
+as long is four times less noisy: where the shaft slides long enough one way (a slow
+constant-speed run, where the Stribeck speed shows) the long windows carry the
+estimate; the short ones still reach the brief sliding between stops.
 """
 
 from __future__ import annotations
@@ -36,8 +45,10 @@ from theodolite_plant.config import PlantConfig
 
 #: the regression's unknowns in column order (Stribeck last: it depends on ws)
 COLUMNS = ("J", "D", "fc", "a1", "a2", "Tl", "dfs")
-STRIBECK_HALF, STRIBECK_ORDER = 5, 1
+STRIBECK_HALF, STRIBECK_ORDER = 5, 3
 DILATE = 10  # samples kept off a stop on each side (the local fit's half-width)
+SCALES = 4  # window lengths: 2M, 4M, 8M, 16M intervals
+MIN_PART = 20  # windows a longer length needs to take part
 
 
 @dataclass
@@ -57,6 +68,7 @@ class Windows:
     x_start: np.ndarray
     x_end: np.ndarray
     M: int
+    speed_var: float = 0.0
 
     def __post_init__(self):
         self.slowest = self.speed.min(axis=1) if self.speed.size else np.zeros(len(self.b))
@@ -68,7 +80,14 @@ class Windows:
         # exp(-(w/ws)^2) < 1e-15 beyond 6 ws: only the slow windows need the exponential
         out = np.zeros(len(self.b))
         slow = np.flatnonzero(self.slowest < 6.0 * ws)
-        out[slow] = self.sign[slow] * (np.exp(-((self.speed[slow] / ws) ** 2)) @ self.g)
+        # the speed is an estimate, w + n with n normal of variance v: the mean of
+        # exp(-(w+n)^2/a^2) is a/sqrt(a^2+2v) exp(-w^2/(a^2+2v)), so with a^2 = ws^2 - 2v
+        # and that factor undone the column's mean is the true speed's exp(-(w/ws)^2)
+        # (a corrected score; kept to a factor 2 where the noise nears ws)
+        a2 = max(ws * ws - 2.0 * self.speed_var, 0.25 * ws * ws)
+        sp = self.speed[slow]
+        e = np.exp(-(sp * sp) / a2) * (ws / math.sqrt(a2))
+        out[slow] = self.sign[slow] * (e @ self.g)
         return out
 
     def matrix(self, ws: float) -> np.ndarray:
@@ -77,21 +96,62 @@ class Windows:
     def take(self, rows: np.ndarray) -> Windows:
         return Windows(
             self.A0[rows], self.speed[rows], self.g, self.sign[rows], self.b[rows],
-            self.start[rows], self.x_start[rows], self.x_end[rows], self.M,
+            self.start[rows], self.x_start[rows], self.x_end[rows], self.M, self.speed_var,
         )  # fmt: skip
+
+
+@dataclass
+class Stack:
+    """The windows of several lengths as one regression: ``parts`` one
+    :class:`Windows` per length (the shortest first), ``weight`` each part's row
+    weight (the inverse of its residual variance, relative to the shortest's)."""
+
+    parts: list[Windows]
+    weight: np.ndarray
+
+    def __post_init__(self):
+        self.part = np.concatenate([np.full(len(w), i) for i, w in enumerate(self.parts)])
+        self.b = np.concatenate([w.b for w in self.parts])
+        self.start = np.concatenate([w.start for w in self.parts])
+        self.x_start = np.concatenate([w.x_start for w in self.parts])
+        self.x_end = np.concatenate([w.x_end for w in self.parts])
+        self._A0 = np.vstack([w.A0 for w in self.parts])
+
+    def __len__(self) -> int:
+        return len(self.b)
+
+    @property
+    def row_weight(self) -> np.ndarray:
+        return self.weight[self.part]
+
+    def matrix(self, ws: float) -> np.ndarray:
+        return np.column_stack([self._A0, np.concatenate([w.stribeck(ws) for w in self.parts])])
+
+    def take(self, rows: np.ndarray) -> Stack:
+        rows = np.asarray(rows)
+        offsets = np.cumsum([0] + [len(w) for w in self.parts])
+        parts = [
+            w.take(rows[(rows >= a) & (rows < b)] - a)
+            for w, a, b in zip(self.parts, offsets[:-1], offsets[1:], strict=True)
+        ]
+        return Stack(parts, self.weight.copy())
 
 
 def local_velocity(x: np.ndarray, h: float, half: int = 5, order: int = 1) -> np.ndarray:
     """Velocity from the angle: the slope at the centre of a local polynomial fit of
     ``order`` over 2*half+1 samples (order 3 is exact where the acceleration changes
     linearly, as it does through the Stribeck curve after a breakaway)."""
-    k = np.arange(-half, half + 1, dtype=float)
-    V = np.vander(k, order + 1, increasing=True)
-    weights = np.linalg.pinv(V)[1] / h
+    weights = velocity_weights(h, half, order)
     w = np.convolve(x, weights[::-1], mode="same")
     w[:half] = w[half]
     w[-half:] = w[-half - 1]
     return w
+
+
+def velocity_weights(h: float, half: int, order: int) -> np.ndarray:
+    """The weights of :func:`local_velocity` over the 2*half+1 samples."""
+    k = np.arange(-half, half + 1, dtype=float)
+    return np.linalg.pinv(np.vander(k, order + 1, increasing=True))[1] / h
 
 
 def triangle_weights(M: int) -> np.ndarray:
@@ -110,10 +170,12 @@ def windows(
     torque_per_volt: float,
     ripple_teeth: int,
     rad_per_model: float,
+    noise_var: float = 0.0,
 ) -> Windows:
     """Rows for every window of 2M intervals (stride M) over which ``sliding`` holds
     at every sample with one ``sign``. ``x`` the angle (model units) on a uniform grid
-    of step ``h``; ``u`` the voltage held from each sample to the next."""
+    of step ``h``; ``u`` the voltage held from each sample to the next; ``noise_var``
+    the angle's noise variance (for the Stribeck speed's corrected score)."""
     n = len(x)
     L = 2 * M
     ok = sliding & (sign != 0)
@@ -148,8 +210,13 @@ def windows(
     ]
     w = local_velocity(x, h, STRIBECK_HALF, STRIBECK_ORDER)
     speed = np.abs(0.5 * (w[idx] + w[idx + 1]))
+    # the interval's speed: the mean of two local fits a sample apart
+    c = velocity_weights(h, STRIBECK_HALF, STRIBECK_ORDER)
+    mean_of_two = 0.5 * (np.append(c, 0.0) + np.append(0.0, c))
+    speed_var = float(mean_of_two @ mean_of_two) * noise_var
     b = torque_per_volt * (u[idx] @ g)
-    return Windows(np.column_stack(cols), speed, g, s, b, starts, x[starts], x[starts + L], M)
+    A0 = np.column_stack(cols)
+    return Windows(A0, speed, g, s, b, starts, x[starts], x[starts + L], M, speed_var)
 
 
 def solve(A: np.ndarray, b: np.ndarray, ridge: float = 0.0) -> tuple[np.ndarray, float]:
@@ -252,7 +319,9 @@ def noise_cov(M: int, h: float, var: float) -> np.ndarray:
 class Problem:
     """The windows of one recording and the bias-compensated solve over them."""
 
-    def __init__(self, g: Grid, base: PlantConfig, M: int, noise: float, lag: int):
+    def __init__(
+        self, g: Grid, base: PlantConfig, M: int, noise: float, lag: int, scales: int = SCALES
+    ):
         self.base, self.M = base, M
         u = g.u.copy()
         if lag > 0:
@@ -271,11 +340,18 @@ class Problem:
         near_stop = np.convolve((~moving).astype(float), np.ones(2 * DILATE + 1), mode="same") > 0
         sliding = moving & ~near_gap & ~near_stop
         sign = np.sign(self.w).astype(np.int64)
-        self.win = windows(
-            x, np.where(valid, u, 0.0), g.h, M, sliding, sign, base.kT / base.ra,
-            base.ripple_teeth, base.rad_per_model,
-        )  # fmt: skip
-        self.cov = noise_cov(M, g.h, noise * noise)
+        parts = []
+        for k in range(scales):
+            w = windows(
+                x, np.where(valid, u, 0.0), g.h, M << k, sliding, sign, base.kT / base.ra,
+                base.ripple_teeth, base.rad_per_model, noise * noise,
+            )  # fmt: skip
+            if k == 0 or len(w) >= MIN_PART:
+                parts.append(w)
+        # rows in torque units to start with (the integrals grow with the window)
+        self.win = Stack(parts, np.array([(M / w.M) ** 2 for w in parts]))
+        self.count = len(parts[0])  # the shortest windows: what the data allow at all
+        self.cov = [noise_cov(w.M, g.h, noise * noise) for w in parts]
         self.drop: tuple[int, ...] = ()  # columns left out (not identifiable)
         self.fixed_ws: float | None = None  # ws from elsewhere (the breakaways)
         self.fs_sliding = float("nan")  # the sliding fit's fs where fs is the breakaways'
@@ -286,34 +362,56 @@ class Problem:
     def columns(self) -> list[int]:
         return [i for i in range(len(COLUMNS)) if i not in self.drop]
 
-    def solve(self, ws: float, weights=None):
+    def solve(self, ws: float, weights=None, parts=None):
         """(parameters in COLUMNS order, NaN where dropped; SSE) at Stribeck speed
         ws; ``weights``: each window's count (a bootstrap draw), else 1. The Stribeck
         bump fs - fc is kept >= 0 (the model's friction never rises with speed): a
-        negative one is solved again without it."""
+        negative one is solved again without it. ``parts``: the window lengths to
+        solve over (all)."""
         cols = self.columns()
         A = self.win.matrix(ws)[:, cols]
-        p, sse = self._lsq(A, weights)
+        p, sse = self._lsq(A, weights, parts)
         if p[-1] < 0.0 and cols[-1] == len(COLUMNS) - 1:
             cols = cols[:-1]
-            p, sse = self._lsq(A[:, :-1], weights)
+            p, sse = self._lsq(A[:, :-1], weights, parts)
             p = np.append(p, 0.0)
             cols = [*cols, len(COLUMNS) - 1]
         full = np.full(len(COLUMNS), np.nan)
         full[cols] = p
         return full, sse
 
-    def _lsq(self, A: np.ndarray, weights):
-        b = self.win.b
+    def _lsq(self, A: np.ndarray, weights, parts=None):
+        """Weighted least squares, the noise the angle puts into the J and D columns
+        taken out of the normal equations; ``parts``: the lengths to use (all)."""
+        win = self.win
+        rw = win.row_weight * (1.0 if weights is None else weights)
+        if parts is not None:
+            rw = rw * np.isin(win.part, parts)
+        b = win.b
         scale = np.maximum(np.abs(A).max(axis=0), 1e-300)
         As = A / scale
-        wA = As if weights is None else As * weights[:, None]
-        n = len(b) if weights is None else float(weights.sum())
+        wA = As * rw[:, None]
         G = wA.T @ As
-        G[:2, :2] -= n * self.cov / np.outer(scale[:2], scale[:2])
+        n = np.bincount(win.part, weights=rw, minlength=len(win.parts))
+        cov = sum(nk * c for nk, c in zip(n, self.cov, strict=True))
+        G[:2, :2] -= cov / np.outer(scale[:2], scale[:2])
         p = np.linalg.lstsq(G, wA.T @ b, rcond=None)[0] / scale
         r = b - A @ p
-        return p, float(r @ r if weights is None else r @ (weights * r))
+        return p, float(r @ (rw * r))
+
+    def calibrate(self, ws: float) -> None:
+        """Each length's weight from its own residual variance at ``ws`` (the
+        shortest's weight 1): least squares over rows of unequal noise weights each
+        by the inverse of its variance."""
+        A = self.win.matrix(ws)[:, self.columns()]
+        unit = self.win.weight.copy()
+        self.win.weight = np.ones(len(unit))
+        var = []
+        for k, w in enumerate(self.win.parts):
+            _, sse = self._lsq(A, None, parts=[k])
+            var.append(sse / max(len(w) - A.shape[1], 1))
+        var = np.array(var)
+        self.win.weight = np.where(var > 0, var[0] / np.maximum(var, 1e-300), unit)
 
     def search_ws(self, lo: float, hi: float, weights=None, grid: int = 25, steps: int = 25):
         if self.fixed_ws is not None:
@@ -331,6 +429,7 @@ class Problem:
         p, _ = self.solve(ws)
         cols = self.columns()
         r = np.abs(self.win.b - self.win.matrix(ws)[:, cols] @ p[cols])
+        r *= np.sqrt(self.win.row_weight)  # in the shortest windows' units
         robust = 1.4826 * float(np.median(r))
         worst = np.argsort(r)[::-1][: int(0.02 * len(r))]
         out = worst[r[worst] > 6.0 * robust]

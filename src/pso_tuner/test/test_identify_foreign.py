@@ -80,6 +80,39 @@ def test_without_slow_sliding_the_stribeck_speed_is_reported_not_identifiable():
     assert math.isnan(f.sigma["omega_s"])
 
 
+def test_the_stribeck_speed_of_a_noisy_slow_velocity_loop():
+    # paper units, 2 counts of noise, jitter, the command only: windows of one length
+    # (40 samples) left the Stribeck speed 11.8 % low here and the local line's speed
+    # in exp(-(w/ws)^2) biased it further; the longer windows and the corrected score
+    # of the speed's noise (pso_tuner.torque_balance) bring it within 2 %
+    case = _case("v", "velocity", "paper", 23, duration=20.0, noise_counts=2.0, jitter=True,
+                 voltage_topic="motor_voltage")  # fmt: skip
+    f = fit(_recording(case), PlantConfig(model_units="paper"), bootstrap=20)
+    assert not f.unidentified, f.unidentified
+    assert f.values["omega_s"] == pytest.approx(case.truth["omega_s"], rel=0.05)
+    for key in FIVE:
+        assert f.values[key] == pytest.approx(case.truth[key], rel=0.01), key
+
+
+def test_sliding_only_near_the_stribeck_speed_does_not_identify_it():
+    # a velocity loop on +-1.2 ws plateaus: slow sliding aplenty, but never at speeds
+    # where the friction has fallen to fc, so a Stribeck curve as wide as every speed
+    # slid at fits as well as the true one; the noisy encoder is never still, so no
+    # breakaway shows it either (with 1 count of noise the angle stays constant for 5
+    # samples now and then, and shooting such "stops" put ws at 1.4 % of the truth)
+    h = 1e-3
+    t = np.arange(int(15 / h)) * h
+    ws = _case("near", "velocity", "si", 9).truth["omega_s"]
+    wref = 1.2 * ws * np.sign(np.sin(2 * math.pi * t / 3.0))
+    case = _case("near", "velocity", "si", 9, duration=15.0, reference=wref, noise_counts=1.0)
+    f = fit(_recording(case), PlantConfig(model_units="si"), bootstrap=5)
+    assert "omega_s" in f.unidentified, (f.values["omega_s"], ws)
+    assert "above three times" in f.unidentified["omega_s"]
+    assert math.isnan(f.sigma["omega_s"])
+    for key in ("J", "fc"):
+        assert f.values[key] == pytest.approx(case.truth[key], rel=0.01), key
+
+
 def test_without_motion_over_a_ripple_period_the_ripple_is_reported_not_identifiable():
     h = 1e-3
     t = np.arange(int(15 / h)) * h
