@@ -129,11 +129,12 @@ def report(result: Fit, base, truth: dict | None = None) -> str:
     unit = "deg" if base.model_units == "paper" else "rad"
     counts = result.noise / base.encoder_resolution if base.encoder_resolution else float("nan")
     lines = [
-        f"fitted {result.windows} windows of sliding samples ({result.intervals} intervals); "
-        f"torque-balance residual rms {result.residual_rms:.3g} N*m; encoder noise "
-        f"{result.noise:.3g} rad ({counts:.2g} counts); voltage lag {result.lag:+d} sample",
-        f"+- is 1 sigma: a block bootstrap over 1 s of windows ({result.draws} draws) "
-        "combined with what twice the window length changes beyond its noise",
+        f"fitted {result.windows} windows of sliding samples, four lengths "
+        f"({result.intervals} intervals); torque-balance residual rms "
+        f"{result.residual_rms:.3g} N*m; encoder noise {result.noise:.3g} rad "
+        f"({counts:.2g} counts); voltage lag {result.lag:+d} sample",
+        f"+- is 1 sigma: a block bootstrap over 1 s of the recording ({result.draws} draws) "
+        "combined with what the window length changes beyond its noise",
         f"{'parameter':18} {'estimate':>12} {'+-':>10}  unit",
     ]
     for key in FITTED:
