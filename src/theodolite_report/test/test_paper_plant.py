@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from theodolite_report import paper_plant as pp
@@ -87,3 +88,59 @@ def test_a_search_count_below_one_is_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--restarts must be at least 1" in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+def _s2_run(limit):
+    ev = pp.Evaluator(pp.targets(), "paper", "stick", quick=True, limit=limit)
+    v, cands, *_rest, duration = ev.runs["S2"]
+    tr = v.simulate(duration=duration, candidates=cands)
+    return tr
+
+
+def test_the_voltage_limit_acts_where_the_reading_puts_it():
+    # S2's omega_c = 20 candidate commands ~18 V unlimited. Limited at the driver, the
+    # controller's observer still takes its unlimited output for the applied voltage;
+    # at the controller, the observer sees the clipped one: the motor gets at most 9 V
+    # either way, and the two loops differ
+    free, driver, ctrl = (_s2_run(x) for x in ("claims", "driver", "controller"))
+    i = int(np.argmax([np.max(np.abs(u)) for u in free.u_cmd]))
+    assert np.max(np.abs(free.u[i])) > 12.0
+    assert np.max(np.abs(driver.u_cmd[i])) > 12.0
+    for tr in (driver, ctrl):
+        assert np.max(np.abs(tr.u[i])) <= 9.0 + 1e-9
+        assert not np.allclose(tr.theta[i], free.theta[i])  # the motor saw the limit
+    assert not np.allclose(driver.theta[i], ctrl.theta[i])
+    with pytest.raises(ValueError, match="limit must be one of"):
+        pp.Evaluator(pp.targets(), "paper", "stick", quick=True, limit="motor")
+
+
+def test_a_free_h0_enters_every_candidate_and_slows_the_profile():
+    ev = pp.Evaluator(pp.targets(), "paper", "stick", quick=True, free_h0=True)
+    assert [p[0] for p in ev.parameters][-1] == "h0"
+    x = pp.table1_point("paper", ev.parameters)
+    assert x[-1] == 0.001  # model.md's h0 = T
+    same, slow = pp.plant_values(x), pp.plant_values(np.append(x[:-1], 0.05))
+    a, b = ev.measure(same), ev.measure(slow)
+    # h0 = T is model.md's: the same numbers as without h0 free
+    plain = pp.Evaluator(pp.targets(), "paper", "stick", quick=True).measure(
+        pp.plant_values(x[:-1])
+    )
+    assert [v == w or (v != v and w != w) for v, w in zip(a, plain, strict=True)] == [True] * len(a)
+    assert a != b
+    tg = pp.targets()
+    k = next(j for j, t in enumerate(tg) if t.row == "S3-1")  # Table 2's max velocity, r = 0.2
+    assert b[k] < a[k]  # fhan with h0 > T holds the TD's velocity lower
+
+
+def test_the_readings_page_has_every_reading_and_says_what_was_not_run(tmp_path):
+    assert page.main(
+        ["--out", str(tmp_path), "--readings", "--quick", "--popsize", "1", "--maxiter", "1",
+         "--restarts", "1"]
+    ) == 0  # fmt: skip
+    md = (tmp_path / "PAPER_READINGS.md").read_text()
+    for rid in ("R0", "R1", "R2", "R3", "R4 driver", "R4 controller", "R4 none", "R5"):
+        assert f"| {rid} |" in md, rid
+    assert md.count("not run: needs") == 3  # R1, R3, R5
+    assert "unconfirmed (1 restart, 3 needed)" in md
+    assert "no reading tried reproduces it" in md or "reproduced under" in md
+    assert "smoke test, not a result" in md

@@ -19,6 +19,7 @@ evolution (scipy), seeded, for each model-units reading and friction model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -27,7 +28,7 @@ import numpy as np
 from pso_tuner import scenario as scenarios
 from pso_tuner import sim
 
-from .claims import CLAIMS
+from .claims import CLAIMS, close
 
 #: the S4 candidate that carries each S4 row's paper value(s), in the row's order
 S4_CANDIDATES = {
@@ -46,6 +47,12 @@ PARAMETERS = (
     ("omega_s", 0.005, 5.0, True),
 )
 MISS = math.log(10.0)  # the misfit of a target never reached
+#: the TD's filter factor h0 (s) as a free parameter (reading R2: model.md fixes h0 = T)
+H0 = ("h0", 0.001, 0.2, True)
+#: where the voltage limit acts: as the claims judge them (the sweeps unlimited, S4 at
+#: +-U0 in controller and driver), or in every scenario at both, the controller only,
+#: the driver only, or nowhere (reading R4)
+LIMITS = ("claims", "both", "controller", "driver", "none")
 
 
 @dataclass(frozen=True)
@@ -89,30 +96,63 @@ def targets(rows=CLAIMS) -> list[Target]:
 
 
 def plant_values(x) -> dict:
-    """Plant parameters of a point of the search space."""
-    p = dict(zip((name for name, *_ in PARAMETERS), x, strict=True))
-    return {
+    """Plant parameters of a point of the search space (and the controller's h0 where
+    the point has a sixth coordinate, :data:`H0`)."""
+    p = dict(zip((name for name, *_ in PARAMETERS), x[: len(PARAMETERS)], strict=True))
+    out = {
         "J": p["J"],
         "kv": p["kv"],
         "fc": p["fc"],
         "fs": p["fc"] * p["fs_over_fc"],
         "omega_s": p["omega_s"],
     }
+    if len(x) > len(PARAMETERS):
+        out["h0"] = float(x[len(PARAMETERS)])
+    return out
+
+
+def _limited(v, name: str, limit: str):
+    """Scenario ``v`` (named ``name``) with the voltage limit acting where ``limit`` says."""
+    if limit not in LIMITS:
+        raise ValueError(f"limit must be one of {', '.join(LIMITS)}, not {limit!r}")
+    u0 = v.plant.U0 if name == "S4" else scenarios.load("S4").plant.U0
+    if limit == "claims":
+        return v if name == "S4" else v.variant(voltage_limit=math.inf)
+    if limit in ("both", "controller"):
+        v = v.variant(voltage_limit=u0)
+        return v if limit == "both" else v.replace(plant=v.plant.replace(U0=scenarios.NO_LIMIT_U0))
+    v = v.variant(voltage_limit=math.inf)
+    return v if limit == "none" else v.replace(plant=v.plant.replace(U0=u0))
+
+
+def _with_h0(controllers: list, values: dict) -> list:
+    if "h0" not in values:
+        return controllers
+    return [c.replace(h0=values["h0"]) for c in controllers]
+
+
+def _plant_part(values: dict) -> dict:
+    return {k: v for k, v in values.items() if k != "h0"}
 
 
 class Evaluator:
     """Simulates every target's scenario on a plant and measures the targets.
 
-    Sweeps run as the claims judge them (no voltage limit), S4 with its ±9 V; each
-    scenario simulates only the candidates some target needs."""
+    Sweeps run as the claims judge them (no voltage limit), S4 with its ±9 V, unless
+    ``limit`` (:data:`LIMITS`) says otherwise; ``free_h0`` adds the TD's h0 to the free
+    parameters (:data:`H0`). Each scenario simulates only the candidates some target
+    needs."""
 
-    def __init__(self, tgts: list[Target], model_units: str, friction: str, quick=False):
+    def __init__(
+        self, tgts: list[Target], model_units: str, friction: str, quick=False,
+        limit: str = "claims", free_h0: bool = False,
+    ):  # fmt: skip
         self.targets, self.model_units = tgts, model_units
+        self.parameters = PARAMETERS + ((H0,) if free_h0 else ())
         self.runs = {}
         for name in dict.fromkeys(t.scenario for t in tgts):
             sc = scenarios.load(name)
-            limit = None if name == "S4" else math.inf
-            v = sc.variant(model_units=model_units, friction=friction, voltage_limit=limit)
+            v = _limited(sc.variant(model_units=model_units, friction=friction), name, limit)
             wanted = [t.candidate for t in tgts if t.scenario == name]
             keys = [c.key for c in v.candidates]
             idx = sorted({keys.index(w) if isinstance(w, str) else w % len(keys) for w in wanted})
@@ -124,7 +164,12 @@ class Evaluator:
         """Every target's value (the paper's unit) on the plant Table 1 + ``values``."""
         metrics = {}
         for name, (v, cands, _where, _keys, duration) in self.runs.items():
-            plant = v.replace(plant=v.plant.replace(**values))
+            plant = v.replace(plant=v.plant.replace(**_plant_part(values)))
+            if "h0" in values:
+                cands = [
+                    dataclasses.replace(c, controller=c.controller.replace(h0=values["h0"]))
+                    for c in cands
+                ]
             tr = plant.simulate(duration=duration, candidates=cands)
             metrics[name] = [tr.metrics(j) for j in range(tr.n)]
         return self._targets_of(metrics)
@@ -138,12 +183,13 @@ class Evaluator:
             n = v.n_samples(duration)
             ref = v.reference.series(n, v.sample_time)
             for lo in range(0, len(plants), chunk):
-                group = [v.plant.replace(**values) for values in plants[lo : lo + chunk]]
+                some = plants[lo : lo + chunk]
+                group = [v.plant.replace(**_plant_part(values)) for values in some]
                 rows = [p for p in group for _ in cands]
-                batch = sim.make_batch(
-                    rows, [c.controller for c in cands] * len(group), ref, n,
-                    initial_angle=v.reference.initial,
-                )  # fmt: skip
+                laws = [
+                    c for values in some for c in _with_h0([c.controller for c in cands], values)
+                ]
+                batch = sim.make_batch(rows, laws, ref, n, initial_angle=v.reference.initial)
                 tr = sim.run_traces(batch)
                 for j in range(len(group)):
                     k = j * len(cands)
@@ -165,22 +211,24 @@ class Evaluator:
         return float(np.mean([t.misfit(o) for t, o in zip(self.targets, ours, strict=True)]))
 
 
-def table1_point(model_units: str = "paper") -> np.ndarray:
-    """Table 1's plant as a point of the search space."""
+def table1_point(model_units: str = "paper", parameters=PARAMETERS) -> np.ndarray:
+    """Table 1's plant as a point of the search space (with model.md's h0 = T where
+    ``parameters`` hold :data:`H0`)."""
     from theodolite_plant.config import PlantConfig
 
     p = PlantConfig(model_units=model_units)
-    return np.array([p.J, p.kv, p.fc, p.fs / p.fc, p.omega_s])
+    x = [p.J, p.kv, p.fc, p.fs / p.fc, p.omega_s]
+    return np.array(x + [p.sample_time] * (len(parameters) - len(PARAMETERS)))
 
 
-def _to_search(x) -> np.ndarray:
+def _to_search(x, parameters=PARAMETERS) -> np.ndarray:
     return np.array(
-        [math.log10(v) if log else v for v, (*_, log) in zip(x, PARAMETERS, strict=True)]
+        [math.log10(v) if log else v for v, (*_, log) in zip(x, parameters, strict=True)]
     )
 
 
-def _from_search(z) -> np.ndarray:
-    return np.array([10.0**v if log else v for v, (*_, log) in zip(z, PARAMETERS, strict=True)])
+def _from_search(z, parameters=PARAMETERS) -> np.ndarray:
+    return np.array([10.0**v if log else v for v, (*_, log) in zip(z, parameters, strict=True)])
 
 
 class _BatchMap:
@@ -191,7 +239,8 @@ class _BatchMap:
         self.evaluator = evaluator
 
     def __call__(self, _func, points) -> list[float]:
-        plants = [plant_values(_from_search(z)) for z in points]
+        par = self.evaluator.parameters
+        plants = [plant_values(_from_search(z, par)) for z in points]
         return [self.evaluator.misfit_of(o) for o in self.evaluator.measure_many(plants)]
 
 
@@ -202,7 +251,7 @@ class _Objective:
         self.evaluator = evaluator
 
     def __call__(self, z) -> float:
-        return self.evaluator.misfit(plant_values(_from_search(z)))
+        return self.evaluator.misfit(plant_values(_from_search(z, self.evaluator.parameters)))
 
 
 @dataclass
@@ -219,6 +268,8 @@ class Fit:
     #: every restart's best misfit (the first seeded with Table 1's plant, the others
     #: from a random population), after the polish
     restarts: list[float] = field(default_factory=list)
+    limit: str = "claims"  # where the voltage limit acts (LIMITS)
+    free_h0: bool = False  # the TD's h0 fitted too (values["h0"])
 
     @property
     def confirmed(self) -> bool:
@@ -236,7 +287,7 @@ def _search(ev: Evaluator, seed: int, popsize: int, maxiter: int, map_fn, from_t
     from scipy.optimize import differential_evolution, minimize
 
     bounds = [
-        (math.log10(lo), math.log10(hi)) if log else (lo, hi) for _, lo, hi, log in PARAMETERS
+        (math.log10(lo), math.log10(hi)) if log else (lo, hi) for _, lo, hi, log in ev.parameters
     ]
     lo, hi = np.array(bounds).T
     generation = [0]
@@ -246,7 +297,7 @@ def _search(ev: Evaluator, seed: int, popsize: int, maxiter: int, map_fn, from_t
         if progress:
             progress(generation[0], float(intermediate_result.fun))
 
-    x1 = np.clip(_to_search(table1_point(ev.model_units)), lo, hi)
+    x1 = np.clip(_to_search(table1_point(ev.model_units, ev.parameters), ev.parameters), lo, hi)
     res = differential_evolution(
         _Objective(ev),
         bounds,
@@ -287,11 +338,14 @@ def fit(
     map_fn=None,
     quick: bool = False,
     progress=None,
+    limit: str = "claims",
+    free_h0: bool = False,
 ) -> Fit:
     """The best of ``restarts`` independent searches (seeds ``seed``, ``seed + 1``, ...;
     the first from a population that holds Table 1's plant, so the fit is never worse
     than it, the others from random ones), each polished; ``progress(restart,
-    generation, best misfit)`` after each generation.
+    generation, best misfit)`` after each generation. ``limit`` and ``free_h0``: the
+    reading of the paper to fit under (:class:`Evaluator`).
 
     ``map_fn`` (e.g. a pool's ``map``) evaluates plants elsewhere, the final ones too:
     give it a pool of *spawned* processes, since a process that has run the compiled
@@ -299,7 +353,7 @@ def fit(
     import time
 
     tgts = targets()
-    ev = Evaluator(tgts, model_units, friction, quick=quick)
+    ev = Evaluator(tgts, model_units, friction, quick=quick, limit=limit, free_h0=free_h0)
     t0 = time.perf_counter()
     found, nfev = [], 0
     for r in range(max(1, restarts)):
@@ -308,8 +362,8 @@ def fit(
         found.append((misfit, z))
         nfev += n
     misfit, z = min(found, key=lambda f: f[0])
-    values = plant_values(_from_search(z))
-    pair = [values, plant_values(table1_point(model_units))]
+    values = plant_values(_from_search(z, ev.parameters))
+    pair = [values, plant_values(table1_point(model_units, ev.parameters))]
     ours, table1 = map_fn(ev.measure, pair) if map_fn else ev.measure_many(pair)
     return Fit(
         model_units,
@@ -322,4 +376,36 @@ def fit(
         nfev,
         time.perf_counter() - t0,
         [f[0] for f in found],
+        limit,
+        free_h0,
     )
+
+
+# -- verdicts ------------------------------------------------------------------------
+
+
+def _tol(row_id: str) -> float:
+    return next(r.tol for r in CLAIMS if r.id == row_id)
+
+
+def hits(fit: Fit, which: str = "ours") -> list[bool]:
+    """Per target: within its row's tolerance of the paper's number."""
+    values = getattr(fit, which)
+    return [close(v, t.paper, _tol(t.row)) for t, v in zip(targets(), values, strict=True)]
+
+
+def claims_reproduced(fit: Fit, which: str = "ours") -> list[str]:
+    """Claim ids all of whose targets the plant reproduces."""
+    by_row: dict[str, list[bool]] = {}
+    for t, ok in zip(targets(), hits(fit, which), strict=True):
+        by_row.setdefault(t.row, []).append(ok)
+    return [rid for rid, oks in by_row.items() if all(oks)]
+
+
+def agreement(f: Fit) -> str:
+    """Whether the restarts confirm the optimum, and their spread, in words."""
+    r = f.restarts
+    if len(r) < 3:
+        return f"unconfirmed ({len(r)} restart{'s' if len(r) != 1 else ''}, 3 needed)"
+    spread = (max(r) - min(r)) / max(min(r), 1e-12)
+    return f"{'confirmed' if f.confirmed else 'unconfirmed'} (spread {100 * spread:.1f} %)"

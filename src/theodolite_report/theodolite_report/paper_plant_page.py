@@ -20,29 +20,12 @@ from theodolite_common.cli import doc_parser, one_line
 from theodolite_common.outputs import OutputError, check_dir, replacing
 
 from . import paper_plant as pp
-from .claims import CLAIMS, close
+from .paper_plant import agreement as _agreement
+from .paper_plant import claims_reproduced, hits
 from .study import FRICTIONS, fnum
 
 UNITS = ("paper", "si")
 NAMES = {"J": "J (kg·m²)", "kv": "kv (N·m·s/rad)", "fc": "fc (N·m)", "fs": "fs (N·m)"}
-
-
-def _tol(row_id: str) -> float:
-    return next(r.tol for r in CLAIMS if r.id == row_id)
-
-
-def hits(fit: pp.Fit, which: str = "ours") -> list[bool]:
-    """Per target: within its row's tolerance of the paper's number."""
-    values = getattr(fit, which)
-    return [close(v, t.paper, _tol(t.row)) for t, v in zip(pp.targets(), values, strict=True)]
-
-
-def claims_reproduced(fit: pp.Fit, which: str = "ours") -> list[str]:
-    """Claim ids all of whose targets the plant reproduces."""
-    by_row: dict[str, list[bool]] = {}
-    for t, ok in zip(pp.targets(), hits(fit, which), strict=True):
-        by_row.setdefault(t.row, []).append(ok)
-    return [rid for rid, oks in by_row.items() if all(oks)]
 
 
 def _unit_of(units: str) -> str:
@@ -69,14 +52,6 @@ def fits_table(fits: list[pp.Fit]) -> list[str]:
             f"{len(f.ours)} | {', '.join(claims_reproduced(f)) or 'none'} |"
         )
     return md
-
-
-def _agreement(f: pp.Fit) -> str:
-    r = f.restarts
-    if len(r) < 3:
-        return f"unconfirmed ({len(r)} restart{'s' if len(r) != 1 else ''}, 3 needed)"
-    spread = (max(r) - min(r)) / max(min(r), 1e-12)
-    return f"{'confirmed' if f.confirmed else 'unconfirmed'} (spread {100 * spread:.1f} %)"
 
 
 def targets_table(best: pp.Fit) -> list[str]:
@@ -195,6 +170,13 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--workers", type=int, default=1, help="processes evaluating plants")
     ap.add_argument("--quick", action="store_true", help="3 s episodes: a smoke test only")
+    ap.add_argument(
+        "--readings",
+        action="store_true",
+        help="fit under each reading of the paper's text instead (PAPER_READINGS.md)",
+    )
+    ap.add_argument("--units", choices=UNITS, default="paper", help="with --readings")
+    ap.add_argument("--friction", choices=FRICTIONS, default="stick", help="with --readings")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     return one_line("theodolite-paper-plant", lambda: run(args), (OutputError, ValueError))
 
@@ -205,6 +187,8 @@ def run(args) -> int:
             raise ValueError(f"--{name} must be at least 1, not {getattr(args, name)}")
     out = check_dir(args.out)
     settings = {k: getattr(args, k) for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
+    if args.readings:
+        return _readings(args, out, settings)
     with _pool(args.workers) as map_fn:
         fits = _fits(args, map_fn)
     best = min(fits, key=lambda f: f.misfit)
@@ -223,6 +207,36 @@ def run(args) -> int:
     with replacing(out / "PAPER_PLANT.md") as tmp:
         tmp.write_text(page(fits, settings))
     print(f"wrote {out}/PAPER_PLANT.md, paper_plant.json, paper_plant.png")
+    return 0
+
+
+def _readings(args, out: Path, settings: dict) -> int:
+    from . import paper_readings as pr
+
+    def fit(units, friction, **options):
+        reading = {k: options[k] for k in ("limit", "free_h0") if k in options}
+        label = ", ".join(f"{k}={v}" for k, v in reading.items()) or "model.md's reading"
+
+        def progress(r, g, best):
+            print(f"{label}: restart {r + 1}, generation {g}, misfit {best:.4f}", file=sys.stderr)
+
+        return pp.fit(units, friction, map_fn=map_fn, progress=progress, **options)
+
+    search = {k: settings[k] for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
+    with _pool(args.workers) as map_fn:
+        rows = pr.run(args.units, args.friction, run_fit=fit, **search)
+    data = {
+        "settings": dict(settings, model_units=args.units, friction=args.friction),
+        "readings": [
+            dict(vars(r), fit=None if f is None else dict(vars(f), confirmed=f.confirmed))
+            for r, f in rows
+        ],
+    }
+    with replacing(out / "paper_readings.json") as tmp:
+        tmp.write_text(json.dumps(data, indent=1, default=float))
+    with replacing(out / "PAPER_READINGS.md") as tmp:
+        tmp.write_text(pr.page(rows, settings, args.units, args.friction))
+    print(f"wrote {out}/PAPER_READINGS.md, paper_readings.json")
     return 0
 
 

@@ -1,0 +1,201 @@
+"""What did the paper simulate? Readings of the paper's text, each fitted as the plant is.
+
+:mod:`.paper_plant` fits Table 1's plant family to the paper's numbers under model.md's
+reading of the text (R0). The paper's times and Table 2's velocities fit readings of
+the controller side just as well, so each reading here is a variant of the simulation,
+fitted by the same restarts of the same search (the plant free, and what the reading
+frees), with the sentence of the paper it rests on, or the value it contradicts.
+
+A reading that needs a simulator the project does not have yet is a row too, marked not
+run, with what it needs: the table says what was tried and what was not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from . import paper_plant as pp
+from .study import fnum
+
+
+@dataclass(frozen=True)
+class Reading:
+    id: str
+    title: str
+    rests_on: str  # the paper's words (seed-paper.txt line), or model.md's
+    contradicts: str = ""  # a value the paper states that the reading goes against
+    options: dict = field(default_factory=dict)  # paper_plant.fit keywords; None: not run
+    needs: str = ""  # what running it takes, where it is not run
+
+
+READINGS = (
+    Reading(
+        "R0",
+        "model.md: T the controller's sample time with the voltage held; h0 = T; the ESO "
+        "by Euler; the sweeps unlimited, S4 at ±9 V in controller and driver",
+        '"Sampling time/sec T 0.001" (Table 1, line 294); "T=0.001, r=16, h0=0.001" (line 466)',
+        options={},
+    ),
+    Reading(
+        "R1",
+        "T the step of a continuous-time simulation of controller and plant together",
+        '"Sampling time/sec T 0.001" (line 294) names no discretisation',
+        needs="a simulator integrating the controller's ODEs with the plant's",
+    ),
+    Reading(
+        "R2",
+        "the TD's filter factor h0 free (fhan with h0 > T slows the profile)",
+        '"h0 is the filtering factor ... adjusted ... according to the desired speed '
+        'and smoothness" (line 172)',
+        contradicts="h0 = 0.001, stated for the step scenarios and S4 (line 466)",
+        options={"free_h0": True},
+    ),
+    Reading(
+        "R3",
+        "the ESO integrated exactly (zero-order hold) or continuously, not by Euler",
+        "the paper gives the ESO as differential equations and no discretisation",
+        needs="an exactly discretised ESO in adrc_controller, checked against the node",
+    ),
+    Reading(
+        "R4 driver",
+        "the voltage limited at the driver only, in every scenario: the controller "
+        "commands more than 9 V and its observer takes that for the applied voltage, the "
+        "motor gets at most 9 V",
+        '"the maximum value of driving voltage is about 18.2V, which is difficult to bear '
+        'for the rated motor voltage 9V" (line 367)',
+        options={"limit": "driver"},
+    ),
+    Reading(
+        "R4 controller",
+        "±9 V at the controller in every scenario (its output clipped, and its observer "
+        "fed the clipped voltage; the driver's limit then never acts, so this is also the "
+        "limit at both)",
+        '"Rated motor voltage /V U0 9" (Table 1, line 273)',
+        options={"limit": "controller"},
+    ),
+    Reading(
+        "R4 none",
+        "no limit anywhere, S4 too",
+        "the sweeps' reported voltages exceed 9 V (lines 367, Table 2)",
+        options={"limit": "none"},
+    ),
+    Reading(
+        "R2 + R4 driver",
+        "h0 free, and the limit at the driver only",
+        "lines 172 and 367",
+        contradicts="h0 = 0.001 (line 466)",
+        options={"free_h0": True, "limit": "driver"},
+    ),
+    Reading(
+        "R5",
+        "Table 1's coefficients in units beyond the two model_units readings",
+        'Table 1 gives units for J ("/Kgm2") and fc, fs ("/Nm") but none for kv or '
+        "the Stribeck velocity (lines 279-285)",
+        needs="a plant whose coefficients take units one by one (model_units is one "
+        "switch for all); paper and si are the two readings run in PAPER_PLANT.md",
+    ),
+)
+
+
+def run(model_units: str, friction: str, run_fit=pp.fit, **search) -> list[tuple]:
+    """(reading, Fit or None) for every reading, each fitted by ``run_fit`` with the
+    search settings ``search`` (paper_plant.fit's keywords) and its own options."""
+    out = []
+    for r in READINGS:
+        out.append((r, None if r.needs else run_fit(model_units, friction, **search, **r.options)))
+    return out
+
+
+def table(rows: list[tuple]) -> list[str]:
+    md = [
+        "| reading | what it is | rests on | contradicts | J, kv, fc, fs, ωs (h0) | "
+        "misfit Table 1 → fitted | restarts' misfits | optimum | targets within "
+        "tolerance | claims reproduced |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r, f in rows:
+        head = f"| {r.id} | {r.title} | {r.rests_on} | {r.contradicts or '–'} | "
+        if f is None:
+            md.append(head + f"not run: needs {r.needs} | | | | | |")
+            continue
+        v = f.values
+        vals = ", ".join(fnum(v[k]) for k in ("J", "kv", "fc", "fs", "omega_s"))
+        if "h0" in v:
+            vals += f" (h0 {fnum(v['h0'])} s)"
+        n_t1, n_fit = sum(pp.hits(f, "table1")), sum(pp.hits(f))
+        md.append(
+            head
+            + f"{vals} | {f.table1_misfit:.3f} → {f.misfit:.3f} | "
+            + ", ".join(f"{m:.3f}" for m in f.restarts)
+            + f" | {pp.agreement(f)} | {n_t1} → {n_fit} of {len(f.ours)} | "
+            + f"{', '.join(pp.claims_reproduced(f)) or 'none'} |"
+        )
+    return md
+
+
+#: the claims whose verdict the readings decide (the paper's times and velocities)
+VERDICT_CLAIMS = ("S1-2", "S2-3", "S2-5", "S3-1", "S3-2", "S4-4", "S4-7")
+
+
+def verdicts(rows: list[tuple]) -> list[str]:
+    """Per claim of :data:`VERDICT_CLAIMS`: the readings that reproduce it, or that
+    none tried does, with the best misfit of the readings run."""
+    run = [(r, f) for r, f in rows if f is not None]
+    if not run:
+        return ["No reading was run."]
+    best_r, best_f = min(run, key=lambda rf: rf[1].misfit)
+    md = [
+        "| claim | reproduced under |",
+        "|---|---|",
+    ]
+    for cid in VERDICT_CLAIMS:
+        by = [r.id for r, f in run if cid in pp.claims_reproduced(f)]
+        md.append(f"| {cid} | {', '.join(by) if by else 'no reading tried reproduces it'} |")
+    n = len(best_f.ours)
+    most = max(run, key=lambda rf: sum(pp.hits(rf[1])))
+    md += [
+        "",
+        f"Best misfit: {best_r.id}, {best_f.misfit:.3f} (on average within a factor "
+        f"{math.exp(best_f.misfit):.2f} of the paper's numbers; "
+        f"{'confirmed' if best_f.confirmed else 'unconfirmed'}). Most targets within "
+        f"tolerance: {most[0].id}, {sum(pp.hits(most[1]))} of {n}. "
+        + (
+            f"A reading reproduces at least 16 of the {n} targets: {most[0].id}."
+            if sum(pp.hits(most[1])) >= 16
+            else f"None of the readings tried reproduces 16 of the {n} targets."
+        ),
+    ]
+    return md
+
+
+def page(rows: list[tuple], settings: dict, model_units: str, friction: str) -> str:
+    run = [f for _, f in rows if f is not None]
+    md = [
+        "# What did the paper simulate? Readings of its text",
+        "",
+        "Generated by `theodolite-paper-plant --readings --out docs/report` (module "
+        "`theodolite_report.paper_readings`). Each reading of the paper's text is a "
+        "variant of the simulation; under each, Table 1's plant family (J, kv, fc, fs/fc, "
+        "ωs; and what the reading frees) is fitted to the paper's numbers as in "
+        "[PAPER_PLANT.md](PAPER_PLANT.md): the mean |ln(ours/paper)| over the same "
+        f"targets, {settings['restarts']} independent restarts of differential evolution "
+        f"(seeds {settings['seed']} on, population {settings['popsize']} per parameter, "
+        f"{settings['maxiter']} generations, the first restart's population holding "
+        "Table 1's plant, the others random), each best point polished by Nelder-Mead; "
+        f"an optimum is confirmed when the restarts' best misfits lie within "
+        f"{100 * pp.CONFIRM:.0f} % of each other. Model units {model_units}, friction "
+        f"{friction}.",
+        "",
+        *table(rows),
+        "",
+        f"Wall time {sum(f.wall_time for f in run):.0f} s for "
+        f"{sum(f.evaluations for f in run)} plants simulated on every target scenario"
+        + (" (--quick: 3 s episodes, a smoke test, not a result)." if settings["quick"] else "."),
+        "",
+        "## The claims the readings decide",
+        "",
+        *verdicts(rows),
+        "",
+    ]
+    return "\n".join(md)
