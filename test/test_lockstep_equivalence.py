@@ -10,6 +10,7 @@ operations, same floating point.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -99,3 +100,35 @@ def test_separate_processes(s4, processes):
     for proc in processes:
         assert proc.poll() is None, procutil.output(proc)
     assert all(procutil.stop(p) == 0 for p in processes)
+
+
+def test_a_limit_at_the_driver_only_runs_on_the_nodes_as_in_the_simulator():
+    # the paper-readings variant R4 "driver" (theodolite_report.paper_plant.with_limit):
+    # the controller unlimited, its observer taking its own output for the applied
+    # voltage, the plant's driver at +-U0
+    from theodolite_report.paper_plant import with_limit
+
+    sc = with_limit(scenario.load("S4"), "S4", "driver")
+    assert sc.candidate("conventional").controller.voltage_limit == float("inf")
+    # a ROS double parameter's range stops short of inf: the node's "no limit" is 1e9 V
+    cands = [
+        dataclasses.replace(c, controller=c.controller.replace(voltage_limit=scenario.NO_LIMIT_U0))
+        for c in sc.candidates
+    ]
+    sc = sc.replace(candidates=tuple(cands))
+    traces = sc.simulate(duration=DURATION, candidates=[sc.candidate(k) for k in CANDIDATES])
+    sim = {k: traces.candidate(i) for i, k in enumerate(CANDIDATES)}
+    # the controller publishes its unlimited command; the simulator's u is the applied
+    assert max(np.max(np.abs(sim[k]["u_cmd"])) for k in CANDIDATES) > 2 * sc.plant.U0
+    assert max(np.max(np.abs(sim[k]["u"])) for k in CANDIDATES) <= sc.plant.U0
+    with rosutil.ros_context() as ctx:
+        plant = PlantNode(
+            context=ctx,
+            parameter_overrides=[
+                SIM_TIME, Parameter("clock_mode", value="lockstep"),
+                Parameter("U0", value=sc.plant.U0),
+            ],
+        )  # fmt: skip
+        controller = ControllerNode(context=ctx, parameter_overrides=[SIM_TIME])
+        episodes = _episodes(ctx, sc, (plant, controller))
+    _check(sc, {k: dict(v, u=v["u_cmd"]) for k, v in sim.items()}, episodes)

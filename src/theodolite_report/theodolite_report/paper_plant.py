@@ -111,7 +111,7 @@ def plant_values(x) -> dict:
     return out
 
 
-def _limited(v, name: str, limit: str):
+def with_limit(v, name: str, limit: str):
     """Scenario ``v`` (named ``name``) with the voltage limit acting where ``limit`` says."""
     if limit not in LIMITS:
         raise ValueError(f"limit must be one of {', '.join(LIMITS)}, not {limit!r}")
@@ -152,7 +152,7 @@ class Evaluator:
         self.runs = {}
         for name in dict.fromkeys(t.scenario for t in tgts):
             sc = scenarios.load(name)
-            v = _limited(sc.variant(model_units=model_units, friction=friction), name, limit)
+            v = with_limit(sc.variant(model_units=model_units, friction=friction), name, limit)
             wanted = [t.candidate for t in tgts if t.scenario == name]
             keys = [c.key for c in v.candidates]
             idx = sorted({keys.index(w) if isinstance(w, str) else w % len(keys) for w in wanted})
