@@ -5,6 +5,7 @@ follow from the numbers."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 
 from theodolite_report import paper_plant as pp
 from theodolite_report import paper_plant_page as page
+from theodolite_report import paper_readings as pr
 from theodolite_report.claims import CLAIMS
 
 
@@ -132,15 +134,27 @@ def test_a_free_h0_enters_every_candidate_and_slows_the_profile():
     assert b[k] < a[k]  # fhan with h0 > T holds the TD's velocity lower
 
 
-def test_the_readings_page_has_every_reading_and_says_what_was_not_run(tmp_path):
-    assert page.main(
-        ["--out", str(tmp_path), "--readings", "--quick", "--popsize", "1", "--maxiter", "1",
-         "--restarts", "1"]
-    ) == 0  # fmt: skip
+def test_the_readings_page_has_its_rows_and_says_what_was_not_run(tmp_path):
+    # two fitted rows and one not run (every row costs a fit: the full table is the
+    # study's, not a test's)
+    argv = ["--out", str(tmp_path), "--readings", "--quick", "--popsize", "1", "--maxiter", "1",
+            "--restarts", "1", "--only", "R0,R1,R4 driver"]  # fmt: skip
+    assert page.main(argv) == 0
     md = (tmp_path / "PAPER_READINGS.md").read_text()
-    for rid in ("R0", "R1", "R2", "R3", "R4 driver", "R4 controller", "R4 none", "R5"):
+    for rid in ("R0", "R1", "R4 driver"):
         assert f"| {rid} |" in md, rid
-    assert md.count("not run: needs") == 3  # R1, R3, R5
+    assert "| R2 |" not in md
+    assert md.count("not run: needs") == 1  # R1
     assert "unconfirmed (1 restart, 3 needed)" in md
-    assert "no reading tried reproduces it" in md or "reproduced under" in md
-    assert "smoke test, not a result" in md
+    assert "| S2-3 |" in md and "smoke test, not a result" in md
+    data = json.loads((tmp_path / "paper_readings.json").read_text())
+    assert [r["id"] for r in data["readings"]] == ["R0", "R1", "R4 driver"]
+    assert data["readings"][2]["fit"]["limit"] == "driver"
+
+
+def test_an_unknown_reading_is_refused_in_one_line(tmp_path, capsys):
+    assert page.main(["--out", str(tmp_path), "--readings", "--only", "R9"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown reading R9" in err[0]
+    assert list(tmp_path.iterdir()) == []
+    assert {r.id for r in pr.pick(None)} >= {"R0", "R1", "R2", "R3", "R4 driver", "R5"}

@@ -177,6 +177,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--units", choices=UNITS, default="paper", help="with --readings")
     ap.add_argument("--friction", choices=FRICTIONS, default="stick", help="with --readings")
+    ap.add_argument(
+        "--only", default=None, help='with --readings: the readings to run, e.g. "R0,R4 driver"'
+    )
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     return one_line("theodolite-paper-plant", lambda: run(args), (OutputError, ValueError))
 
@@ -223,8 +226,9 @@ def _readings(args, out: Path, settings: dict) -> int:
         return pp.fit(units, friction, map_fn=map_fn, progress=progress, **options)
 
     search = {k: settings[k] for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
+    readings = pr.pick(args.only)
     with _pool(args.workers) as map_fn:
-        rows = pr.run(args.units, args.friction, run_fit=fit, **search)
+        rows = pr.run(args.units, args.friction, run_fit=fit, readings=readings, **search)
     data = {
         "settings": dict(settings, model_units=args.units, friction=args.friction),
         "readings": [

@@ -98,11 +98,27 @@ READINGS = (
 )
 
 
-def run(model_units: str, friction: str, run_fit=pp.fit, **search) -> list[tuple]:
-    """(reading, Fit or None) for every reading, each fitted by ``run_fit`` with the
-    search settings ``search`` (paper_plant.fit's keywords) and its own options."""
+def pick(ids: str | None) -> tuple[Reading, ...]:
+    """The readings named in ``ids`` (comma-separated, e.g. "R0,R4 driver"), all for None."""
+    if not ids:
+        return READINGS
+    known = {r.id: r for r in READINGS}
+    names = [i.strip() for i in ids.split(",") if i.strip()]
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        raise ValueError(
+            f"unknown reading {', '.join(unknown) or repr(ids)}: choose from {', '.join(known)}"
+        )
+    return tuple(known[n] for n in names)
+
+
+def run(
+    model_units: str, friction: str, run_fit=pp.fit, readings=READINGS, **search
+) -> list[tuple]:
+    """(reading, Fit or None) for each of ``readings``, each fitted by ``run_fit`` with
+    the search settings ``search`` (paper_plant.fit's keywords) and its own options."""
     out = []
-    for r in READINGS:
+    for r in readings:
         out.append((r, None if r.needs else run_fit(model_units, friction, **search, **r.options)))
     return out
 
