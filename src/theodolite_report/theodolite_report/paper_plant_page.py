@@ -5,6 +5,11 @@ in the output folder (``docs/report`` for the committed report).
 
 Every verdict on the page is computed: a target counts as reproduced when it is within
 its claim row's tolerance of the paper's number, and a claim when all its targets are.
+
+``--readings`` fits the same family under each reading of the paper's text instead
+(:mod:`.paper_readings`: the TD's h0 free, the voltage limit at the driver, the
+controller or nowhere, ...) and writes ``PAPER_READINGS.md`` and
+``paper_readings.json``; ``--only`` picks some of them.
 """
 
 from __future__ import annotations
