@@ -350,7 +350,6 @@ class Problem:
                 parts.append(w)
         # rows in torque units to start with (the integrals grow with the window)
         self.win = Stack(parts, np.array([(M / w.M) ** 2 for w in parts]))
-        self.count = len(parts[0])  # the shortest windows: what the data allow at all
         self.cov = [noise_cov(w.M, g.h, noise * noise) for w in parts]
         self.drop: tuple[int, ...] = ()  # columns left out (not identifiable)
         self.fixed_ws: float | None = None  # ws from elsewhere (the breakaways)
@@ -358,6 +357,11 @@ class Problem:
         self.fs_held: tuple[float, float] | None = None  # fs from the stops, and its step
         self.structural: dict[str, float] = {}  # what a column left out moves, per parameter
         self.x, self.u = x, np.where(valid, u, 0.0)
+
+    @property
+    def count(self) -> int:
+        """The shortest windows' number: what the data allow at all."""
+        return len(self.win.parts[0])
 
     def columns(self) -> list[int]:
         return [i for i in range(len(COLUMNS)) if i not in self.drop]

@@ -165,11 +165,10 @@ class Evaluator:
         metrics = {}
         for name, (v, cands, _where, _keys, duration) in self.runs.items():
             plant = v.replace(plant=v.plant.replace(**_plant_part(values)))
-            if "h0" in values:
-                cands = [
-                    dataclasses.replace(c, controller=c.controller.replace(h0=values["h0"]))
-                    for c in cands
-                ]
+            laws = _with_h0([c.controller for c in cands], values)
+            cands = [
+                dataclasses.replace(c, controller=law) for c, law in zip(cands, laws, strict=True)
+            ]
             tr = plant.simulate(duration=duration, candidates=cands)
             metrics[name] = [tr.metrics(j) for j in range(tr.n)]
         return self._targets_of(metrics)
