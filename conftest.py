@@ -63,9 +63,14 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.flaky(reruns=2))
         if item.get_closest_marker("process") is None and _module_starts_processes(str(item.path)):
             item.add_marker(pytest.mark.process)
-    # the tests that start processes first, the quick ones last: with two workers
-    # (scripts/test.sh) the short tests at the end fill in while the long ones finish
-    items.sort(key=lambda item: item.get_closest_marker("process") is None)
+    # the longest module first, then the tests that start processes, the quick ones
+    # last: on two workers (scripts/test.sh) the short tests fill in while the long finish
+    items.sort(
+        key=lambda item: (
+            item.get_closest_marker("long") is None,
+            item.get_closest_marker("process") is None,
+        )
+    )
     if config.getoption("quick"):
         keep = [item for item in items if not _slow_or_process(item)]
         dropped = [item for item in items if _slow_or_process(item)]

@@ -33,15 +33,24 @@ if [ "$hog" = 1 ]; then
 fi
 "$venv/bin/ruff" check .
 "$venv/bin/ruff" format --check .
-# THEODOLITE_TEST_WORKERS=N runs the tests on N workers (pytest-xdist), each test file
-# whole on one of them (its module fixtures made once); every test has a ROS domain of
-# its own (test/conftest.py), so two at once never meet. Not the default: on the 2-core
-# machine, shared with other jobs, two workers took the quick set from 138 s to 361 s
-# and starved lockstep loops past their 30 s bound; at load 8-10 a frozen-reader test
-# (test_lockstep_backpressure) ran past its 120 s timeout and took its worker down.
+# The tests run on two workers (pytest-xdist; THEODOLITE_TEST_WORKERS=N for N, 1 for
+# one process), each test file whole on one of them (its module fixtures made once), in
+# the order conftest.py gives (the longest file first, then the files that start
+# processes, the quick ones last to fill in). Every test has a ROS domain of its own
+# (test/conftest.py), so two at once never meet. Two workers on the 2-core machine keep
+# both cores busy where one leaves one idle while processes wait; numba's kernels run
+# on one thread per worker then (NUMBA_NUM_THREADS), where each worker's two threads
+# would spin against the other's.
 workers=()
-if [ "${THEODOLITE_TEST_WORKERS:-0}" -gt 1 ]; then
-  workers=(-n "$THEODOLITE_TEST_WORKERS" --dist loadfile)
+n_workers="${THEODOLITE_TEST_WORKERS:-2}"
+if [ "$n_workers" -gt 1 ]; then
+  workers=(-n "$n_workers" --dist loadfile --no-loadscope-reorder)
+  export NUMBA_NUM_THREADS="${NUMBA_NUM_THREADS:-1}"
+fi
+# The whole suite: make the scratch venv test_colcon.py builds with (cached per
+# machine; set-up, like .venv) before the tests start.
+if [ "$#" -eq 0 ] && [ "${#quick[@]}" -eq 0 ]; then
+  "$venv/bin/python" test/colcon_env.py >/dev/null
 fi
 # ROS isolation (domain id per run, localhost discovery) lives in test/conftest.py,
 # so a bare `pytest` gets it too.

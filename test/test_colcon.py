@@ -3,31 +3,25 @@ Jazzy install"): `colcon build --symlink-install` and `colcon build` of src/ int
 scratch folder, every node started from that install, and `colcon test` running every
 package's own tests. Also: each package.xml names every module its package imports.
 
-colcon lives in a scratch venv of its own (cached under the temp folder, built once per
-machine and pin set, ~30-70 s): colcon-core 0.21 wants setuptools < 80, which the
-project's .venv pins at 80.x (../shared/notes/ros-platform.md), and that venv has the
-packages installed editable, which would hide a broken colcon install. The scratch venv
-sees the project's pinned dependencies (rclpy, numpy, numba, ...) through one path line
-to the .venv's site-packages, whose .pth files it does not run: the venv's editable
-installs of the workspace packages stay invisible, so every workspace module a build,
-a node or a test imports comes from the colcon install, and the tests check that.
+colcon lives in a scratch venv of its own (colcon_env.py says why and how): every
+workspace module a build, a node or a test imports comes from the colcon install, and
+the tests check that. A build starts with the JIT caches src/ holds (numba checks each
+against its source file, so a stale one is compiled again): five nodes starting at once
+would each compile the same kernels, and `colcon test` once more per package.
 """
 
 from __future__ import annotations
 
 import ast
-import fcntl
-import hashlib
 import os
 import re
 import shutil
 import subprocess
 import sys
-import sysconfig
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import colcon_env
 import procutil
 import pytest
 
@@ -43,11 +37,9 @@ NODES = {  # package -> its `ros2 run` executables
     "theodolite_common": [],
 }
 NODE_ARGS = {"live": ["-p", "port:=0"]}  # any free port: other runs may hold 8765
-# colcon from PyPI, with the setuptools it accepts; everything else as pinned in
-# requirements.txt (colcon pulls pytest and PyYAML, the same pins then)
-COLCON_PINS = ["colcon-common-extensions==0.3.0", "setuptools==79.0.1"]
 
-pytestmark = pytest.mark.timeout(1500)  # builds and `colcon test` run far past 120 s
+# builds and `colcon test` run far past 120 s; the longest module, so it starts first
+pytestmark = [pytest.mark.timeout(1500), pytest.mark.long]
 
 
 # --- package.xml against the imports ------------------------------------------------
@@ -124,15 +116,11 @@ def test_package_xml_names_every_import(pkg):
 # --- the scratch colcon ---------------------------------------------------------------
 
 
-def _venv_site() -> str:
-    return sysconfig.get_path("purelib")
-
-
 def _ros_library_path() -> str:
     """What the ROS wheels' start-up hook puts on LD_LIBRARY_PATH (it runs only for the
     .venv's own interpreter; the scratch one gets it from here)."""
     libs = [str(Path(sys.prefix) / "lib")]
-    libs += sorted(str(p) for p in Path(_venv_site()).glob("ros_*.libs"))
+    libs += sorted(str(p) for p in Path(colcon_env.venv_site()).glob("ros_*.libs"))
     old = os.environ.get("LD_LIBRARY_PATH", "")
     return os.pathsep.join(libs + ([old] if old else []))
 
@@ -149,44 +137,8 @@ def _base_env() -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def colcon_venv() -> Path:
-    """The scratch venv with colcon, made once per machine, pins and .venv."""
-    requirements = "\n".join(
-        line.split("#")[0].strip()
-        for line in (ROOT / "requirements.txt").read_text().splitlines()
-        if line.split("#")[0].strip()
-    )
-    key = hashlib.sha256(
-        "\n".join([sys.version, sys.prefix, requirements, *COLCON_PINS]).encode()
-    ).hexdigest()[:16]
-    venv = Path(tempfile.gettempdir()) / f"theodolite-colcon-{key}"
-    ready = venv / ".ready"
-    with open(f"{venv}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # another run may be making it right now
-        if not ready.exists():
-            shutil.rmtree(venv, ignore_errors=True)
-            base = getattr(sys, "_base_executable", sys.executable)
-            subprocess.run([base, "-m", "venv", str(venv)], check=True, capture_output=True)
-            constraints = venv / "constraints.txt"
-            constraints.write_text(
-                "".join(
-                    line + "\n"
-                    for line in requirements.splitlines()
-                    if not line.lower().startswith("setuptools")
-                )
-            )
-            pip = [str(venv / "bin/python"), "-m", "pip", "install", "-q"]
-            done = subprocess.run(
-                [*pip, "-c", str(constraints), *COLCON_PINS],
-                capture_output=True,
-                text=True,
-                timeout=900,
-            )
-            assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-            site = Path(sysconfig.get_path("purelib", vars={"base": str(venv)}))
-            # a bare path line: the .venv's .pth files (its editable installs) do not run
-            (site / "_theodolite_venv.pth").write_text(_venv_site() + "\n")
-            ready.write_text(key)
-    return venv
+    """The scratch venv with colcon (colcon_env.py; scripts/test.sh makes it as set-up)."""
+    return colcon_env.ensure_venv()
 
 
 def _in_this_tests_domain(env: dict) -> dict:
@@ -228,9 +180,26 @@ class Workspace:
         return dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
 
 
+def _warm_jit_cache(root: Path) -> int:
+    """Copy each package's numba caches from src/ next to the workspace's copies of its
+    modules (install/ and build/); returns how many files were copied."""
+    copied = 0
+    for pkg in NODES:
+        caches = sorted((SRC / pkg / pkg / "__pycache__").glob("*.nb[ic]"))
+        for init in root.glob(f"*/{pkg}/**/{pkg}/__init__.py") if caches else ():
+            if init.parent.resolve() == (SRC / pkg / pkg).resolve():
+                continue  # a symlinked folder: the caches are src/'s own already
+            (init.parent / "__pycache__").mkdir(exist_ok=True)
+            for f in caches:
+                shutil.copy2(f, init.parent / "__pycache__" / f.name)
+                copied += 1
+    return copied
+
+
 def _build(kind, colcon_venv, tmp_path_factory) -> Workspace:
     ws = Workspace(tmp_path_factory.mktemp(f"colcon-{kind}"), colcon_venv, kind)
     ws.colcon("build", *(["--symlink-install"] if kind == "symlink-install" else []))
+    ws.warmed = _warm_jit_cache(ws.root)
     ws.sourced = ws.sourced_env()
     return ws
 
