@@ -102,14 +102,16 @@ def test_separate_processes(s4, processes):
     assert all(procutil.stop(p) == 0 for p in processes)
 
 
-def test_a_limit_at_the_driver_only_runs_on_the_nodes_as_in_the_simulator():
-    # the paper-readings variant R4 "driver" (theodolite_report.paper_plant.with_limit):
-    # the controller unlimited, its observer taking its own output for the applied
-    # voltage, the plant's driver at +-U0
-    from theodolite_report.paper_plant import with_limit
+def test_the_paper_readings_variants_run_on_the_nodes_as_in_the_simulator():
+    # two paper-readings variants at once (theodolite_report.paper_plant): R4 "driver"
+    # (with_limit), the controller unlimited, its observer taking its own output for
+    # the applied voltage, the plant's driver at +-U0; and R3 (with_eso_substeps), the
+    # ESO in many Euler steps per sample, which a node sets as a parameter
+    from theodolite_report.paper_plant import with_eso_substeps, with_limit
 
-    sc = with_limit(scenario.load("S4"), "S4", "driver")
+    sc = with_eso_substeps(with_limit(scenario.load("S4"), "S4", "driver"), 40)
     assert sc.candidate("conventional").controller.voltage_limit == float("inf")
+    assert all(c.controller.eso_substeps == 40 for c in sc.candidates)
     # a ROS double parameter's range stops short of inf: the node's "no limit" is 1e9 V
     cands = [
         dataclasses.replace(c, controller=c.controller.replace(voltage_limit=scenario.NO_LIMIT_U0))
@@ -118,6 +120,10 @@ def test_a_limit_at_the_driver_only_runs_on_the_nodes_as_in_the_simulator():
     sc = sc.replace(candidates=tuple(cands))
     traces = sc.simulate(duration=DURATION, candidates=[sc.candidate(k) for k in CANDIDATES])
     sim = {k: traces.candidate(i) for i, k in enumerate(CANDIDATES)}
+    # the substeps change the loop (so the node's equality says it took the parameter)
+    one = with_eso_substeps(sc, 1)
+    one = one.simulate(duration=DURATION, candidates=[one.candidate("proposed")])
+    assert np.max(np.abs(one.candidate(0)["y"] - sim["proposed"]["y"])) > 1e-7
     # the controller publishes its unlimited command; the simulator's u is the applied
     assert max(np.max(np.abs(sim[k]["u_cmd"])) for k in CANDIDATES) > 2 * sc.plant.U0
     assert max(np.max(np.abs(sim[k]["u"])) for k in CANDIDATES) <= sc.plant.U0

@@ -63,6 +63,16 @@ SCHEMA = Schema(
             lo=0.0,
             lo_open=True,
         ),
+        ParamSpec(
+            "eso_substeps",
+            1,
+            "Euler steps of the ESO per sample, y and u held (1: model.md's discrete ESO; "
+            "many: its exact zero-order-hold solution)",
+            "",
+            lo=1,
+            hi=1000,
+            integer=True,
+        ),
         ParamSpec("kp", 25.0, "NLSEF proportional gain (unused if omega_c > 0)", "1/s^2", lo=0.0),
         ParamSpec("kd", 10.0, "NLSEF derivative gain (unused if omega_c > 0)", "1/s", lo=0.0),
         ParamSpec(
@@ -152,11 +162,11 @@ SCHEMA = Schema(
 #: of that name in force (``beta1..3``, ``kp``, ``kd`` as the ESO kind and omega_c
 #: make them), ``law`` as its LAW_CODE, ``linear`` 1.0 for the linear ESO, and
 #: ``model_per_rad`` of ``model_units``.
-GAIN_FIELDS = ("law", "linear", "r", "h0", "beta1", "beta2", "beta3", "kp", "kd",
+GAIN_FIELDS = ("law", "linear", "eso_substeps", "r", "h0", "beta1", "beta2", "beta3", "kp", "kd",
                "alpha1", "alpha2", "delta", "b0", "ntsm_beta", "ntsm_p", "ntsm_q",
                "ntsm_k", "ntsm_lg", "ntsm_eta", "ntsm_phi", "voltage_limit",
                "sample_time", "model_per_rad")  # fmt: skip
-(G_LAW, G_LINEAR, G_R, G_H0, G_B1, G_B2, G_B3, G_KP, G_KD, G_A1, G_A2, G_DELTA, G_B0,
+(G_LAW, G_LINEAR, G_ESN, G_R, G_H0, G_B1, G_B2, G_B3, G_KP, G_KD, G_A1, G_A2, G_DELTA, G_B0,
  G_NB, G_P, G_Q, G_K, G_LG, G_ETA, G_PHI, G_UMAX, G_H, G_MPR) = range(len(GAIN_FIELDS))  # fmt: skip
 N_GAINS = len(GAIN_FIELDS)
 LAW_CODE = {name: i for i, name in enumerate(LAWS)}

@@ -24,6 +24,7 @@ from .config import (
     G_B2,
     G_B3,
     G_DELTA,
+    G_ESN,
     G_ETA,
     G_H,
     G_H0,
@@ -80,7 +81,8 @@ def controller_step_excited(S, g, y, v, d):
     h = g[G_H]
     u_own = S[S_U] - S[S_EXC]  # what the controller put out last sample
     z1, z2, z3 = eso_update(S[S_Z1], S[S_Z2], S[S_Z3], y * k, u_own, g[G_B1], g[G_B2],
-                            g[G_B3], g[G_DELTA], g[G_B0], h, g[G_LINEAR] != 0.0)  # fmt: skip
+                            g[G_B3], g[G_DELTA], g[G_B0], h, g[G_LINEAR] != 0.0,
+                            int(g[G_ESN]))  # fmt: skip
     v1, v2, fh = td_update(S[S_V1], S[S_V2], v * k, g[G_R], g[G_H0], h)
     if g[G_LAW] == 1.0:
         u, s = ntsm_law(v1, v2, fh, z1, z2, z3, g[G_NB], g[G_P], g[G_Q], g[G_K], g[G_LG],

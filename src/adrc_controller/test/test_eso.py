@@ -13,6 +13,7 @@ from adrc_controller.eso import (
     eso_update,
     hurwitz_stable,
     small_signal_gains,
+    zoh_matrices,
 )
 from theodolite_common.schema import ParameterError
 from theodolite_plant.config import PlantConfig
@@ -50,6 +51,38 @@ def test_linear_eso_poles(omega0):
     assert 0.0 <= gap <= x * x / 2
     if omega0 <= 50.0:  # the paper's bandwidths: pole within 1.3e-3 of exp(-w0*T)
         assert abs(pole - math.exp(-omega0 * T)) <= 1.3e-3
+
+
+@pytest.mark.parametrize("omega0", [15.0, 200.0])
+def test_substeps_approach_the_exact_zero_order_hold_solution(omega0):
+    # the ZOH solution comes from the matrix exponential (scipy), not from Euler: the
+    # substepped update must converge to it at Euler's first order in h / substeps
+    beta, b0, y, u = bandwidth_gains(omega0), 1.7, 0.3, 2.0
+    ad, bd = zoh_matrices(beta, b0, T)
+    z0 = np.array([0.1, -0.5, 4.0])
+    exact = ad @ z0 + bd @ [y, u]
+    errors = []
+    for n in (1, 10, 100, 1000):
+        z = np.array(eso_update(*z0, y, u, *beta, 0.2, b0, T, True, n))
+        errors.append(np.max(np.abs(z - exact) / np.abs(exact)))
+    assert errors[0] > errors[1]
+    for coarse, fine in zip(errors[1:-1], errors[2:], strict=True):  # first order: 10x
+        assert coarse / fine == pytest.approx(10.0, rel=0.1)  # the steps, a tenth the error
+    assert errors[-1] < 5e-4
+
+
+def test_one_substep_is_the_paper_s_discrete_observer_bit_for_bit():
+    z = (0.1, -0.5, 4.0)
+    args = (0.3, 2.0, 40.0, 1000.0, 8000.0, 0.2, 1.7, T, False)
+    assert eso_update(*z, *args, 1) == eso_update(*z, *args)
+    e = z[0] - 0.3
+    from adrc_controller.fal import fal
+
+    assert eso_update(*z, *args) == (
+        z[0] + T * (z[1] - 40.0 * e),
+        z[1] + T * (z[2] - 1000.0 * fal(e, 0.5, 0.2) + 1.7 * 2.0),
+        z[2] + T * (-8000.0 * fal(e, 0.25, 0.2)),
+    )
 
 
 def test_error_decays_like_the_triple_pole():

@@ -215,23 +215,31 @@ class Scenario:
         values = [self.variants[k] for k in keys]
         return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*values)]
 
-    def batch(self, duration: float | None = None, candidates=None) -> sim.Batch:
-        """Kernel arrays for the candidates (all by default) over ``duration``."""
+    def batch(
+        self, duration: float | None = None, candidates=None, input_delay: int = 0
+    ) -> sim.Batch:
+        """Kernel arrays for the candidates (all by default) over ``duration``
+        (``input_delay``: :func:`sim.make_batch`'s)."""
         cands = self.candidates if candidates is None else candidates
         n = self.n_samples(duration)
         ref = self.reference.series(n, self.sample_time)
+        controllers = [c.controller for c in cands]
+        initial = self.reference.initial
         return sim.make_batch(
-            self.plant, [c.controller for c in cands], ref, n, initial_angle=self.reference.initial
+            self.plant, controllers, ref, n, initial_angle=initial, input_delay=input_delay
         )
 
     def simulate(
-        self, duration: float | None = None, record_state: bool = False, candidates=None
+        self,
+        duration: float | None = None,
+        record_state: bool = False,
+        candidates=None,
+        input_delay: int = 0,
     ) -> sim.Traces:
         """Traces of every candidate (or those given) over ``duration`` (s)."""
         cands = self.candidates if candidates is None else candidates
-        return sim.run_traces(
-            self.batch(duration, cands), record_state, labels=[c.label for c in cands]
-        )
+        batch = self.batch(duration, cands, input_delay)
+        return sim.run_traces(batch, record_state, labels=[c.label for c in cands])
 
 
 def _reference(table: dict, source: str) -> Reference:

@@ -53,28 +53,48 @@ def _candidate(G, C, R, V, NOISE, X0, S0, i):
 
 
 @njit(cache=True, inline="always")
-def _sample(x, S, g, c, res, noise, v, t):
+def _sample(x, S, g, c, res, noise, v, t, held):
     """Sample k of one loop in the node's order: encoder, controller, plant.
 
-    Returns the encoder angle the controller read (rad) and the voltage the driver
+    Returns the encoder angle the encoder read (rad) and the voltage the driver
     applied; ``x`` and ``S`` advance in place. Both kernels run this, so the order of
-    operations exists once.
+    operations exists once. With ``held[2]`` set the controller takes the encoder
+    angle and reference of the sample before (``held[0]``, ``held[1]``, then this
+    sample's): a fixed-step Euler simulation of controller and plant together, where
+    the law at t_k acts on observer and TD states advanced from t_(k-1)'s inputs
+    (:func:`make_batch`'s ``input_delay``).
     """
     y, _ = encoder_reading(x[0], x[1], noise, res, c)
-    u = controller_step(S, g, y, v)
+    yc, vc = y, v
+    if held[2] != 0.0:
+        yc, vc = held[0], held[1]
+        held[0], held[1] = y, v
+    u = controller_step(S, g, yc, vc)
     return y, plant_sample(x, u, t, c)
+
+
+@njit(cache=True, inline="always")
+def _held(S, g, delay):
+    """The inputs a delayed controller takes at sample 0: the angle its ESO and TD start
+    at (rad), so that its first sample leaves them at rest."""
+    held = np.empty(3)
+    held[0] = S[S_Z1] / g[G_MPR]
+    held[1] = S[S_V1] / g[G_MPR]
+    held[2] = 1.0 if delay else 0.0
+    return held
 
 
 @njit(cache=True, parallel=True)
 def _traces_kernel(
-    G, C, R, V, NOISE, X0, S0, n_samples, record_state, Y, VR, UCMD, UA, TH, OM, PR, ST
+    G, C, R, V, NOISE, X0, S0, delay, n_samples, record_state, Y, VR, UCMD, UA, TH, OM, PR, ST
 ):
     """Run every candidate for ``n_samples`` samples, recording all signals (SI).
 
     Per candidate ``i`` (rows of length 1 are shared by all candidates):
     ``G[i]`` gains, ``C[i]`` plant coefficients, ``R[i]`` encoder resolution (rad),
     ``V[i, k]`` reference (rad), ``NOISE[i, k]`` encoder noise (rad), ``X0[i]`` plant
-    state, ``S0[i]`` controller state. Outputs (n x n_samples): ``Y`` encoder angle,
+    state, ``S0[i]`` controller state; ``delay``: the controller takes its inputs one
+    sample late (:func:`_sample`). Outputs (n x n_samples): ``Y`` encoder angle,
     ``VR`` reference, ``UCMD`` voltage commanded before the limit, ``UA`` voltage the
     driver applied, ``TH``/``OM`` true angle/velocity at the sample instant, ``PR``
     the TD profile v1 (rad) after the sample; ``ST`` (n x n_samples x N_STATE) the
@@ -83,6 +103,7 @@ def _traces_kernel(
     n = Y.shape[0]
     for i in prange(n):
         g, c, res, v, noise, x, S = _candidate(G, C, R, V, NOISE, X0, S0, i)
+        held = _held(S, g, delay)
         T = c[P_H]
         to_rad = c[P_RAD]
         ctrl_to_rad = 1.0 / g[G_MPR]
@@ -90,7 +111,7 @@ def _traces_kernel(
             t = k * T
             TH[i, k] = x[0] * to_rad
             OM[i, k] = x[1] * to_rad
-            Y[i, k], UA[i, k] = _sample(x, S, g, c, res, noise[k], v[k], t)
+            Y[i, k], UA[i, k] = _sample(x, S, g, c, res, noise[k], v[k], t, held)
             VR[i, k] = v[k]
             UCMD[i, k] = S[S_UCMD]
             PR[i, k] = S[S_V1] * ctrl_to_rad
@@ -99,7 +120,7 @@ def _traces_kernel(
 
 
 @njit(cache=True, parallel=True)
-def _itae_kernel(G, C, R, V, NOISE, X0, S0, n_samples, active, bound, W, used):
+def _itae_kernel(G, C, R, V, NOISE, X0, S0, delay, n_samples, active, bound, W, used):
     """PSO fast path: ITAE ``W[i] = sum_k t_k |v_k - y_k| T`` (rad s^2) only.
 
     The loop is the one of :func:`_traces_kernel`; ``y_k`` is the encoder angle at
@@ -118,13 +139,14 @@ def _itae_kernel(G, C, R, V, NOISE, X0, S0, n_samples, active, bound, W, used):
             used[i] = 0
             continue
         g, c, res, v, noise, x, S = _candidate(G, C, R, V, NOISE, X0, S0, i)
+        held = _held(S, g, delay)
         T = c[P_H]
         limit = bound[i]
         acc = 0.0
         k = 0
         while k < n_samples:
             t = k * T
-            y, _ = _sample(x, S, g, c, res, noise[k], v[k], t)
+            y, _ = _sample(x, S, g, c, res, noise[k], v[k], t, held)
             acc += t * abs(v[k] - y)
             k += 1
             if acc * T > limit:  # the very product W is formed with: exact, monotone
@@ -199,10 +221,11 @@ class Batch:
     n: int
     n_samples: int
     sample_time: float
+    input_delay: int = 0  # 1: the controller takes its inputs one sample late
 
-    def kernel_inputs(self) -> tuple[np.ndarray, ...]:
-        """The per-candidate arrays both kernels take first: G, C, R, V, NOISE, X0, S0."""
-        return self.G, self.C, self.R, self.V, self.NOISE, self.X0, self.S0
+    def kernel_inputs(self) -> tuple:
+        """What both kernels take first: G, C, R, V, NOISE, X0, S0 and the delay."""
+        return self.G, self.C, self.R, self.V, self.NOISE, self.X0, self.S0, bool(self.input_delay)
 
 
 def _as_rows(a) -> np.ndarray:
@@ -217,6 +240,7 @@ def make_batch(
     reference: np.ndarray,
     n_samples: int | None = None,
     initial_angle: float = 0.0,
+    input_delay: int = 0,
 ) -> Batch:
     """Pack configurations into kernel arrays.
 
@@ -227,7 +251,14 @@ def make_batch(
     :meth:`Controller.reset` does, and with the encoder noise of
     :func:`theodolite_plant.model.noise_sequence` (one draw per sample, common to all
     candidates of a plant configuration, as :class:`Plant` gives it).
+
+    ``input_delay = 1``: the controller takes the encoder angle and reference one
+    sample late, so that the law at t_k acts on observer and TD states advanced by
+    Euler from t_(k-1)'s inputs, as a fixed-step (ode1) simulation of the continuous
+    controller with the plant has it (a paper reading, R1). No node runs it.
     """
+    if input_delay not in (0, 1):
+        raise ValueError(f"input_delay must be 0 or 1 sample, not {input_delay!r}")
     plant_list = [plants] if isinstance(plants, PlantConfig) else list(plants)
     if isinstance(controllers, ControllerConfig):
         G = controllers.gains()[None, :]
@@ -267,6 +298,7 @@ def make_batch(
         n=n,
         n_samples=int(n_samples),
         sample_time=T,
+        input_delay=int(input_delay),
     )
 
 

@@ -12,6 +12,7 @@ from adrc_controller.controller import S_Z3, Controller
 from adrc_controller.reference import reference_at
 from pso_tuner import sim
 from theodolite_common import metrics
+from theodolite_common.units import model_per_rad
 from theodolite_plant.config import PlantConfig
 from theodolite_plant.model import Plant
 
@@ -131,3 +132,50 @@ def test_batch_rows_must_agree():
         sim.make_batch([PlantConfig()] * 2, cfgs, np.zeros(10))
     with pytest.raises(ValueError):
         sim.make_batch(PlantConfig(), cfgs, np.zeros(10), n_samples=20)
+
+
+def _fixed_step_loop(plant_cfg, c: ControllerConfig, ref):
+    """Controller and plant as one fixed-step simulation of the continuous-time loop,
+    written out from the blocks (not from controller_step): at t_k the law acts on the
+    states at t_k; then observer and TD take one Euler step with t_k's measurement,
+    voltage and reference, and the plant one step with that voltage."""
+    from adrc_controller.controller import limit
+    from adrc_controller.eso import eso_update
+    from adrc_controller.nlsef import nlsef_law
+    from adrc_controller.td import td_update
+
+    p, k = Plant(plant_cfg), model_per_rad(c.model_units)
+    (b1, b2, b3), (kp, kd) = c.beta, c.kp_kd
+    z1 = z2 = z3 = v1 = v2 = 0.0
+    ys, us = [], []
+    for j in range(ref.size):
+        y = p.measure()[0][0]
+        u = limit(nlsef_law(v1, v2, z1, z2, z3, kp, kd, c.alpha1, c.alpha2, c.delta, c.b0)[0],
+                  c.voltage_limit)  # fmt: skip
+        us.append(p.step(u)[0])
+        ys.append(y)
+        z1, z2, z3 = eso_update(z1, z2, z3, y * k, u, b1, b2, b3, c.delta, c.b0, c.sample_time,
+                                False)  # fmt: skip
+        v1, v2, _ = td_update(v1, v2, ref[j] * k, c.r, c.h0, c.sample_time)
+    return np.array(ys), np.array(us)
+
+
+def test_a_controller_one_sample_late_is_the_fixed_step_simulation_of_the_loop():
+    # reading R1 of the paper study (theodolite_report.paper_readings)
+    plant = PlantConfig(
+        friction="stick", substeps=1, encoder_noise=math.radians(1e-3), noise_seed=3
+    )
+    ref = np.full(N, math.radians(0.4))
+    want_y, want_u = _fixed_step_loop(plant, LAWS["nlsef"], ref)
+    batch = sim.make_batch(plant, LAWS["nlsef"], ref, input_delay=1)
+    tr = sim.run_traces(batch)
+    np.testing.assert_array_equal(tr.y[0], want_y)  # same blocks, same arithmetic
+    np.testing.assert_array_equal(tr.u[0], want_u)
+    itae = np.sum(tr.t * np.abs(ref - tr.y[0])) * plant.sample_time  # the fast path too
+    assert sim.run_itae(batch)[0] == pytest.approx(itae, rel=1e-12)
+    # a loop that moved, and another loop than the sampled controller's
+    assert np.degrees(want_y[-1]) > 0.2
+    plain = sim.run_traces(sim.make_batch(plant, LAWS["nlsef"], ref))
+    assert np.max(np.abs(plain.u[0] - tr.u[0])) > 1e-3
+    with pytest.raises(ValueError, match="input_delay must be 0 or 1"):
+        sim.make_batch(plant, LAWS["nlsef"], ref, input_delay=2)

@@ -134,22 +134,33 @@ def test_a_free_h0_enters_every_candidate_and_slows_the_profile():
     assert b[k] < a[k]  # fhan with h0 > T holds the TD's velocity lower
 
 
-def test_the_readings_page_has_its_rows_and_says_what_was_not_run(tmp_path):
-    # two fitted rows and one not run (every row costs a fit: the full table is the
-    # study's, not a test's)
+def test_the_readings_page_has_the_rows_it_ran_and_adds_later_ones(tmp_path):
+    # two fitted rows (every row costs a fit: the full table is the study's, not a
+    # test's), then one more added by a later --only
     argv = ["--out", str(tmp_path), "--readings", "--quick", "--popsize", "1", "--maxiter", "1",
-            "--restarts", "1", "--only", "R0,R1,R4 driver"]  # fmt: skip
+            "--restarts", "1", "--only", "R1,R4 driver"]  # fmt: skip
     assert page.main(argv) == 0
     md = (tmp_path / "PAPER_READINGS.md").read_text()
-    for rid in ("R0", "R1", "R4 driver"):
+    for rid in ("R1", "R4 driver"):
         assert f"| {rid} |" in md, rid
-    assert "| R2 |" not in md
-    assert md.count("not run: needs") == 1  # R1
+    assert "| R2 |" not in md and "not run" not in md
     assert "unconfirmed (1 restart, 3 needed)" in md
     assert "| S2-3 |" in md and "smoke test, not a result" in md
     data = json.loads((tmp_path / "paper_readings.json").read_text())
-    assert [r["id"] for r in data["readings"]] == ["R0", "R1", "R4 driver"]
-    assert data["readings"][2]["fit"]["limit"] == "driver"
+    assert [r["id"] for r in data["readings"]] == ["R1", "R4 driver"]
+    assert data["readings"][0]["fit"]["continuous_time"] is True
+    assert data["readings"][1]["fit"]["limit"] == "driver"
+    # a later --only adds its rows to the folder's study and keeps the others as they were
+    assert page.main(argv[:-1] + ["R3"]) == 0
+    again = json.loads((tmp_path / "paper_readings.json").read_text())
+    assert [r["id"] for r in again["readings"]] == ["R1", "R3", "R4 driver"]
+    assert again["readings"][0] == data["readings"][0]
+    assert again["readings"][1]["fit"]["eso_substeps"] == 40
+    assert "| R3 |" in (tmp_path / "PAPER_READINGS.md").read_text()
+    # other search settings: the earlier rows are not this study's, none is kept
+    assert page.main(argv[:-1] + ["R3", "--seed", "2"]) == 0
+    fresh = json.loads((tmp_path / "paper_readings.json").read_text())
+    assert [r["id"] for r in fresh["readings"]] == ["R3"]
 
 
 def test_an_unknown_reading_is_refused_in_one_line(tmp_path, capsys):
@@ -157,4 +168,25 @@ def test_an_unknown_reading_is_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown reading R9" in err[0]
     assert list(tmp_path.iterdir()) == []
-    assert {r.id for r in pr.pick(None)} >= {"R0", "R1", "R2", "R3", "R4 driver", "R5"}
+    assert {r.id for r in pr.pick(None)} >= {
+        "R0",
+        "R1",
+        "R2",
+        "R3",
+        "R4 driver",
+        "R5 ke",
+        "R5 ke+kT",
+    }
+
+
+def test_a_motor_constant_reading_scales_it_in_every_scenario_and_only_it():
+    scale = {"ke": math.pi / 180.0}
+    plain = pp.Evaluator(pp.targets(), "paper", "stick", quick=True)
+    ev = pp.Evaluator(pp.targets(), "paper", "stick", quick=True, motor_scale=scale)
+    for name, (v, *_rest) in ev.runs.items():
+        base = plain.runs[name][0].plant
+        assert v.plant.ke == pytest.approx(base.ke * math.pi / 180.0), name
+        assert v.plant.replace(ke=base.ke) == base, name
+    values = pp.plant_values(pp.table1_point("paper", ev.parameters))
+    # less back-EMF damping: the same plant reaches the targets at other values
+    assert ev.measure(values) != plain.measure(values)

@@ -125,6 +125,23 @@ def with_limit(v, name: str, limit: str):
     return v if limit == "none" else v.replace(plant=v.plant.replace(U0=u0))
 
 
+def with_eso_substeps(v, substeps: int):
+    """Scenario ``v`` with every candidate's ESO integrated in ``substeps`` Euler steps
+    per sample (reading R3: many approach the exact zero-order-hold observer)."""
+    cands = [
+        dataclasses.replace(c, controller=c.controller.replace(eso_substeps=substeps))
+        for c in v.candidates
+    ]
+    return v.replace(candidates=tuple(cands))
+
+
+def with_motor_units(v, scale: dict):
+    """Scenario ``v`` with its plant's motor constants multiplied by ``scale`` (e.g.
+    ``{"ke": pi / 180}``: reading R5, a constant in units other than the model's)."""
+    plant = v.plant.replace(**{k: getattr(v.plant, k) * f for k, f in scale.items()})
+    return v.replace(plant=plant)
+
+
 def _with_h0(controllers: list, values: dict) -> list:
     if "h0" not in values:
         return controllers
@@ -140,19 +157,29 @@ class Evaluator:
 
     Sweeps run as the claims judge them (no voltage limit), S4 with its ±9 V, unless
     ``limit`` (:data:`LIMITS`) says otherwise; ``free_h0`` adds the TD's h0 to the free
-    parameters (:data:`H0`). Each scenario simulates only the candidates some target
-    needs."""
+    parameters (:data:`H0`); ``eso_substeps`` integrates the ESO in that many Euler
+    steps per sample; ``motor_scale`` multiplies the plant's motor constants (ke, kT,
+    ra); ``continuous_time`` runs controller and plant as one fixed-step simulation of
+    step T: the controller's inputs one sample late (:func:`pso_tuner.sim.make_batch`),
+    the plant in one RK4 step per sample. Each scenario simulates only the candidates
+    some target needs."""
 
     def __init__(
         self, tgts: list[Target], model_units: str, friction: str, quick=False,
-        limit: str = "claims", free_h0: bool = False,
+        limit: str = "claims", free_h0: bool = False, eso_substeps: int = 1,
+        motor_scale: dict | None = None, continuous_time: bool = False,
     ):  # fmt: skip
-        self.targets, self.model_units = tgts, model_units
+        self.targets, self.model_units, self.quick = tgts, model_units, quick
+        self.delay = 1 if continuous_time else 0
         self.parameters = PARAMETERS + ((H0,) if free_h0 else ())
         self.runs = {}
         for name in dict.fromkeys(t.scenario for t in tgts):
             sc = scenarios.load(name)
             v = with_limit(sc.variant(model_units=model_units, friction=friction), name, limit)
+            v = with_eso_substeps(v, eso_substeps) if eso_substeps != 1 else v
+            v = with_motor_units(v, motor_scale) if motor_scale else v
+            if continuous_time:
+                v = v.replace(plant=v.plant.replace(substeps=1, substeps_slide=1))
             wanted = [t.candidate for t in tgts if t.scenario == name]
             keys = [c.key for c in v.candidates]
             idx = sorted({keys.index(w) if isinstance(w, str) else w % len(keys) for w in wanted})
@@ -169,7 +196,7 @@ class Evaluator:
             cands = [
                 dataclasses.replace(c, controller=law) for c, law in zip(cands, laws, strict=True)
             ]
-            tr = plant.simulate(duration=duration, candidates=cands)
+            tr = plant.simulate(duration=duration, candidates=cands, input_delay=self.delay)
             metrics[name] = [tr.metrics(j) for j in range(tr.n)]
         return self._targets_of(metrics)
 
@@ -188,7 +215,9 @@ class Evaluator:
                 laws = [
                     c for values in some for c in _with_h0([c.controller for c in cands], values)
                 ]
-                batch = sim.make_batch(rows, laws, ref, n, initial_angle=v.reference.initial)
+                batch = sim.make_batch(
+                    rows, laws, ref, n, initial_angle=v.reference.initial, input_delay=self.delay
+                )
                 tr = sim.run_traces(batch)
                 for j in range(len(group)):
                     k = j * len(cands)
@@ -269,6 +298,9 @@ class Fit:
     restarts: list[float] = field(default_factory=list)
     limit: str = "claims"  # where the voltage limit acts (LIMITS)
     free_h0: bool = False  # the TD's h0 fitted too (values["h0"])
+    eso_substeps: int = 1  # Euler steps of the ESO per sample
+    motor_scale: dict | None = None  # factors on the plant's motor constants
+    continuous_time: bool = False  # one Euler simulation of controller and plant
 
     @property
     def confirmed(self) -> bool:
@@ -311,7 +343,8 @@ def _search(ev: Evaluator, seed: int, popsize: int, maxiter: int, map_fn, from_t
         callback=callback,
     )
     # the misfit is stepwise (times in whole samples): a simplex still finds the
-    # floor of the basin DE ended in, where a gradient would see none
+    # floor of the basin DE ended in, where a gradient would see none; a quick smoke
+    # run polishes a little (the polish is most of a tiny search's evaluations)
     step = 0.05 * (hi - lo)
     simplex = np.vstack([res.x, res.x + np.diag(step) * np.where(res.x + step > hi, -1, 1)])
     pol = minimize(
@@ -319,7 +352,11 @@ def _search(ev: Evaluator, seed: int, popsize: int, maxiter: int, map_fn, from_t
         res.x,
         method="Nelder-Mead",
         bounds=bounds,
-        options={"initial_simplex": simplex, "maxfev": 20 * len(bounds), "xatol": 1e-4},
+        options={
+            "initial_simplex": simplex,
+            "maxfev": (2 if ev.quick else 20) * len(bounds),
+            "xatol": 1e-4,
+        },
     )
     if pol.fun < res.fun:
         return pol.x, float(pol.fun), int(res.nfev + pol.nfev)
@@ -339,12 +376,16 @@ def fit(
     progress=None,
     limit: str = "claims",
     free_h0: bool = False,
+    eso_substeps: int = 1,
+    motor_scale: dict | None = None,
+    continuous_time: bool = False,
 ) -> Fit:
     """The best of ``restarts`` independent searches (seeds ``seed``, ``seed + 1``, ...;
     the first from a population that holds Table 1's plant, so the fit is never worse
     than it, the others from random ones), each polished; ``progress(restart,
-    generation, best misfit)`` after each generation. ``limit`` and ``free_h0``: the
-    reading of the paper to fit under (:class:`Evaluator`).
+    generation, best misfit)`` after each generation. ``limit``, ``free_h0``,
+    ``eso_substeps``, ``motor_scale`` and ``continuous_time``: the reading of the
+    paper to fit under (:class:`Evaluator`).
 
     ``map_fn`` (e.g. a pool's ``map``) evaluates plants elsewhere, the final ones too:
     give it a pool of *spawned* processes, since a process that has run the compiled
@@ -352,7 +393,10 @@ def fit(
     import time
 
     tgts = targets()
-    ev = Evaluator(tgts, model_units, friction, quick=quick, limit=limit, free_h0=free_h0)
+    ev = Evaluator(
+        tgts, model_units, friction, quick=quick, limit=limit, free_h0=free_h0,
+        eso_substeps=eso_substeps, motor_scale=motor_scale, continuous_time=continuous_time,
+    )  # fmt: skip
     t0 = time.perf_counter()
     found, nfev = [], 0
     for r in range(max(1, restarts)):
@@ -377,6 +421,9 @@ def fit(
         [f[0] for f in found],
         limit,
         free_h0,
+        eso_substeps,
+        motor_scale,
+        continuous_time,
     )
 
 

@@ -9,12 +9,14 @@ its claim row's tolerance of the paper's number, and a claim when all its target
 ``--readings`` fits the same family under each reading of the paper's text instead
 (:mod:`.paper_readings`: the TD's h0 free, the voltage limit at the driver, the
 controller or nowhere, ...) and writes ``PAPER_READINGS.md`` and
-``paper_readings.json``; ``--only`` picks some of them.
+``paper_readings.json``; ``--only`` runs some of them, keeping the rows of the others
+from the folder's earlier run with the same settings.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import multiprocessing
@@ -174,7 +176,9 @@ def main(argv=None) -> int:
         "--restarts", type=int, default=3, help="independent searches (3 confirm an optimum)"
     )
     ap.add_argument("--workers", type=int, default=1, help="processes evaluating plants")
-    ap.add_argument("--quick", action="store_true", help="3 s episodes: a smoke test only")
+    ap.add_argument(
+        "--quick", action="store_true", help="3 s episodes and a short polish: a smoke test only"
+    )
     ap.add_argument(
         "--readings",
         action="store_true",
@@ -183,7 +187,11 @@ def main(argv=None) -> int:
     ap.add_argument("--units", choices=UNITS, default="paper", help="with --readings")
     ap.add_argument("--friction", choices=FRICTIONS, default="stick", help="with --readings")
     ap.add_argument(
-        "--only", default=None, help='with --readings: the readings to run, e.g. "R0,R4 driver"'
+        "--only",
+        default=None,
+        help='with --readings: the readings to run, e.g. "R0,R4 driver"; the rows of the '
+        "others stay as the folder's paper_readings.json has them, if made with the same "
+        "settings",
     )
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     return one_line("theodolite-paper-plant", lambda: run(args), (OutputError, ValueError))
@@ -222,7 +230,8 @@ def _readings(args, out: Path, settings: dict) -> int:
     from . import paper_readings as pr
 
     def fit(units, friction, **options):
-        reading = {k: options[k] for k in ("limit", "free_h0") if k in options}
+        keys = ("limit", "free_h0", "eso_substeps", "motor_scale", "continuous_time")
+        reading = {k: options[k] for k in keys if k in options}
         label = ", ".join(f"{k}={v}" for k, v in reading.items()) or "model.md's reading"
 
         def progress(r, g, best):
@@ -231,11 +240,19 @@ def _readings(args, out: Path, settings: dict) -> int:
         return pp.fit(units, friction, map_fn=map_fn, progress=progress, **options)
 
     search = {k: settings[k] for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
+    settings = dict(settings, model_units=args.units, friction=args.friction)
     readings = pr.pick(args.only)
+    kept = _kept_fits(out, settings, readings, pr.READINGS) if args.only else {}
     with _pool(args.workers) as map_fn:
-        rows = pr.run(args.units, args.friction, run_fit=fit, readings=readings, **search)
+        done = pr.run(args.units, args.friction, run_fit=fit, readings=readings, **search)
+    fresh = {r.id: f for r, f in done}
+    rows = [
+        (r, fresh[r.id] if r.id in fresh else kept.get(r.id))
+        for r in pr.READINGS
+        if r.id in fresh or r.id in kept or not args.only
+    ]
     data = {
-        "settings": dict(settings, model_units=args.units, friction=args.friction),
+        "settings": settings,
         "readings": [
             dict(vars(r), fit=None if f is None else dict(vars(f), confirmed=f.confirmed))
             for r, f in rows
@@ -245,8 +262,29 @@ def _readings(args, out: Path, settings: dict) -> int:
         tmp.write_text(json.dumps(data, indent=1, default=float))
     with replacing(out / "PAPER_READINGS.md") as tmp:
         tmp.write_text(pr.page(rows, settings, args.units, args.friction))
-    print(f"wrote {out}/PAPER_READINGS.md, paper_readings.json")
+    also = f" (kept {', '.join(kept)} from the folder's earlier run)" if kept else ""
+    print(f"wrote {out}/PAPER_READINGS.md, paper_readings.json{also}")
     return 0
+
+
+def _kept_fits(out: Path, settings: dict, picked, readings) -> dict:
+    """The rows of the ``readings`` not ``picked`` in ``out``'s paper_readings.json
+    (their fits; None for one not run), if it was made with the same search settings
+    and the reading is still the same variant: --only adds rows to a study, it does not
+    drop the others."""
+    try:
+        data = json.loads((out / "paper_readings.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    if data.get("settings") != settings:
+        return {}
+    fields = {f.name for f in dataclasses.fields(pp.Fit)}
+    same = {r.id: r.options for r in readings if r not in picked}
+    return {
+        r["id"]: pp.Fit(**{k: v for k, v in r["fit"].items() if k in fields}) if r["fit"] else None
+        for r in data.get("readings", [])
+        if r["id"] in same and r.get("options") == same[r["id"]]
+    }
 
 
 @contextlib.contextmanager

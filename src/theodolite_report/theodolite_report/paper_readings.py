@@ -39,9 +39,13 @@ READINGS = (
     ),
     Reading(
         "R1",
-        "T the step of a continuous-time simulation of controller and plant together",
+        "T the step of a continuous-time simulation of controller and plant together: "
+        "the law at t_k from the states at t_k, observer and TD advanced by Euler from "
+        "t_(k-1)'s measurement and reference (as a fixed-step ode1 has it), the plant in "
+        "one RK4 step of T (a solver that re-evaluates the law within the step, "
+        "ode3/ode4, not tried)",
         '"Sampling time/sec T 0.001" (line 294) names no discretisation',
-        needs="a simulator integrating the controller's ODEs with the plant's",
+        options={"continuous_time": True},
     ),
     Reading(
         "R2",
@@ -53,9 +57,11 @@ READINGS = (
     ),
     Reading(
         "R3",
-        "the ESO integrated exactly (zero-order hold) or continuously, not by Euler",
-        "the paper gives the ESO as differential equations and no discretisation",
-        needs="an exactly discretised ESO in adrc_controller, checked against the node",
+        "the ESO integrated exactly over each sample (zero-order hold: y and u held), "
+        "not by one Euler step: 40 Euler steps per sample (eso_substeps)",
+        "the paper gives the ESO as differential equations (eqs. 15, 19) and names no "
+        "discretisation",
+        options={"eso_substeps": 40},
     ),
     Reading(
         "R4 driver",
@@ -88,12 +94,24 @@ READINGS = (
         options={"free_h0": True, "limit": "driver"},
     ),
     Reading(
-        "R5",
-        "Table 1's coefficients in units beyond the two model_units readings",
-        'Table 1 gives units for J ("/Kgm2") and fc, fs ("/Nm") but none for kv or '
-        "the Stribeck velocity (lines 279-285)",
-        needs="a plant whose coefficients take units one by one (model_units is one "
-        "switch for all); paper and si are the two readings run in PAPER_PLANT.md",
+        "R5 ke",
+        "Table 1's units taken one by one: ke in V/(rad/s) as the table states, acting "
+        "on the paper reading's angle in degrees (its back-EMF per °/s is ke·π/180); the "
+        "other coefficients as in R0 (J, kv, fc, fs and ωs are fitted, so their units "
+        "only rescale the fit)",
+        '"Motor EMF coefficient /V/(rad/s) ke 0.7" (Table 1, line 288)',
+        contradicts="model.md's paper reading, where ke acts on °/s",
+        options={"motor_scale": {"ke": math.pi / 180.0}},
+    ),
+    Reading(
+        "R5 ke+kT",
+        "both motor constants in SI on the degree plant: ke per rad/s (ke·π/180 per "
+        "°/s) and kT·i a torque in N·m on J in kg·m², which turns the shaft by "
+        "180/π °/s² per N·m/kg·m²",
+        '"Motor torque coefficient /Nm/A kT 1.2", "System moment of inertia /Kgm2 J" '
+        "and the ke above (Table 1, lines 276, 281, 288)",
+        contradicts="model.md's paper reading, where kT·i/J is in °/s²",
+        options={"motor_scale": {"ke": math.pi / 180.0, "kT": 180.0 / math.pi}},
     ),
 )
 
