@@ -17,6 +17,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>theodolite_plant</test_depend>
+  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -25,7 +25,7 @@ def eso_update(z1, z2, z3, y, u, b1, b2, b3, delta, b0, h, linear, substeps=1):
 
     ``substeps`` Euler steps of h / substeps with ``y`` and ``u`` held: 1 is the
     paper's discrete observer (model.md), many approach the exact solution of its
-    differential equations over the sample (zero-order hold; :func:`zoh_matrices`)."""
+    differential equations over the sample (zero-order hold)."""
     hs = h / substeps
     for _ in range(substeps):
         e = z1 - y
@@ -58,21 +58,6 @@ def hurwitz_stable(beta, delta: float = 0.2, kind: str = "linear") -> bool:
     """Routh-Hurwitz for s^3 + b1 s^2 + b2 s + b3: all b > 0 and b1*b2 > b3."""
     b1, b2, b3 = small_signal_gains(beta, delta, kind)
     return b1 > 0 and b2 > 0 and b3 > 0 and b1 * b2 > b3
-
-
-def zoh_matrices(beta, b0: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """The linear ESO solved exactly over one sample with y and u held (zero-order
-    hold): z(k+1) = Ad z(k) + Bd [y, u], from the matrix exponential of the augmented
-    system (scipy.linalg.expm)."""
-    from scipy.linalg import expm
-
-    b1, b2, b3 = beta
-    m = np.zeros((5, 5))
-    m[:3, :3] = [[-b1, 1.0, 0.0], [-b2, 0.0, 1.0], [-b3, 0.0, 0.0]]
-    m[:3, 3] = [b1, b2, b3]  # the measurement enters through e = z1 - y
-    m[1, 4] = b0
-    e = expm(m * h)
-    return e[:3, :3], e[:3, 3:]
 
 
 def discrete_matrix(beta, h: float) -> np.ndarray:

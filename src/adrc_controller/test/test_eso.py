@@ -13,7 +13,6 @@ from adrc_controller.eso import (
     eso_update,
     hurwitz_stable,
     small_signal_gains,
-    zoh_matrices,
 )
 from theodolite_common.schema import ParameterError
 from theodolite_plant.config import PlantConfig
@@ -53,12 +52,27 @@ def test_linear_eso_poles(omega0):
         assert abs(pole - math.exp(-omega0 * T)) <= 1.3e-3
 
 
+def _zoh_matrices(beta, b0: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linear ESO solved exactly over one sample with y and u held (zero-order
+    hold): z(k+1) = Ad z(k) + Bd [y, u], from the matrix exponential of the augmented
+    system (scipy.linalg.expm), not from any Euler step."""
+    from scipy.linalg import expm
+
+    b1, b2, b3 = beta
+    m = np.zeros((5, 5))
+    m[:3, :3] = [[-b1, 1.0, 0.0], [-b2, 0.0, 1.0], [-b3, 0.0, 0.0]]
+    m[:3, 3] = [b1, b2, b3]  # the measurement enters through e = z1 - y
+    m[1, 4] = b0
+    e = expm(m * h)
+    return e[:3, :3], e[:3, 3:]
+
+
 @pytest.mark.parametrize("omega0", [15.0, 200.0])
 def test_substeps_approach_the_exact_zero_order_hold_solution(omega0):
     # the ZOH solution comes from the matrix exponential (scipy), not from Euler: the
     # substepped update must converge to it at Euler's first order in h / substeps
     beta, b0, y, u = bandwidth_gains(omega0), 1.7, 0.3, 2.0
-    ad, bd = zoh_matrices(beta, b0, T)
+    ad, bd = _zoh_matrices(beta, b0, T)
     z0 = np.array([0.1, -0.5, 4.0])
     exact = ad @ z0 + bd @ [y, u]
     errors = []
