@@ -56,8 +56,8 @@ def _candidate(G, C, R, V, NOISE, X0, S0, i):
 def _sample(x, S, g, c, res, noise, v, t, held):
     """Sample k of one loop in the node's order: encoder, controller, plant.
 
-    Returns the encoder angle the encoder read (rad) and the voltage the driver
-    applied; ``x`` and ``S`` advance in place. Both kernels run this, so the order of
+    Returns this sample's encoder angle (rad) and the voltage the driver applied;
+    ``x`` and ``S`` advance in place. Both kernels run this, so the order of
     operations exists once. With ``held[2]`` set the controller takes the encoder
     angle and reference of the sample before (``held[0]``, ``held[1]``, then this
     sample's): a fixed-step Euler simulation of controller and plant together, where
