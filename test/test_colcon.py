@@ -180,10 +180,9 @@ class Workspace:
         return dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
 
 
-def _warm_jit_cache(root: Path) -> int:
+def _warm_jit_cache(root: Path) -> None:
     """Copy each package's numba caches from src/ next to the workspace's copies of its
-    modules (install/ and build/); returns how many files were copied."""
-    copied = 0
+    modules (install/ and build/); none there (a fresh clone) is no error."""
     for pkg in NODES:
         caches = sorted((SRC / pkg / pkg / "__pycache__").glob("*.nb[ic]"))
         for init in root.glob(f"*/{pkg}/**/{pkg}/__init__.py") if caches else ():
@@ -192,14 +191,12 @@ def _warm_jit_cache(root: Path) -> int:
             (init.parent / "__pycache__").mkdir(exist_ok=True)
             for f in caches:
                 shutil.copy2(f, init.parent / "__pycache__" / f.name)
-                copied += 1
-    return copied
 
 
 def _build(kind, colcon_venv, tmp_path_factory) -> Workspace:
     ws = Workspace(tmp_path_factory.mktemp(f"colcon-{kind}"), colcon_venv, kind)
     ws.colcon("build", *(["--symlink-install"] if kind == "symlink-install" else []))
-    ws.warmed = _warm_jit_cache(ws.root)
+    _warm_jit_cache(ws.root)
     ws.sourced = ws.sourced_env()
     return ws
 
