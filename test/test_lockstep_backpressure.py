@@ -58,12 +58,29 @@ print("received", len(unique), "first", unique[0], "last", unique[-1], "step", s
 """
 
 
+# The frozen reader's participant lease: Fast DDS drops a participant that stops
+# announcing itself after its lease (~20 s by default), and a writer then stops waiting
+# for it. Under load (two busy loops, two test workers) the lockstep loop ran at ~300
+# samples a second and had not filled its 5000-sample history when the lease ran out:
+# the plant never waited. With a lease of 10 min the freeze is judged by the history
+# alone, at any speed.
+LONG_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="frozen_reader" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseDuration><sec>600</sec></leaseDuration>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+
+
 def _group_signal(proc, sig):
     os.killpg(proc.pid, sig)
 
 
 @contextmanager
-def frozen_reader(processes):
+def frozen_reader(processes, tmp_path):
     """A lockstep plant and controller spun here; a reader of ``encoder`` in a process
     of its own, frozen once it has a sample and thawed on the way out. Yields the
     plant (waiting for the reader once its encoder history is full) and the reader."""
@@ -72,7 +89,11 @@ def frozen_reader(processes):
             context=ctx, parameter_overrides=[SIM_TIME, Parameter("clock_mode", value="lockstep")]
         )
         controller = ControllerNode(context=ctx, parameter_overrides=[SIM_TIME])
-        reader = processes.start([sys.executable, "-c", READER])
+        profile = tmp_path / "long_lease.xml"
+        profile.write_text(LONG_LEASE)
+        env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
+        env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+        reader = processes.start([sys.executable, "-c", READER], env=env)
         with rosutil.Spinner(rosutil.executor(ctx, plant, controller)):
             assert procutil.wait_until(lambda: "first" in procutil.output(reader), 60.0), (
                 procutil.output(reader)
@@ -87,8 +108,8 @@ def frozen_reader(processes):
                 _group_signal(reader, signal.SIGCONT)
 
 
-def test_a_frozen_reader_makes_lockstep_wait_and_then_has_every_sample(processes):
-    with frozen_reader(processes) as (plant, reader):
+def test_a_frozen_reader_makes_lockstep_wait_and_then_has_every_sample(processes, tmp_path):
+    with frozen_reader(processes, tmp_path) as (plant, reader):
         held = plant.samples
         time.sleep(1.0)
         assert plant.samples - held <= 1  # still waiting, not losing
@@ -106,8 +127,10 @@ def test_a_frozen_reader_makes_lockstep_wait_and_then_has_every_sample(processes
     assert received > 5000 + 2000, out
 
 
-def test_a_stopping_node_drops_what_a_frozen_reader_holds_up_instead_of_waiting(processes):
-    with frozen_reader(processes) as (plant, _reader):
+def test_a_stopping_node_drops_what_a_frozen_reader_holds_up_instead_of_waiting(
+    processes, tmp_path
+):
+    with frozen_reader(processes, tmp_path) as (plant, _reader):
         encoder = plant._enc_out
         node_main.STOP.set()  # what Ctrl-C on a node started by node_main.run sets
         try:
