@@ -78,11 +78,33 @@ def test_restarts_each_search_and_the_best_is_kept():
     assert len(fit.restarts) == 3
     assert fit.misfit == min(fit.restarts)
     assert fit.misfit <= fit.table1_misfit + 1e-12  # the first restart holds Table 1's plant
-    # agreement: three within 5 % confirm, a spread of 6 % or fewer than three do not
+    # agreement: three within 5 % of the lowest confirm, a spread of 6 % or fewer than
+    # three do not, and a restart stuck elsewhere does not undo three that agree
     assert dataclasses.replace(fit, restarts=[1.0, 1.02, 1.049]).confirmed
     assert not dataclasses.replace(fit, restarts=[1.0, 1.02, 1.06]).confirmed
     assert not dataclasses.replace(fit, restarts=[1.0, 1.0]).confirmed
+    assert dataclasses.replace(fit, restarts=[1.3, 1.0, 1.04, 2.0, 1.01]).confirmed
+    assert pp.agreeing([1.3, 1.0, 1.04, 2.0, 1.01]) == 3
     assert "unconfirmed" in page._agreement(dataclasses.replace(fit, restarts=[1.0, 2.0, 1.0]))
+    assert "confirmed (3 of 4 within 5 %" in page._agreement(
+        dataclasses.replace(fit, restarts=[1.0, 2.0, 1.01, 1.02])
+    )
+
+
+def test_restarts_go_on_until_three_agree_and_a_fit_resumes_where_it_stopped():
+    small = {"popsize": 2, "maxiter": 1, "quick": True}
+    two = pp.fit("si", "stick", restarts=2, **small)
+    more = pp.fit("si", "stick", restarts=2, max_restarts=5, **small)
+    n = len(more.restarts)
+    assert more.restarts[:2] == two.restarts and 3 <= n <= 5
+    # it stopped at the first count where three agreed, or at the cap
+    assert all(pp.agreeing(more.restarts[:k]) < 3 for k in range(3, n))
+    assert more.confirmed or n == 5
+    # resuming the two-restart fit gives the fit the restarts at once give
+    resumed = pp.fit("si", "stick", restarts=2, max_restarts=5, resume=two, **small)
+    assert resumed.restarts == more.restarts
+    assert resumed.misfit == more.misfit and resumed.evaluations == more.evaluations
+    assert resumed.wall_time > two.wall_time
 
 
 def test_a_search_count_below_one_is_refused_in_one_line(tmp_path, capsys):
@@ -157,6 +179,11 @@ def test_the_readings_page_has_the_rows_it_ran_and_adds_later_ones(tmp_path):
     assert again["readings"][0] == data["readings"][0]
     assert again["readings"][1]["fit"]["eso_substeps"] == 40
     assert "| R3 |" in (tmp_path / "PAPER_READINGS.md").read_text()
+    # --resume goes on with a row's restarts: its first stays, one more is added
+    assert page.main(argv[:-1] + ["R3", "--resume", "--max-restarts", "2"]) == 0
+    on = json.loads((tmp_path / "paper_readings.json").read_text())["readings"]
+    assert on[1]["fit"]["restarts"][:1] == again["readings"][1]["fit"]["restarts"]
+    assert len(on[1]["fit"]["restarts"]) == 2 and on[0] == data["readings"][0]
     # other search settings: the earlier rows are not this study's, none is kept
     assert page.main(argv[:-1] + ["R3", "--seed", "2"]) == 0
     fresh = json.loads((tmp_path / "paper_readings.json").read_text())
@@ -167,6 +194,12 @@ def test_an_unknown_reading_is_refused_in_one_line(tmp_path, capsys):
     assert page.main(["--out", str(tmp_path), "--readings", "--only", "R9"]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown reading R9" in err[0]
+    assert list(tmp_path.iterdir()) == []
+    # nothing to resume from, or no rows named: refused the same way
+    for extra, says in ((["--only", "R1"], "has no fit of R1"), ([], "give --readings --only")):
+        assert page.main(["--out", str(tmp_path), "--readings", "--resume", *extra]) != 0
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
     assert list(tmp_path.iterdir()) == []
     assert {r.id for r in pr.pick(None)} >= {
         "R0",

@@ -304,12 +304,21 @@ class Fit:
 
     @property
     def confirmed(self) -> bool:
-        """At least three restarts agree on the optimum: (max - min) / min <= 5 %."""
-        r = self.restarts
-        return len(r) >= 3 and (max(r) - min(r)) <= CONFIRM * max(min(r), 1e-12)
+        """At least three restarts agree on the optimum (:func:`agreeing`)."""
+        return agreeing(self.restarts) >= AGREE
 
 
-CONFIRM = 0.05  # the restarts' best misfits within 5 % of each other confirm the optimum
+CONFIRM = 0.05  # a restart's best misfit within 5 % of the lowest agrees on the optimum
+AGREE = 3  # restarts that must agree to confirm it
+
+
+def agreeing(misfits: list[float]) -> int:
+    """How many restarts end within :data:`CONFIRM` of the lowest best misfit (the
+    lowest counted): three of them have (max - min) / min <= 5 %."""
+    if not misfits:
+        return 0
+    low = min(misfits)
+    return sum(m - low <= CONFIRM * max(low, 1e-12) for m in misfits)
 
 
 def _search(ev: Evaluator, seed: int, popsize: int, maxiter: int, map_fn, from_table1, progress):
@@ -371,6 +380,8 @@ def fit(
     popsize: int = 8,
     maxiter: int = 25,
     restarts: int = 3,
+    max_restarts: int | None = None,
+    resume: Fit | None = None,
     map_fn=None,
     quick: bool = False,
     progress=None,
@@ -383,7 +394,11 @@ def fit(
     """The best of ``restarts`` independent searches (seeds ``seed``, ``seed + 1``, ...;
     the first from a population that holds Table 1's plant, so the fit is never worse
     than it, the others from random ones), each polished; ``progress(restart,
-    generation, best misfit)`` after each generation. ``limit``, ``free_h0``,
+    generation, best misfit)`` after each generation. Where fewer than three restarts
+    agree (:func:`agreeing`), more run, up to ``max_restarts`` in all. ``resume``: a fit
+    of the same reading and settings to go on from (its restarts count, its best stands
+    unless beaten; a restart's seed is ``seed`` + its number either way, so resuming
+    gives the fit that many restarts at once would). ``limit``, ``free_h0``,
     ``eso_substeps``, ``motor_scale`` and ``continuous_time``: the reading of the
     paper to fit under (:class:`Evaluator`).
 
@@ -398,8 +413,12 @@ def fit(
         eso_substeps=eso_substeps, motor_scale=motor_scale, continuous_time=continuous_time,
     )  # fmt: skip
     t0 = time.perf_counter()
-    found, nfev = [], 0
-    for r in range(max(1, restarts)):
+    found, nfev, spent = _resumed(resume, ev)
+    cap = max(restarts, max_restarts or restarts, 1)
+    while len(found) < max(1, restarts) or (
+        len(found) < cap and agreeing([f[0] for f in found]) < AGREE
+    ):
+        r = len(found)
         report = (lambda g, m, r=r: progress(r, g, m)) if progress else None
         z, misfit, n = _search(ev, seed + r, popsize, maxiter, map_fn, r == 0, report)
         found.append((misfit, z))
@@ -417,7 +436,7 @@ def fit(
         list(ours),
         list(table1),
         nfev,
-        time.perf_counter() - t0,
+        spent + time.perf_counter() - t0,
         [f[0] for f in found],
         limit,
         free_h0,
@@ -425,6 +444,20 @@ def fit(
         motor_scale,
         continuous_time,
     )
+
+
+def _resumed(resume: Fit | None, ev: Evaluator) -> tuple[list, int, float]:
+    """(misfit, point) per restart so far, evaluations, seconds: ``resume``'s, where
+    only its best restart's point is known (the others can only be outdone)."""
+    if resume is None:
+        return [], 0, 0.0
+    v = resume.values
+    x = [v["J"], v["kv"], v["fc"], v["fs"] / v["fc"], v["omega_s"]] + (
+        [v["h0"]] if len(ev.parameters) > len(PARAMETERS) else []
+    )
+    best = _to_search(np.array(x), ev.parameters)
+    found = [(m, best if m == resume.misfit else None) for m in resume.restarts]
+    return found, resume.evaluations, resume.wall_time
 
 
 # -- verdicts ------------------------------------------------------------------------
@@ -449,9 +482,14 @@ def claims_reproduced(fit: Fit, which: str = "ours") -> list[str]:
 
 
 def agreement(f: Fit) -> str:
-    """Whether the restarts confirm the optimum, and their spread, in words."""
-    r = f.restarts
-    if len(r) < 3:
-        return f"unconfirmed ({len(r)} restart{'s' if len(r) != 1 else ''}, 3 needed)"
-    spread = (max(r) - min(r)) / max(min(r), 1e-12)
-    return f"{'confirmed' if f.confirmed else 'unconfirmed'} (spread {100 * spread:.1f} %)"
+    """Whether the restarts confirm the optimum, in words: how many agree, and the
+    spread of the best three."""
+    r = sorted(f.restarts)
+    if len(r) < AGREE:
+        return f"unconfirmed ({len(r)} restart{'s' if len(r) != 1 else ''}, {AGREE} needed)"
+    spread = (r[AGREE - 1] - r[0]) / max(r[0], 1e-12)
+    verdict = "confirmed" if f.confirmed else "unconfirmed"
+    return (
+        f"{verdict} ({agreeing(r)} of {len(r)} within {100 * CONFIRM:.0f} %; "
+        f"best {AGREE} spread {100 * spread:.1f} %)"
+    )

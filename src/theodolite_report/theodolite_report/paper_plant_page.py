@@ -10,7 +10,8 @@ its claim row's tolerance of the paper's number, and a claim when all its target
 (:mod:`.paper_readings`: the TD's h0 free, the voltage limit at the driver, the
 controller or nowhere, ...) and writes ``PAPER_READINGS.md`` and
 ``paper_readings.json``; ``--only`` runs some of them, keeping the rows of the others
-from the folder's earlier run with the same settings.
+from the folder's earlier run with the same settings, and ``--resume`` goes on with
+the restarts of the rows it names where they did not agree (``--max-restarts``).
 """
 
 from __future__ import annotations
@@ -96,8 +97,8 @@ def page(fits: list[pp.Fit], settings: dict) -> str:
         f"(scipy, seeds {settings['seed']} on, population {settings['popsize']} per "
         f"parameter, {settings['maxiter']} generations; the first restart's population "
         "holds Table 1's plant, the others are random), each best point polished by "
-        "Nelder-Mead; an optimum counts as confirmed when the restarts' best misfits lie "
-        f"within {100 * pp.CONFIRM:.0f} % of each other. A target "
+        f"Nelder-Mead; an optimum counts as confirmed when {pp.AGREE} restarts end within "
+        f"{100 * pp.CONFIRM:.0f} % of the lowest misfit. A target "
         "counts as reproduced within its claim's tolerance (15 % unless the claim says "
         "otherwise), a claim when all its targets are. Sweeps as the claims judge them: "
         "no voltage limit; S4 with ±9 V and the paper's own PSO gains (candidate "
@@ -175,6 +176,19 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--restarts", type=int, default=3, help="independent searches (3 confirm an optimum)"
     )
+    ap.add_argument(
+        "--max-restarts",
+        type=int,
+        default=None,
+        help="where fewer than three of the restarts agree, more, up to this many in all "
+        "(default: --restarts)",
+    )
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="with --readings --only: go on from the folder's fits of those readings "
+        "(same settings) instead of starting over: their restarts count",
+    )
     ap.add_argument("--workers", type=int, default=1, help="processes evaluating plants")
     ap.add_argument(
         "--quick", action="store_true", help="3 s episodes and a short polish: a smoke test only"
@@ -201,6 +215,11 @@ def run(args) -> int:
     for name in ("popsize", "maxiter", "restarts", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be at least 1, not {getattr(args, name)}")
+    args.max_restarts = args.max_restarts or args.restarts
+    if args.max_restarts < args.restarts:
+        raise ValueError(f"--max-restarts {args.max_restarts} is below --restarts {args.restarts}")
+    if args.resume and not (args.readings and args.only):
+        raise ValueError("--resume goes on from the rows --only names: give --readings --only")
     out = check_dir(args.out)
     settings = {k: getattr(args, k) for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
     if args.readings:
@@ -237,12 +256,20 @@ def _readings(args, out: Path, settings: dict) -> int:
         def progress(r, g, best):
             print(f"{label}: restart {r + 1}, generation {g}, misfit {best:.4f}", file=sys.stderr)
 
-        return pp.fit(units, friction, map_fn=map_fn, progress=progress, **options)
+        resume = resumed.get(next(r.id for r in readings if r.options == reading))
+        return pp.fit(units, friction, map_fn=map_fn, progress=progress, resume=resume, **options)
 
     search = {k: settings[k] for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
+    search["max_restarts"] = args.max_restarts
     settings = dict(settings, model_units=args.units, friction=args.friction)
     readings = pr.pick(args.only)
     kept = _kept_fits(out, settings, readings, pr.READINGS) if args.only else {}
+    resumed = _kept_fits(out, settings, (), readings) if args.resume else {}
+    if args.resume and (missing := [r.id for r in readings if resumed.get(r.id) is None]):
+        raise ValueError(
+            f"--resume: {out}/paper_readings.json has no fit of {', '.join(missing)} made "
+            "with these settings"
+        )
     with _pool(args.workers) as map_fn:
         done = pr.run(args.units, args.friction, run_fit=fit, readings=readings, **search)
     fresh = {r.id: f for r, f in done}
@@ -316,6 +343,7 @@ def _fits(args, map_fn) -> list:
                     popsize=args.popsize,
                     maxiter=args.maxiter,
                     restarts=args.restarts,
+                    max_restarts=args.max_restarts,
                     map_fn=map_fn,
                     quick=args.quick,
                     progress=progress,

@@ -213,13 +213,14 @@ def page(rows: list[tuple], settings: dict, model_units: str, friction: str) -> 
         "variant of the simulation; under each, Table 1's plant family (J, kv, fc, fs/fc, "
         "ωs; and what the reading frees) is fitted to the paper's numbers as in "
         "[PAPER_PLANT.md](PAPER_PLANT.md): the mean |ln(ours/paper)| over the same "
-        f"targets, {settings['restarts']} independent restarts of differential evolution "
-        f"(seeds {settings['seed']} on, population {settings['popsize']} per parameter, "
-        f"{settings['maxiter']} generations, the first restart's population holding "
-        "Table 1's plant, the others random), each best point polished by Nelder-Mead; "
-        f"an optimum is confirmed when the restarts' best misfits lie within "
-        f"{100 * pp.CONFIRM:.0f} % of each other. Model units {model_units}, friction "
-        f"{friction}.",
+        f"targets, at least {settings['restarts']} independent restarts of differential "
+        f"evolution (seeds {settings['seed']} on, population {settings['popsize']} per "
+        f"parameter, {settings['maxiter']} generations, the first restart's population "
+        "holding Table 1's plant, the others random), each best point polished by "
+        f"Nelder-Mead; an optimum is confirmed when {pp.AGREE} restarts end within "
+        f"{100 * pp.CONFIRM:.0f} % of the lowest misfit, and a row whose restarts did not "
+        "agree had more (`--max-restarts`, `--resume`), each counted in the row and the "
+        f"wall time. Model units {model_units}, friction {friction}.",
         "",
         *table(rows),
         "",
