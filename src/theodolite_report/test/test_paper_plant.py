@@ -168,6 +168,11 @@ def test_the_readings_page_has_the_rows_it_ran_and_adds_later_ones(tmp_path):
     assert "| R2 |" not in md and "not run" not in md
     assert "unconfirmed (1 restart, 3 needed)" in md
     assert "| S2-3 |" in md and "smoke test, not a result" in md
+    assert "closest reading: mean misfit of the claim's targets" in md
+    fit = pp.Fit("paper", "stick", {}, 0.0, 0.0, [t.paper for t in pp.targets()], [], 0, 0.0)
+    assert pr.claim_misfit(fit, "S2-3") == 0.0  # the paper's own numbers
+    off = dataclasses.replace(fit, ours=[2.0 * t.paper for t in pp.targets()])
+    assert abs(pr.claim_misfit(off, "S2-3") - math.log(2.0)) < 1e-12
     data = json.loads((tmp_path / "paper_readings.json").read_text())
     assert [r["id"] for r in data["readings"]] == ["R1", "R4 driver"]
     assert data["readings"][0]["fit"]["continuous_time"] is True

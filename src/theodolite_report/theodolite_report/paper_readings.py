@@ -172,20 +172,31 @@ def table(rows: list[tuple]) -> list[str]:
 VERDICT_CLAIMS = ("S1-2", "S2-3", "S2-5", "S3-1", "S3-2", "S4-4", "S4-7")
 
 
+def claim_misfit(fit: pp.Fit, claim: str) -> float:
+    """The mean |ln(ours/paper)| over one claim's targets, on ``fit``'s plant."""
+    both = [(t, o) for t, o in zip(pp.targets(), fit.ours, strict=True) if t.row == claim]
+    return sum(t.misfit(o) for t, o in both) / len(both)
+
+
 def verdicts(rows: list[tuple]) -> list[str]:
     """Per claim of :data:`VERDICT_CLAIMS`: the readings that reproduce it, or that
-    none tried does, with the best misfit of the readings run."""
+    none tried does, and the reading closest to it (:func:`claim_misfit`); then the
+    best misfit of the readings run."""
     run = [(r, f) for r, f in rows if f is not None]
     if not run:
         return ["No reading was run."]
     best_r, best_f = min(run, key=lambda rf: rf[1].misfit)
     md = [
-        "| claim | reproduced under |",
-        "|---|---|",
+        "| claim | reproduced under | closest reading: mean misfit of the claim's targets |",
+        "|---|---|---|",
     ]
     for cid in VERDICT_CLAIMS:
         by = [r.id for r, f in run if cid in pp.claims_reproduced(f)]
-        md.append(f"| {cid} | {', '.join(by) if by else 'no reading tried reproduces it'} |")
+        near_r, near = min(((r, claim_misfit(f, cid)) for r, f in run), key=lambda rm: rm[1])
+        md.append(
+            f"| {cid} | {', '.join(by) if by else 'no reading tried reproduces it'} | "
+            f"{near_r.id}: {near:.3f} (a factor {math.exp(near):.2f}) |"
+        )
     n = len(best_f.ours)
     most = max(run, key=lambda rf: sum(pp.hits(rf[1])))
     md += [
