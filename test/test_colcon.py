@@ -182,7 +182,9 @@ class Workspace:
 
 def _warm_jit_cache(root: Path) -> None:
     """Copy each package's numba caches from src/ next to the workspace's copies of its
-    modules (install/ and build/); none there (a fresh clone) is no error."""
+    modules (install/ and build/); none there (a fresh clone) is no error. numba takes a
+    cache for a module whose mtime and size are the cached ones, and colcon's copy keeps
+    mtimes to the second only: each copy of a module gets its source's mtime back."""
     for pkg in NODES:
         caches = sorted((SRC / pkg / pkg / "__pycache__").glob("*.nb[ic]"))
         for init in root.glob(f"*/{pkg}/**/{pkg}/__init__.py") if caches else ():
@@ -191,6 +193,11 @@ def _warm_jit_cache(root: Path) -> None:
             (init.parent / "__pycache__").mkdir(exist_ok=True)
             for f in caches:
                 shutil.copy2(f, init.parent / "__pycache__" / f.name)
+            for module in (SRC / pkg / pkg).glob("*.py"):
+                copy = init.parent / module.name
+                if copy.is_file() and copy.read_bytes() == module.read_bytes():
+                    st = module.stat()
+                    os.utime(copy, ns=(st.st_atime_ns, st.st_mtime_ns))
 
 
 def _build(kind, colcon_venv, tmp_path_factory) -> Workspace:
@@ -288,9 +295,19 @@ def test_every_node_starts_from_the_colcon_install(workspace, ros_graph, tmp_pat
             assert proc.poll() is None and name in seen, f"{name}:\n{procutil.output(proc)}"
 
 
-def test_colcon_test_runs_every_package_tests(symlink_ws):
+def _failures(suite) -> list[str]:
+    return [
+        f"{case.get('classname')}::{case.get('name')}: {bad.get('message', '')[:300]}"
+        for case in suite.iter("testcase")
+        for bad in (*case.iter("failure"), *case.iter("error"))
+    ]
+
+
+def test_colcon_test_runs_every_package_tests(symlink_ws, src_tests):
     """`colcon test` runs each package's pytest suite (test extra in setup.py, test
-    dependencies in package.xml), and all of them pass."""
+    dependencies in package.xml): every test this run collected from src/<package>/test
+    runs there, in the colcon install, and passes. In a run that includes this test
+    they run nowhere else (../conftest.py)."""
     ws = symlink_ws
     ws.colcon("test", "--test-result-base", "results", timeout=1200)
     problems = []
@@ -299,8 +316,11 @@ def test_colcon_test_runs_every_package_tests(symlink_ws):
         assert xml.is_file(), f"{pkg}: colcon ran no pytest"
         suite = ET.parse(xml).getroot()
         suite = suite if suite.tag == "testsuite" else suite.find("testsuite")
-        tests, bad = int(suite.get("tests")), int(suite.get("failures")) + int(suite.get("errors"))
-        has_tests = any((SRC / pkg / "test").glob("test_*.py"))
-        if bad or (has_tests and tests == 0):
-            problems.append(f"{pkg}: {tests} tests, {bad} failed")
-    assert not problems, problems
+        tests, skipped = int(suite.get("tests")), int(suite.get("skipped"))
+        if tests - skipped != src_tests[pkg] or skipped:
+            problems.append(
+                f"{pkg}: colcon ran {tests} tests, {skipped} skipped, where this run "
+                f"collected {src_tests[pkg]} from src/{pkg}/test"
+            )
+        problems += [f"{pkg}: {line}" for line in _failures(suite)]
+    assert not problems, "\n".join(problems)

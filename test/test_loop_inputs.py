@@ -2,19 +2,20 @@
 reported: plant and controller as processes on the wall clock, a flood or a second
 publisher from another process or from this one.
 
-A flood is bounded in count and time (FLOOD_SECONDS, FLOOD_LIMIT messages), from a
-Python publisher at full speed (tens of thousands of messages a second on this
-machine, a core of its own). The loop's health during it is compared with the same
-loop just before it, on the same clock, under a decoy flood: the same publisher
-flooding a topic of the same type that only a sink process reads. The machine then
-runs as many busy processes in both windows, so what differs is only who receives
-the flood: on a busy machine (both cores hogged) one more process at full speed
-alone halves the plant's share of a core, which says nothing about the plant.
+A flood is bounded in count and time (FLOOD_SECONDS, FLOOD_LIMIT messages; stopped by
+Ctrl-C once its window is measured), from a Python publisher at full speed (tens of
+thousands of messages a second on this machine, a core of its own). The loop's health
+during it is compared with the same loop just before it, on the same clock, under a
+decoy flood: the same publisher flooding a topic of the same type that only a sink
+process reads. The machine then runs as many busy processes in both windows, so what
+differs is only who receives the flood: on a busy machine (both cores hogged) one more
+process at full speed alone halves the plant's share of a core, which says nothing
+about the plant.
 """
 
 from __future__ import annotations
 
-import subprocess
+import signal
 import sys
 import time
 from pathlib import Path
@@ -38,11 +39,12 @@ START = 60.0  # s: nodes up and the loop running, on a loaded machine
 FLOOD = """
 import sys, time
 import rclpy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64
 from theodolite_common import qos
 topic, seconds, limit = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
 wait = float(sys.argv[4])
-rclpy.init()
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C ends the flood
 node = rclpy.create_node("flood")
 pub = node.create_publisher(Float64, topic, qos.LATCHED if topic == "reference" else qos.LOOP)
 end = time.monotonic() + wait
@@ -50,11 +52,14 @@ while pub.get_subscription_count() == 0 and time.monotonic() < end:
     time.sleep(0.01)
 msg, n = Float64(data=0.25), 0
 print("flooding", flush=True)
-end = time.monotonic() + seconds
-while n < limit and time.monotonic() < end:
-    pub.publish(msg)
-    n += 1
-print(f"sent {n} messages in {seconds:g} s", flush=True)
+t0 = time.monotonic()
+try:
+    while n < limit and time.monotonic() < t0 + seconds:
+        pub.publish(msg)
+        n += 1
+except KeyboardInterrupt:
+    pass
+print(f"sent {n} messages in {time.monotonic() - t0:.1f} s", flush=True)
 """
 
 SINK = """
@@ -137,10 +142,8 @@ def _before_and_during_a_flood(
         try:
             processes.check_alive()
         finally:
-            try:
-                flood.wait(FLOOD_SECONDS + 30.0)
-            except subprocess.TimeoutExpired:
-                flood.stop()
+            # the window is over: the rest of the flood would only burn CPU
+            flood.stop(signal.SIGINT, FLOOD_SECONDS + 30.0)
     if sink is not None:
         sink.stop()
     return *windows, flood
