@@ -48,9 +48,11 @@ if [ "$n_workers" -gt 1 ]; then
   export NUMBA_NUM_THREADS="${NUMBA_NUM_THREADS:-1}"
 fi
 # The whole suite: make the scratch venv test_colcon.py builds with (cached per
-# machine; set-up, like .venv) before the tests start.
+# machine; set-up, like .venv), and compile the numba kernels once (test/warm_jit.py:
+# a fresh clone's first tests would each compile them at once), before the tests start.
 if [ "$#" -eq 0 ] && [ "${#quick[@]}" -eq 0 ]; then
   "$venv/bin/python" test/colcon_env.py >/dev/null
+  "$venv/bin/python" test/warm_jit.py
 fi
 # ROS isolation (domain id per run, localhost discovery) lives in test/conftest.py,
 # so a bare `pytest` gets it too.
