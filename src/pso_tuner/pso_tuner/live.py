@@ -44,6 +44,36 @@ class EpisodeError(RuntimeError):
     """An episode could not be run (service missing, refused, timed out)."""
 
 
+def call(client, request, timeout: float, took_effect=None, attempts: int = 3):
+    """The response of one service call; EpisodeError if the service is not there
+    within ``timeout`` or does not answer within ``timeout`` more.
+
+    A request sent just after discovery can be lost in DDS before the server's reader
+    has matched: asking again is the known remedy. Its answer can be lost the same way
+    (the server's writer not yet matched to this client's reader), and then asking
+    again does the work twice: a request that is not idempotent (a plant reset: two
+    resets make two episodes, and the client waits for the first, long gone) gives
+    ``took_effect``, true once the client sees the request's effect, and is then not
+    asked again: the result is None when only the effect came."""
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise EpisodeError(f"service {client.srv_name} not available")
+    per_attempt = timeout / attempts
+    for _ in range(attempts):
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _, done=done: done.set())
+        if took_effect is None:
+            answered = done.wait(per_attempt)
+        else:
+            answered = wait_until(lambda d=done: d.is_set() or took_effect(), per_attempt)
+        if done.is_set():
+            return future.result()
+        client.remove_pending_request(future)
+        if answered:
+            return None  # the effect is there, its answer is not
+    raise EpisodeError(f"service {client.srv_name} did not answer in {timeout:g} s")
+
+
 def parameter(name: str, value) -> ParameterMsg:
     """An rcl_interfaces Parameter message for a Python value."""
     return Parameter(name, value=value).to_parameter_msg()
@@ -208,22 +238,8 @@ class EpisodeClient:
                 f"from the controller within {timeout:g} s"
             )
 
-    def _call(self, client, request, attempts: int = 3, timeout: float | None = None):
-        """The response of one service call; EpisodeError if there is none in time.
-        ``timeout`` (default: the client's) bounds the whole call, also after abort()."""
-        timeout = self.timeout if timeout is None else timeout
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise EpisodeError(f"service {client.srv_name} not available")
-        for _ in range(attempts):
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda _, done=done: done.set())
-            # a request sent just after discovery can be lost in DDS before the
-            # server's reader has matched; asking again is the known remedy
-            if done.wait(timeout / attempts):
-                return future.result()
-            client.remove_pending_request(future)
-        raise EpisodeError(f"service {client.srv_name} did not answer in {timeout:g} s")
+    def _call(self, client, request, timeout: float | None = None, took_effect=None):
+        return call(client, request, self.timeout if timeout is None else timeout, took_effect)
 
     def get_values(self, which: str, names, timeout: float | None = None) -> dict:
         """Current values of parameters ``names`` of the ``controller`` or ``plant``."""
@@ -270,15 +286,23 @@ class EpisodeClient:
             c.reset(self.last_episode + 1, n_samples, math.ceil(min_fraction * n_samples), end)
             if self._aborted.is_set():
                 c.done.set()
-        res = self._call(self._reset, Trigger.Request())
-        if not res.success:
+        expected = c.episode
+        res = self._call(
+            self._reset, Trigger.Request(), took_effect=lambda: self.last_episode >= expected
+        )
+        if res is not None and not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
         done = c.done.wait(timeout if timeout is not None else self.timeout + n_samples * 0.01)
         self._check_aborted()
         if not done and c.pairs < min_fraction * n_samples:
             episode, c.episode = c.episode, -1
+            elsewhere = (
+                f" (the plant's samples are of episode {self.last_episode})"
+                if self.last_episode != episode
+                else ""
+            )
             raise EpisodeError(
-                f"episode {episode}: {c.pairs} of {n_samples} samples arrived in time"
+                f"episode {episode}: {c.pairs} of {n_samples} samples arrived in time{elsewhere}"
             )
         with c.lock:
             episode = c.episode

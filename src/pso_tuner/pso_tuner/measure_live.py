@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 
 from theodolite_common import diagnostics, qos
 
-from .live import EpisodeError, parameter, value_of
+from .live import EpisodeError, call, parameter, value_of
 
 EXCITATION = (
     "excitation",
@@ -85,19 +85,8 @@ class Loop:
         self._reset = node.create_client(Trigger, f"{plant}/reset")
         self.progress = _Progress(node)
 
-    def _call(self, client, request, attempts: int = 3):
-        if not client.wait_for_service(timeout_sec=self.timeout):
-            raise EpisodeError(f"service {client.srv_name} not available")
-        for _ in range(attempts):
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda _, done=done: done.set())
-            # a request sent just after discovery can be lost before the server's
-            # reader has matched: asking again is the known remedy
-            if done.wait(self.timeout / attempts):
-                return future.result()
-            client.remove_pending_request(future)
-        raise EpisodeError(f"service {client.srv_name} did not answer in {self.timeout:g} s")
+    def _call(self, client, request, took_effect=None):
+        return call(client, request, self.timeout, took_effect)
 
     def get(self, names) -> dict:
         names = list(names)
@@ -126,8 +115,9 @@ class Loop:
         p = self.progress
         p.arm()
         start = time.monotonic()
-        res = self._call(self._reset, Trigger.Request())
-        if not res.success:
+        # the episode has begun once the controller's t goes back: no second reset then
+        res = self._call(self._reset, Trigger.Request(), took_effect=lambda: p.started)
+        if res is not None and not res.success:
             raise EpisodeError(f"plant reset refused: {res.message}")
         end = (n - 1) * sample_time - 1e-9
         deadline = start + timeout
