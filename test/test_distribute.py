@@ -95,3 +95,21 @@ def test_the_in_process_path_imports_no_dask():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_the_paper_plant_fit_on_the_cluster_is_the_in_process_fit(cluster, tmp_path):
+    """``theodolite-paper-plant --dask``: the same fit, its neighbourhood too."""
+    import json
+
+    from theodolite_report import paper_plant_page as page
+
+    argv = ["--readings", "--quick", "--popsize", "1", "--maxiter", "2", "--restarts", "1",
+            "--only", "R4 driver"]  # fmt: skip
+    fits = []
+    for where, extra in (("here", []), ("there", ["--dask", cluster.scheduler_address])):
+        assert page.main(["--out", str(tmp_path / where), *argv, *extra]) == 0
+        data = json.loads((tmp_path / where / "paper_readings.json").read_text())
+        fit = data["readings"][0]["fit"]
+        fits.append({k: v for k, v in fit.items() if k != "wall_time"})
+    assert fits[1] == fits[0]
+    assert fits[0]["evaluations"] > 0 and len(fits[0]["around"]) == 2

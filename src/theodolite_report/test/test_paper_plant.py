@@ -177,6 +177,8 @@ def test_the_readings_page_has_the_rows_it_ran_and_adds_later_ones(tmp_path):
     assert [r["id"] for r in data["readings"]] == ["R1", "R4 driver"]
     assert data["readings"][0]["fit"]["continuous_time"] is True
     assert data["readings"][1]["fit"]["limit"] == "driver"
+    assert [len(a) for a in data["readings"][0]["fit"]["around"]] == [3, 3]
+    assert "Confirmed best misfit of each reading" in md and "R1 none (its best" in md
     # a later --only adds its rows to the folder's study and keeps the others as they were
     assert page.main(argv[:-1] + ["R3"]) == 0
     again = json.loads((tmp_path / "paper_readings.json").read_text())

@@ -301,6 +301,8 @@ class Fit:
     eso_substeps: int = 1  # Euler steps of the ESO per sample
     motor_scale: dict | None = None  # factors on the plant's motor constants
     continuous_time: bool = False  # one Euler simulation of controller and plant
+    #: [radius, median, lowest misfit] around the best point (paper_confirm.neighbourhood)
+    around: list | None = None
 
     @property
     def confirmed(self) -> bool:
@@ -446,16 +448,21 @@ def fit(
     )
 
 
+def search_point(values: dict, parameters) -> np.ndarray:
+    """The point of the search space (``parameters``') of a fit's ``values``."""
+    v = values
+    x = [v["J"], v["kv"], v["fc"], v["fs"] / v["fc"], v["omega_s"]]
+    return _to_search(
+        np.array(x + ([v["h0"]] if len(parameters) > len(PARAMETERS) else [])), parameters
+    )
+
+
 def _resumed(resume: Fit | None, ev: Evaluator) -> tuple[list, int, float]:
     """(misfit, point) per restart so far, evaluations, seconds: ``resume``'s, where
     only its best restart's point is known (the others can only be outdone)."""
     if resume is None:
         return [], 0, 0.0
-    v = resume.values
-    x = [v["J"], v["kv"], v["fc"], v["fs"] / v["fc"], v["omega_s"]] + (
-        [v["h0"]] if len(ev.parameters) > len(PARAMETERS) else []
-    )
-    best = _to_search(np.array(x), ev.parameters)
+    best = search_point(resume.values, ev.parameters)
     found = [(m, best if m == resume.misfit else None) for m in resume.restarts]
     return found, resume.evaluations, resume.wall_time
 
@@ -479,17 +486,3 @@ def claims_reproduced(fit: Fit, which: str = "ours") -> list[str]:
     for t, ok in zip(targets(), hits(fit, which), strict=True):
         by_row.setdefault(t.row, []).append(ok)
     return [rid for rid, oks in by_row.items() if all(oks)]
-
-
-def agreement(f: Fit) -> str:
-    """Whether the restarts confirm the optimum, in words: how many agree, and the
-    spread of the best three."""
-    r = sorted(f.restarts)
-    if len(r) < AGREE:
-        return f"unconfirmed ({len(r)} restart{'s' if len(r) != 1 else ''}, {AGREE} needed)"
-    spread = (r[AGREE - 1] - r[0]) / max(r[0], 1e-12)
-    verdict = "confirmed" if f.confirmed else "unconfirmed"
-    return (
-        f"{verdict} ({agreeing(r)} of {len(r)} within {100 * CONFIRM:.0f} %; "
-        f"best {AGREE} spread {100 * spread:.1f} %)"
-    )

@@ -27,8 +27,9 @@ from pathlib import Path
 from theodolite_common.cli import doc_parser, one_line
 from theodolite_common.outputs import OutputError, check_dir, replacing
 
+from . import paper_confirm as confirm
 from . import paper_plant as pp
-from .paper_plant import agreement as _agreement
+from .paper_confirm import agreement as _agreement
 from .paper_plant import claims_reproduced, hits
 from .study import FRICTIONS, fnum
 
@@ -191,6 +192,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--workers", type=int, default=1, help="processes evaluating plants")
     ap.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="Dask scheduler (tcp://host:8786) whose workers evaluate the plants, each "
+        "generation split into one batch per worker (instead of --workers)",
+    )
+    ap.add_argument(
         "--quick", action="store_true", help="3 s episodes and a short polish: a smoke test only"
     )
     ap.add_argument(
@@ -215,6 +222,8 @@ def run(args) -> int:
     for name in ("popsize", "maxiter", "restarts", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be at least 1, not {getattr(args, name)}")
+    if args.dask and args.workers > 1:
+        raise ValueError("--dask and --workers: give one (the Dask workers evaluate the plants)")
     args.max_restarts = args.max_restarts or args.restarts
     if args.max_restarts < args.restarts:
         raise ValueError(f"--max-restarts {args.max_restarts} is below --restarts {args.restarts}")
@@ -224,7 +233,7 @@ def run(args) -> int:
     settings = {k: getattr(args, k) for k in ("seed", "popsize", "maxiter", "restarts", "quick")}
     if args.readings:
         return _readings(args, out, settings)
-    with _pool(args.workers) as map_fn:
+    with _pool(args.workers, args.dask) as map_fn:
         fits = _fits(args, map_fn)
     best = min(fits, key=lambda f: f.misfit)
     figure(best, out / "paper_plant.png")
@@ -270,14 +279,18 @@ def _readings(args, out: Path, settings: dict) -> int:
             f"--resume: {out}/paper_readings.json has no fit of {', '.join(missing)} made "
             "with these settings"
         )
-    with _pool(args.workers) as map_fn:
+    with _pool(args.workers, args.dask) as map_fn:
         done = pr.run(args.units, args.friction, run_fit=fit, readings=readings, **search)
-    fresh = {r.id: f for r, f in done}
-    rows = [
-        (r, fresh[r.id] if r.id in fresh else kept.get(r.id))
-        for r in pr.READINGS
-        if r.id in fresh or r.id in kept or not args.only
-    ]
+        fresh = {r.id: f for r, f in done}
+        rows = [
+            (r, fresh[r.id] if r.id in fresh else kept.get(r.id))
+            for r in pr.READINGS
+            if r.id in fresh or r.id in kept or not args.only
+        ]
+        for _, f in rows:
+            if f is not None and f.around is None:
+                # a kept row of an earlier run gets its neighbourhood too
+                f.around = confirm.neighbourhood(f, quick=args.quick, map_fn=map_fn)
     data = {
         "settings": settings,
         "readings": [
@@ -315,13 +328,53 @@ def _kept_fits(out: Path, settings: dict, picked, readings) -> dict:
 
 
 @contextlib.contextmanager
-def _pool(workers: int):
-    """A map over ``workers`` spawned processes (None: this one)."""
+def _pool(workers: int, dask: str | None = None):
+    """A map over ``workers`` spawned processes, or over the workers of the Dask
+    scheduler at ``dask`` (None: this process)."""
+    if dask:
+        with _dask_map(dask) as map_fn:
+            yield map_fn
+        return
     if workers <= 1:
         yield None
         return
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
         yield pool.map
+
+
+@contextlib.contextmanager
+def _dask_map(address: str):
+    """``map(func, items)`` over a Dask cluster's workers: the items cut into one chunk
+    per worker, each evaluated on its worker as one batch (:func:`_chunk`)."""
+    import numpy as np
+    from dask.distributed import Client
+
+    try:
+        client = Client(address, timeout=30)
+    except (OSError, TimeoutError) as err:
+        raise ValueError(f"--dask {address}: no Dask scheduler there ({err})") from None
+
+    def map_fn(func, items):
+        items = list(items)
+        n = min(max(1, len(client.nthreads())), len(items))
+        cuts = np.linspace(0, len(items), n + 1).round().astype(int)
+        parts = [items[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
+        futures = [client.submit(_chunk, func, part, pure=False) for part in parts]
+        return [y for part in client.gather(futures) for y in part]
+
+    try:
+        yield map_fn
+    finally:
+        client.close()
+
+
+def _chunk(func, items) -> list:
+    """``func`` of each item on a Dask worker; a population's misfits as one batch."""
+    if isinstance(func, pp._Objective):
+        return pp._BatchMap(func.evaluator)(func, items)
+    if getattr(func, "__func__", None) is pp.Evaluator.measure:
+        return func.__self__.measure_many(items)
+    return [func(x) for x in items]
 
 
 def _fits(args, map_fn) -> list:

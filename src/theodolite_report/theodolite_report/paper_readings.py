@@ -15,7 +15,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from . import paper_confirm as confirm
 from . import paper_plant as pp
+from .paper_confirm import agreement, confirmed_level, narrow
 from .study import fnum
 
 
@@ -162,7 +164,7 @@ def table(rows: list[tuple]) -> list[str]:
             head
             + f"{vals} | {f.table1_misfit:.3f} → {f.misfit:.3f} | "
             + ", ".join(f"{m:.3f}" for m in f.restarts)
-            + f" | {pp.agreement(f)} | {n_t1} → {n_fit} of {len(f.ours)} | "
+            + f" | {agreement(f)} | {n_t1} → {n_fit} of {len(f.ours)} | "
             + f"{', '.join(pp.claims_reproduced(f)) or 'none'} |"
         )
     return md
@@ -210,8 +212,21 @@ def verdicts(rows: list[tuple]) -> list[str]:
             if sum(pp.hits(most[1])) >= 16
             else f"None of the readings tried reproduces 16 of the {n} targets."
         ),
+        "",
+        f"Confirmed best misfit of each reading (the lowest that {pp.AGREE} restarts reach "
+        f"within {100 * pp.CONFIRM:.0f} %): " + "; ".join(_confirmed(r, f) for r, f in run) + ".",
     ]
     return md
+
+
+def _confirmed(r: Reading, f: pp.Fit) -> str:
+    level = confirmed_level(f.restarts)
+    text = f"{r.id} {'none' if level is None else f'{level:.3f}'}"
+    if f.confirmed:
+        return text
+    alone = ", in a narrow well" if narrow(f) else ""
+    found = sum(m <= (1 + pp.CONFIRM) * f.misfit for m in f.restarts)
+    return text + f" (its best, {f.misfit:.3f}, reached by {found} of {len(f.restarts)}{alone})"
 
 
 def page(rows: list[tuple], settings: dict, model_units: str, friction: str) -> str:
@@ -231,7 +246,13 @@ def page(rows: list[tuple], settings: dict, model_units: str, friction: str) -> 
         f"Nelder-Mead; an optimum is confirmed when {pp.AGREE} restarts end within "
         f"{100 * pp.CONFIRM:.0f} % of the lowest misfit, and a row whose restarts did not "
         "agree had more (`--max-restarts`, `--resume`), each counted in the row and the "
-        f"wall time. Model units {model_units}, friction {friction}.",
+        "wall time. A best point in a narrow well is marked: the median misfit of "
+        f"{confirm.POINTS} plants in random directions {100 * confirm.RADII[0]:g} % of each "
+        f"search range away more than {100 * pp.CONFIRM:.0f} % above it (the misfit is "
+        "stepwise: times are whole samples, a target never reached counts as a factor of "
+        "10). A restart lands in such a well rarely; the confirmed best misfit of a row is "
+        "the lowest that three restarts reach within "
+        f"{100 * pp.CONFIRM:.0f} %. Model units {model_units}, friction {friction}.",
         "",
         *table(rows),
         "",
