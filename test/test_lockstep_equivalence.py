@@ -46,6 +46,13 @@ def _episodes(ctx, sc, nodes=()) -> dict:
     out = {}
     with rosutil.Spinner(rosutil.executor(ctx, *nodes, client_node)):
         n = sc.n_samples(DURATION)
+        # the plant holds at each episode's end from the next reset on, as the tuner runs
+        # it: one that ran on filled the client's deep queues with samples of the episode
+        # just collected, and on a loaded machine the client spent the next episode's
+        # timeout reading them (seen: 463 of 2000 samples in 100 s, the plant 20000 on)
+        client.wait_ready()
+        ok, reason = client.set_values("plant", {"episode_samples": n})
+        assert ok, reason
         for key in CANDIDATES:
             ok, reason = client.set_gains(
                 controller_values(sc.candidate(key).controller, sc.reference)

@@ -14,6 +14,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <!-- the paper study's plants on a Dask cluster (theodolite-paper-plant, option dask), no rosdep key: pip install dask[distributed] -->
 
   <test_depend>python3-pytest</test_depend>
 
