@@ -63,7 +63,11 @@ def _package_of(item) -> str | None:
 
 
 def _slow_or_process(item) -> bool:
-    return any(item.get_closest_marker(m) is not None for m in ("process", "slow"))
+    if any(item.get_closest_marker(m) is not None for m in ("process", "slow")):
+        return True
+    # a package's own tests carry no marker of this workspace (`colcon test` runs them
+    # without its marker list): a module names its slow tests in SLOW instead
+    return getattr(item, "originalname", item.name) in getattr(item.module, "SLOW", ())
 
 
 @pytest.hookimpl(trylast=True)  # after -k and -m have chosen

@@ -14,6 +14,8 @@ from pso_tuner import analysis, sim, tuning
 from theodolite_plant.config import PlantConfig
 
 W0, WC = 20.0, 5.0
+#: not in scripts/test.sh --quick (../../../conftest.py): python-control's grid, 9 s
+SLOW = {"test_margins_agree_with_python_controls_frequency_data_margins"}
 LINEAR = ControllerConfig(
     law="nlsef", eso="linear", omega_o=W0, omega_c=WC, alpha1=1.0, alpha2=1.0, b0=1.7
 )

@@ -16,6 +16,9 @@ from theodolite_report import paper_plant_page as page
 from theodolite_report import paper_readings as pr
 from theodolite_report.claims import CLAIMS
 
+#: not in scripts/test.sh --quick (../../../conftest.py): four command runs, 12 s
+SLOW = {"test_the_readings_page_has_the_rows_it_ran_and_adds_later_ones"}
+
 
 def test_targets_are_the_claim_rows_numbers():
     tg = pp.targets()

@@ -11,6 +11,13 @@ import pytest
 from theodolite_report import reproduce
 
 ROOT = Path(__file__).resolve().parents[3]
+#: not in scripts/test.sh --quick (../../../conftest.py): the quick report takes 13 s
+SLOW = {
+    "test_quick_report_lists_every_claim_with_a_verdict",
+    "test_quick_report_figures_exist_and_cover_every_variant",
+    "test_quick_report_results_json",
+    "test_quick_report_has_the_loop_margins_of_s1_and_s2",
+}
 CLAIM_IDS = (
     [f"S1-{i}" for i in range(1, 5)]
     + [f"S2-{i}" for i in range(1, 7)]
