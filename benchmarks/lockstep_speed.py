@@ -40,7 +40,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import anchor  # noqa: E402
 import graphproc  # noqa: E402
-from loop_health import LOOP_TOPICS, controller_params  # noqa: E402
+from loop_health import controller_params  # noqa: E402
+from loop_health_figures import LOOP_TOPICS  # noqa: E402
 
 from theodolite_common.isolation import claim_domain  # noqa: E402
 from theodolite_common.processes import Processes, interrupt_on_sigterm  # noqa: E402

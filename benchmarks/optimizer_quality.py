@@ -140,7 +140,8 @@ def problem(iterations: int, particles: int):
     return sc, base, ref, settings
 
 
-def make_fitness(sc, base, ref, settings, objective: str):
+def make_fitness(sc, base, ref, settings, kind: str):
+    """The fitness of objective ``kind`` ("plain" or "screened") over a swarm's rows."""
     batch = sim.make_batch(
         sc.plant,
         np.tile(base.gains(), (settings.particles, 1)),
@@ -148,7 +149,7 @@ def make_fitness(sc, base, ref, settings, objective: str):
         initial_angle=sc.reference.initial,
     )
     fit = objective.EpisodeFitness(batch, settings.parameters, base, screen=settings.screen)
-    return fit if objective == "plain" else SmallSignalConstraint(fit)
+    return fit if kind == "plain" else SmallSignalConstraint(fit)
 
 
 def parse_spec(spec: str) -> tuple[str, dict]:
@@ -238,6 +239,32 @@ def load_average() -> str:
     return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def _long_runs(args, sc, base, ref, settings, objectives, specs, runs) -> list[dict]:
+    """The known points and ``args.long`` runs of ``args.long_factor`` times the budget
+    per objective (of ``args.long_method``, else the method of the lowest median)."""
+    extra: list[dict] = []
+    for obj in objectives:
+        extra += known_points(sc, base, ref, settings, obj)
+        if args.long:
+            mine = [r for r in runs if r["objective"] == obj]
+            by_spec = {s: statistics.median(r["best_deg"] for r in mine if r["spec"] == s)
+                       for s in specs}  # fmt: skip
+            spec = args.long_method or min(by_spec, key=by_spec.get)
+            for seed in range(args.long):
+                r = run_one(
+                    sc, base, ref, settings, obj, spec, 1000 + seed,
+                    iterations=args.iterations * args.long_factor,
+                )  # fmt: skip
+                r["spec"] = f"long {spec} x{args.long_factor}"
+                extra.append(r)
+                print(
+                    f"  {obj:8s} {r['spec']:24s} seed {1000 + seed}: "
+                    f"W = {r['best_deg']:.5f} deg s^2, {r['wall_s']:.1f} s",
+                    flush=True,
+                )
+    return extra
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     default = ["pso", "de", "de:strategy=best1bin,finish_share=0,space=linear"]
@@ -284,26 +311,7 @@ def main(argv=None) -> int:
                     f"at ({x}), {r['wall_s']:.1f} s",
                     flush=True,
                 )
-    extra: list[dict] = []
-    for obj in objectives:
-        extra += known_points(sc, base, ref, settings, obj)
-        if args.long:
-            mine = [r for r in runs if r["objective"] == obj]
-            by_spec = {s: statistics.median(r["best_deg"] for r in mine if r["spec"] == s)
-                       for s in specs}  # fmt: skip
-            spec = args.long_method or min(by_spec, key=by_spec.get)
-            for seed in range(args.long):
-                r = run_one(
-                    sc, base, ref, settings, obj, spec, 1000 + seed,
-                    iterations=args.iterations * args.long_factor,
-                )  # fmt: skip
-                r["spec"] = f"long {spec} x{args.long_factor}"
-                extra.append(r)
-                print(
-                    f"  {obj:8s} {r['spec']:24s} seed {1000 + seed}: "
-                    f"W = {r['best_deg']:.5f} deg s^2, {r['wall_s']:.1f} s",
-                    flush=True,
-                )
+    extra = _long_runs(args, sc, base, ref, settings, objectives, specs, runs)
     figures = {"best_known": {}, "best_known_x": {}, "summary": {}}
     for obj in objectives:
         pool = [r for r in runs + extra if r["objective"] == obj]

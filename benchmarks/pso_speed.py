@@ -227,7 +227,7 @@ def compare(sc, settings, base, ref, swarms: int = 4):
         )
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--iterations", type=int, default=250)
     ap.add_argument("--particles", type=int, default=30)
@@ -253,7 +253,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-prune", action="store_true", help="PSO without the early exit")
     ap.add_argument("--compare", action="store_true", help="also time the other loop shapes")
     ap.add_argument("--markdown", help="put this run's output into FILE's pso_speed.py block")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     if args.markdown:
         tee = sys.stdout = Tee(sys.stdout)
 
@@ -312,13 +316,19 @@ def main(argv=None) -> int:
         compare(sc, settings, base, ref)
     print(f"load average after: {load()}")
     if args.markdown:
-        sys.stdout = tee.out
-        argv = list(sys.argv[1:] if argv is None else argv)
-        i = argv.index("--markdown") if "--markdown" in argv else None
-        shown = argv[:i] + argv[i + 2 :] if i is not None else argv
-        write_markdown(args.markdown, "".join(tee.parts), shown)
-        print(f"wrote the figures into {args.markdown}")
+        _write_block(args.markdown, tee, argv)
     return 0
+
+
+def _write_block(path: str, tee, argv) -> None:
+    """This run's output into ``path``'s pso_speed.py block, with the arguments it ran
+    with (but --markdown)."""
+    sys.stdout = tee.out
+    argv = list(sys.argv[1:] if argv is None else argv)
+    i = argv.index("--markdown") if "--markdown" in argv else None
+    shown = argv[:i] + argv[i + 2 :] if i is not None else argv
+    write_markdown(path, "".join(tee.parts), shown)
+    print(f"wrote the figures into {path}")
 
 
 if __name__ == "__main__":

@@ -164,6 +164,34 @@ def main(argv=None) -> int:
     print(f"ratio robust/nominal: {ratio:.2f}x for {V} variations "
           f"(goal <= {GOAL_RATIO:g}x: {'met' if ok_time else 'NOT met'})")  # fmt: skip
 
+    rows, ok_worst = _fresh_table(sc, nominal, rob, V, n_check, ref)
+
+    cluster = None
+    if args.dask or args.local_cluster:
+        cluster = on_cluster(args, sc, s, rob)
+        print(f"\nrobust tuning on {cluster['address']} ({cluster['workers']} workers): "
+              f"{cluster['wall_s']:.2f} s, "
+              f"{'identical to' if cluster['identical'] else 'DIFFERENT from'} "
+              "the in-process run")  # fmt: skip
+    print(f"\nload average after: {load()}")
+    if args.json:
+        _write_json(
+            args,
+            sc,
+            s,
+            V,
+            n_check,
+            (t_nom, t_rob, ratio, c_nom, c_rob),
+            (ok_time, ok_worst),
+            rows,
+            cluster,
+        )
+    return 0 if ok_time and ok_worst and (cluster is None or cluster["identical"]) else 1
+
+
+def _fresh_table(sc, nominal, rob, V: int, n_check: int, ref) -> tuple[dict, bool]:
+    """Both gains on the tuning variations and on ``n_check`` fresh ones, printed as a
+    table: (the rows, whether the robust gains' worst fresh score beats the nominal's)."""
     rows = {}
     for name, res in (("nominal", nominal), ("robust", rob)):
         g = res.info["gains"]
@@ -195,30 +223,25 @@ def main(argv=None) -> int:
           f"worst {rows['robust']['fresh_variations']['worst']:.5f} vs "
           f"{rows['nominal']['fresh_variations']['worst']:.5f} deg s^2 "
           f"(goal robust < nominal: {'met' if ok_worst else 'NOT met'})")  # fmt: skip
+    return rows, ok_worst
 
-    cluster = None
-    if args.dask or args.local_cluster:
-        cluster = on_cluster(args, sc, s, rob)
-        print(f"\nrobust tuning on {cluster['address']} ({cluster['workers']} workers): "
-              f"{cluster['wall_s']:.2f} s, "
-              f"{'identical to' if cluster['identical'] else 'DIFFERENT from'} "
-              "the in-process run")  # fmt: skip
-    print(f"\nload average after: {load()}")
-    if args.json:
-        out = {
-            "scenario": sc.id, "iterations": s.iterations, "particles": s.particles,
-            "seed": s.seed, "variations": V, "check_variations": n_check,
-            "spread_seed": sc.spread.seed, "check_seed": sc.spread.check_seed,
-            "machine": machine(), "load_after": load(),
-            "nominal_wall_s": t_nom, "robust_wall_s": t_rob, "ratio": ratio,
-            "nominal_cpu_s": c_nom, "robust_cpu_s": c_rob, "repeat": args.repeat,
-            "goal_ratio": GOAL_RATIO, "ratio_met": ok_time, "worst_met": ok_worst,
-            "gains": rows, "cluster": cluster,
-        }  # fmt: skip
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(out, f, indent=1)
-        print(f"wrote {args.json}")
-    return 0 if ok_time and ok_worst and (cluster is None or cluster["identical"]) else 1
+
+def _write_json(args, sc, s, V, n_check, times, met, rows, cluster) -> None:
+    t_nom, t_rob, ratio, c_nom, c_rob = times
+    ok_time, ok_worst = met
+    out = {
+        "scenario": sc.id, "iterations": s.iterations, "particles": s.particles,
+        "seed": s.seed, "variations": V, "check_variations": n_check,
+        "spread_seed": sc.spread.seed, "check_seed": sc.spread.check_seed,
+        "machine": machine(), "load_after": load(),
+        "nominal_wall_s": t_nom, "robust_wall_s": t_rob, "ratio": ratio,
+        "nominal_cpu_s": c_nom, "robust_cpu_s": c_rob, "repeat": args.repeat,
+        "goal_ratio": GOAL_RATIO, "ratio_met": ok_time, "worst_met": ok_worst,
+        "gains": rows, "cluster": cluster,
+    }  # fmt: skip
+    with open(args.json, "w", encoding="utf-8") as f:
+        json.dump(out, f, indent=1)
+    print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":
