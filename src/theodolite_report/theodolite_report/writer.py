@@ -115,7 +115,10 @@ def summary(claims: list[Claim]) -> str:
         )
     return text + (
         " Which plant of the family the paper simulated, fitted to its numbers: "
-        "[PAPER_PLANT.md](PAPER_PLANT.md). How the simulator is made fast: [SPEED.md](SPEED.md). "
+        "[PAPER_PLANT.md](PAPER_PLANT.md); the same under each reading of its text (the "
+        "controller's side too), with the claims each turns and the verdicts of the times "
+        "not reproduced here: [PAPER_READINGS.md](PAPER_READINGS.md). "
+        "How the simulator is made fast: [SPEED.md](SPEED.md). "
         "Gains tuned over the plant's spread against the nominal tuning, on fresh plants: "
         "[ROBUST.md](ROBUST.md)."
     )
