@@ -66,7 +66,7 @@ NLSEF_BOX = (("kp", "kd", "beta1", "beta2", "beta3"),
 #: method name -> (optimizers method, budget factor of DEFAULT's iterations)
 METHODS = {"portfolio": ("portfolio", 2), "pso": ("pso", 1), "de": ("de", 1)}
 #: a method's version in the cache key: bumped when its code changes what it finds
-VERSION = {"portfolio": "4", "pso": "1", "de": "1"}
+VERSION = {"portfolio": "5", "pso": "1", "de": "1"}
 #: the best-known search: (method, budget factor, seed), seeds no benchmark run uses,
 #: run in turn until an instance's runs total SEARCHED x the default budget
 SEARCH = (("de", 5, 1000), ("portfolio", 5, 1001), ("pso", 5, 1002), ("de", 5, 1003))

@@ -4,9 +4,9 @@
 (m x D positions -> m scores) inside the box ``settings.lower .. upper``:
 
 - ``"portfolio"`` (the default): DE restarts, a main DE run from their best points,
-  then random points and a pattern-search polish on one budget (:mod:`portfolio`): it
-  finds the narrow good wells and thin slabs a single run misses (BENCHMARKS.md "Tuning
-  over problem instances").
+  random points with a pattern-search polish, then a walk along the best valley's floor
+  (:mod:`valley`), on one budget (:mod:`portfolio`): it finds the narrow good wells and
+  thin sheets a single run misses (BENCHMARKS.md "Tuning over problem instances").
 - ``"pso"``: the paper's PSO, :func:`pso.minimize` itself (for the reproduction;
   bit-identical to calling it directly).
 - ``"de"``: scipy's differential evolution on log-scaled gains (:mod:`de`).

@@ -1,39 +1,46 @@
-"""A portfolio on one budget: restarts of DE, then random points and a pattern-search polish.
+"""A portfolio on one budget: restarts of DE, random points with a pattern search, and
+a walk along the best valley's floor.
 
 One run of any global optimiser lands in a wide poor basin most of the time where the
 good gains are rare (a narrow well of the ITAE): the issue the tuning benchmark
 measures over many plants (BENCHMARKS.md "Tuning over problem instances"). On NTSM
-plants in SI units the good gains lie in thin slabs: the shaft's first stop lands
-within a count of the target and the loop holds it, a few thousandths of the log box
-off that the ESO winds up, the shaft breaks away and hunts (a plateau 1000x higher).
-About one random point in a thousand lands in such a slab, and inside it the score is
-a V whose floor is some 1e-6 of the box wide. The portfolio spends the
-``iterations x particles`` budget in three parts (``shares``):
+plants in SI units the good gains lie on thin sheets: the shaft's first stop lands on
+the target and the loop holds it; a few thousandths of the log box off, the ESO winds
+up, the shaft breaks away and hunts (a plateau 1000x higher). Across a sheet the score
+is a V some 1e-6 of the box wide at its floor; along it the score falls towards where
+the sheet meets a face of the box. The portfolio spends the ``iterations x particles``
+budget in four parts (``shares`` gives the first three; the walk has the rest):
 
 1. explore (20 %): ``restarts`` independent differential evolutions (:mod:`de`,
    log-scaled gains), each from its own Latin hypercube and seed, ``rand1bin`` then
    ``best1bin``: independent chances at a well, and the wide wells of paper units;
-2. main (20 %): one DE run whose first population holds the best distinct points the
+2. main (30 %): one DE run whose first population holds the best distinct points the
    restarts reached (a third of it) and fresh Latin-hypercube points: it takes the best
-   well found to its floor and keeps looking;
-3. sample and polish (60 %): a compass (pattern) search from each search's best point,
+   well found to its floor and keeps looking (on the SI plants it finds most sheets);
+3. sample and polish (25 %): a compass (pattern) search from each search's best point,
    in the same log box: poll ``2 D`` points at +-step along each axis, move to the best
    poll point that improves, halve the step where none does. A centre within ``agree``
-   of the run's best goes on down to ``deep_step`` (1e-7: a slab's floor), any other
-   stops at ``min_step``. Stick-slip makes the ITAE rough at small scales, which a
-   pattern search tolerates and a gradient does not. Rows a generation has left over go
-   to random points, drawn a little beyond the box and clipped so that some lie on its
+   of the run's best goes on down to ``deep_step`` (1e-7), any other stops at
+   ``min_step``. Stick-slip makes the ITAE rough at small scales, which a pattern
+   search tolerates and a gradient does not. Rows a generation has left over go to
+   random points, drawn a little beyond the box and clipped so that some lie on its
    faces (where the best gains of many plants are); one that leads is polished, and
-   once every search has ended the next distinct good point is polished.
+   once every search has ended the next distinct good point is polished;
+4. walk (25 %): :mod:`valley`'s walk from the run's best point, which keeps to a
+   sheet's floor where the compass search, stepping along the axes, leaves it; then
+   from the next best distinct point. Its rows a generation has left over go to random
+   points too.
 
 Every candidate counts against the budget, pruned or not, and the run never exceeds it.
 Pruning is exact: a DE trial is bounded by its target, a poll point by its centre's
-score (only an improvement moves the centre), a random point by the run's best.
+score (only an improvement moves the centre), a random point by the run's best, a
+walk's point by the score above which the walk takes it as inf.
 
 The result's ``info`` says how many searches (the restarts and the main run)
 ``agreed`` on the best point: their polished best within ``agree`` (10 %) of the run's
-best score, or within ``apart`` of its point. One search alone finding it means the
-good region is narrow for this budget, and :func:`minimize` warns.
+best score, or within ``apart`` of its point or of the start of the walk that ended
+there. One search alone finding it means the good region is narrow for this budget,
+and :func:`minimize` warns.
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ import warnings
 
 import numpy as np
 
-from . import de, pso
+from . import de, pso, valley
 from .budget import Budget, Fitness, latin_hypercube
 from .settings import OptimizerResult, OptimizerSettings
 
@@ -131,7 +138,7 @@ def minimize(
     progress: bool,
     desc: str,
     restarts: int = 3,
-    shares: tuple[float, float, float] = (0.2, 0.2, 0.6),
+    shares: tuple[float, float, float] = (0.2, 0.3, 0.25),
     step: float = 0.05,
     min_step: float = 2e-4,
     deep_step: float = 1e-7,
@@ -139,17 +146,18 @@ def minimize(
     agree: float = 0.1,
     mutation: float | tuple[float, float] = (0.5, 1.0),
     recombination: float = 0.7,
+    walk: valley.WalkConfig | None = None,
 ) -> OptimizerResult:
     """The portfolio on ``s.iterations x s.particles`` evaluations (see the module).
     With fewer than 5 particles, too few for a DE population, it runs the paper's PSO
     (``info["ran"]`` says so).
 
     ``shares`` of the generations: the ``restarts`` exploring DE runs, the main DE run,
-    the polish. ``step`` and ``min_step`` are the compass search's first and last step
-    in the unit log box; ``apart`` how far apart (max-norm, unit box) the elites the
-    main run starts from lie; ``agree`` the share above the best score within which a
-    search's polished end counts as agreeing (as does one that ends within ``apart`` of
-    the best point).
+    the polish; the valley walks have the rest (``walk``: their settings). ``step``
+    and ``min_step`` are the compass search's first and last step in the unit log box;
+    ``apart`` how far apart (max-norm, unit box) the elites the main run starts from
+    lie; ``agree`` the share above the best score within which a search's polished end
+    counts as agreeing (as does one that ends within ``apart`` of the best point).
     """
     if s.particles < 5:  # no DE population: the paper's PSO, said so in the result
         res = pso.minimize(fitness, s, progress=progress, desc=desc)
@@ -180,25 +188,37 @@ def minimize(
     polish = Polish(s.dimensions, step, min_step, apart, deep_step, agree)
     for r, (u, f) in enumerate(ends):
         polish.start(u, f, r)
-    _polish(budget, polish, np.random.default_rng(seeds[-1]))
-    return _result(budget, polish, ends, agree, apart)
+    rng = np.random.default_rng(seeds[-1])
+    walking = s.iterations - int(round(sum(shares) * s.iterations))
+    _polish(budget, polish, rng, until=min(walking, budget.left))
+    walks = _walks(budget, rng, apart, valley.WalkConfig() if walk is None else walk)
+    return _result(budget, polish, ends, agree, apart, walks)
 
 
-def _result(budget, polish: Polish, ends: list, agree: float, apart: float) -> OptimizerResult:
-    """The run's result, with how many searches agreed on its best; warns if one alone."""
+def _result(budget, polish: Polish, ends: list, agree: float, apart: float,
+            walks: list) -> OptimizerResult:  # fmt: skip
+    """The run's result, with how many searches agreed on its best; warns if one alone.
+    A search agrees where its polished end lies near the best point, or near the start
+    of the valley walk that ended there."""
     finals, near = [], []
     best_u = budget.unit(budget.best[None, :])[0]
+
+    def close(a, b):
+        return b is not None and bool(np.max(np.abs(a - b)) < apart)
+
+    led = [u0 for u0, end in walks if close(best_u, end)]
     for r, (u, f) in enumerate(ends):
         polished = [(c["f"], c["u"]) for c in polish.centres if c["tag"] == r]
         f, u = min([(f, u), *polished], key=lambda t: t[0])
         finals.append(f)
-        near.append(bool(np.max(np.abs(u - best_u)) < apart))
+        near.append(close(u, best_u) or any(close(u, u0) for u0 in led))
     best, n = budget.best_f, len(ends)
     agreed = 0
     if math.isfinite(best):
         agreed = sum(f <= best * (1 + agree) or at for f, at in zip(finals, near, strict=True))
     res = budget.result(method="portfolio", restarts=n, agreed=int(agreed),
-                        search_scores=finals, polished=len(polish.centres))  # fmt: skip
+                        search_scores=finals, polished=len(polish.centres),
+                        walks=len(walks))  # fmt: skip
     if n > 1 and agreed < 2:
         warnings.warn(
             f"portfolio: only {agreed} of {n} searches reached the best score {best:.4g} "
@@ -261,10 +281,11 @@ def _sample(rng, n: int, d: int, reach: float = 0.1) -> np.ndarray:
     return np.clip(rng.uniform(-reach, 1.0 + reach, (n, d)), 0.0, 1.0)
 
 
-def _polish(budget: Budget, polish: Polish, rng) -> None:
-    """The compass searches on the generations left; spare rows go to random points."""
+def _polish(budget: Budget, polish: Polish, rng, until: int = 0) -> None:
+    """The compass searches until ``until`` generations are left; spare rows go to
+    random points."""
     m, d = budget.s.particles, budget.s.dimensions
-    while budget.left > 0:
+    while budget.left > until:
         owners, pts, bounds = polish.rows(m)
         spare = m - len(owners)
         u = np.concatenate([pts, _sample(rng, spare, d)]) if spare else pts
@@ -278,3 +299,46 @@ def _polish(budget: Budget, polish: Polish, rng) -> None:
             taken = [c["u"] for c in polish.centres]
             for u0, f0 in _distinct_best(budget, 1, polish.apart, taken):
                 polish.start(u0, f0, -1)
+
+
+def _walks(budget: Budget, rng, apart: float, cfg: valley.WalkConfig) -> list:
+    """Valley walks (:mod:`valley`) on the generations left, the first from the run's
+    best point, each next one from the best point at least ``apart`` from where the
+    walks so far began and ended; spare rows go to random points. Each walk's (start,
+    end), the end None where the budget ran out first."""
+    m, d = budget.s.particles, budget.s.dimensions
+    taken: list[np.ndarray] = []
+    walks = []
+    while budget.left > 0:
+        start = _distinct_best(budget, 1, apart, taken)
+        if not start:  # nothing finite, or every good point walked: look elsewhere
+            budget.evaluate(_sample(rng, m, d))
+            continue
+        u0, f0 = start[0]
+        taken.append(u0)
+        end = _walk(budget, valley.walk(u0, f0, cfg), rng)
+        walks.append((u0, end if end is not None else budget.unit(budget.best[None, :])[0]))
+        if end is not None:
+            taken.append(end)
+    return walks
+
+
+def _walk(budget: Budget, gen, rng) -> np.ndarray | None:
+    """Run one walk on the budget, its rows in generations padded with random points;
+    the point it ended at (None where the budget ran out first)."""
+    m, d = budget.s.particles, budget.s.dimensions
+    try:
+        pts, bounds = next(gen)
+        while True:
+            f = np.empty(len(pts))
+            for a in range(0, len(pts), m):
+                if budget.left <= 0:
+                    return None
+                chunk = pts[a : a + m]
+                spare = m - len(chunk)
+                u = np.concatenate([chunk, _sample(rng, spare, d)]) if spare else chunk
+                bound = np.concatenate([bounds[a : a + m], np.full(spare, budget.best_f)])
+                f[a : a + len(chunk)] = budget.evaluate(u, bound=bound)[: len(chunk)]
+            pts, bounds = gen.send(f)
+    except StopIteration as stop:
+        return stop.value[0]
