@@ -451,18 +451,21 @@ class Tuner(Node):
             self.recorder.close()
 
 
-def distinct_best(res, k: int, decimals: int = 9) -> list[tuple[np.ndarray, float]]:
-    """The ``k`` best finite (position, fitness) pairs a PSO run evaluated, best first,
-    no two at the same position (rounded to ``decimals``): a converged swarm evaluates
-    one point many times, and confirming it live again and again says nothing new."""
+def distinct_best(res, k: int, rtol: float = 1e-4) -> list[tuple[np.ndarray, float]]:
+    """The ``k`` best finite (position, fitness) pairs a run evaluated, best first, no
+    two at the same position: one within ``rtol`` (relative, in every coordinate) of a
+    pick counts as that pick. A converged swarm evaluates one point many times, and a
+    valley walk points a ten-millionth of the box apart; confirming them live again
+    and again says nothing new."""
     flat_f = res.fitness.reshape(-1)
     flat_x = res.positions.reshape(len(flat_f), -1)
-    picks, seen = [], set()
+    picks: list[tuple[np.ndarray, float]] = []
     for j in np.argsort(flat_f, kind="stable"):
-        key = tuple(np.round(flat_x[j], decimals))
-        if key not in seen and math.isfinite(flat_f[j]):
-            seen.add(key)
-            picks.append((flat_x[j], float(flat_f[j])))
+        x = flat_x[j]
+        if not math.isfinite(flat_f[j]):
+            break  # sorted: the rest are inf too
+        if all(np.any(np.abs(x - p) > rtol * np.maximum(np.abs(p), 1e-300)) for p, _ in picks):
+            picks.append((x, float(flat_f[j])))
             if len(picks) == k:
                 break
     return picks

@@ -32,7 +32,9 @@ def test_screened_out_candidates_are_never_confirmed_and_fewer_may_come_back():
     assert picks[0][1] == 2.0
 
 
-def test_positions_equal_after_rounding_count_as_one():
-    res = _run([[1.0, 1.0 + 1e-12]], [[[1.0, 2.0], [1.0 + 1e-12, 2.0]]])
-    assert len(distinct_best(res, 2)) == 1
-    assert len(distinct_best(res, 2, decimals=15)) == 2
+def test_positions_within_the_tolerance_count_as_one():
+    # a valley walk's last points differ by 1e-7 of the gain: one candidate
+    res = _run([[1.0, 1.0 + 1e-12, 1.5]], [[[7.0, 2.0], [7.0 * (1 + 1e-7), 2.0], [7.01, 2.0]]])
+    picks = distinct_best(res, 3)
+    assert [f for _, f in picks] == [1.0, 1.5]
+    assert len(distinct_best(res, 3, rtol=1e-9)) == 3
