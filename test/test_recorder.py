@@ -298,6 +298,28 @@ def test_a_node_whose_parameter_services_come_late_is_still_in_the_snapshot(tmp_
     assert values["gain"] == 2.5
 
 
+def test_wait_matched_says_which_publishers_the_recording_would_miss(tmp_path, contexts):
+    """Publishers that come up after the recorder: wait_matched names the topics whose
+    reader has not matched them yet, and returns none once it has (the tuner waits so
+    before its first episode: the demo's "before" lost its first 170 state rows)."""
+    rec_ctx, pub_ctx = contexts(), contexts()
+    node = Node("test_recorder_wait", context=rec_ctx)
+    slow = Recorder(node, tmp_path / "slow", list(TOPICS), discovery_period=3600.0)
+    fast = Recorder(node, tmp_path / "fast", list(TOPICS))
+    assert slow.wait_matched(0.0) == [] == fast.wait_matched(0.0)  # nothing to miss yet
+    pubs = Publishers(pub_ctx)
+    with spun((pubs, pub_ctx), (node, rec_ctx)):
+        assert wait_until(lambda: all(node.get_publishers_info_by_topic(t) for t in TOPICS), 20)
+        # the slow one looks for topics once an hour: it would miss every message
+        assert slow.wait_matched(0.5) == sorted(TOPICS)
+        assert fast.wait_matched(30.0) == []
+        assert all(fast._subs[t].intake.get_publisher_count() >= 1 for t in TOPICS)
+        slow.close()
+        fast.close()
+    node.destroy_node()
+    pubs.destroy_node()
+
+
 def test_recorder_records_a_real_graph_exactly(tmp_path, contexts):
     pub_ctx, rec_ctx = contexts(), contexts()
     pubs = Publishers(pub_ctx)

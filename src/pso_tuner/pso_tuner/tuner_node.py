@@ -278,6 +278,8 @@ class Tuner(Node):
             # busy machine starting three processes at once): wait for them here, once,
             # longer than a single call waits
             self.client.wait_ready(GRAPH_TIMEOUT)
+            if self.recorder and (short := self.recorder.wait_matched(10.0)):
+                self.get_logger().warning(f"recording before {', '.join(short)} matched")
             result = self.tune()
             # the plant runs on again; the controller keeps the tuned settings
             saved = self._saved.get("plant", {})

@@ -188,6 +188,29 @@ class Recorder:
                 )
             self._subscribe(topic, type_name, infos)
 
+    def wait_matched(self, timeout: float) -> list[str]:
+        """Wait until every named topic that has a publisher in the graph is subscribed
+        and its reader has matched each of those publishers (or ``timeout`` s); the
+        topics still short, empty when all are. A run that marks its first episode
+        before this loses that episode's first samples from a publisher that came up
+        a moment after the recorder: the topic's discovery and matching take a
+        discovery period and more, and a volatile writer keeps nothing for a reader
+        it has not matched (the demo's "before" episode lost its first 170 rows of
+        /controller_state so)."""
+        end = time.monotonic() + timeout
+        while True:
+            short = []
+            for topic in sorted(self.wanted - {PARAMETER_EVENTS}):
+                publishers = len(self.node.get_publishers_info_by_topic(topic))
+                sink = self._subs.get(topic)
+                if topic in self._subs and sink is None:
+                    continue  # a type this recorder cannot read: it never will
+                if publishers and (sink is None or sink.intake.get_publisher_count() < publishers):
+                    short.append(topic)
+            if not short or time.monotonic() >= end or self._closed:
+                return short
+            time.sleep(0.02)
+
     def _subscribe(self, topic: str, type_name: str, infos) -> None:
         try:
             cls = message_class(type_name)
