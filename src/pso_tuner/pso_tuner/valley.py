@@ -16,7 +16,8 @@ the normal with a zooming grid (``points`` over ``+-window``, the window a third
 itself each level, down to ``fine``), centred where the floor is expected from the
 slope of the last move along that axis. The polls' grids are scored together, level by
 level. A poll whose floor is lower than the walk's point moves the walk there and the
-step doubles (``grow``); where none is, the step halves; the walk ends below ``min_step``.
+step doubles (``grow``, up to ``max_step``); where none is, the step halves; the walk
+ends below ``min_step``.
 Where the walk reaches a face along its normal, the sheet ends there: the normal is
 chosen again among the free axes and the walk goes on along the face.
 
@@ -53,6 +54,7 @@ class WalkConfig:
     fine: float = 1e-7
     points: int = 7
     grow: float = 2.0
+    max_step: float = 0.25
     cutoff: float = 100.0
     face: float = 1e-3  # an axis this close to 0 or 1 lies on a face
 
@@ -93,9 +95,9 @@ def walk(u0: np.ndarray, f0: float, c: WalkConfig = WalkConfig()
         yield from _zoom(polls, n, f, c)
         best = min(polls, key=lambda p: p["f"])
         if best["f"] < f:
-            slope[best["axis"]] = (best["u"][n] - u[n]) / (best["sign"] * step)
+            slope[best["axis"]] = (best["u"][n] - u[n]) / best["delta"]
             u, f = best["u"], best["f"]
-            step *= c.grow
+            step = min(step * c.grow, c.max_step)
             if not c.face < u[n] < 1.0 - c.face:  # the sheet meets a face: walk along it
                 m = yield from _normal(u, c)
                 if m != n:
@@ -106,17 +108,20 @@ def walk(u0: np.ndarray, f0: float, c: WalkConfig = WalkConfig()
 
 
 def _polls(u, n, step, slope, c: WalkConfig) -> list[dict]:
+    """The polls of one step: each tangent coordinate +-step, clipped to the box (a
+    step past a face lands on it, where the best gains often lie)."""
     polls = []
     for axis in range(len(u)):
         if axis == n:
             continue
         for sign in (1.0, -1.0):
             v = u.copy()
-            v[axis] += sign * step
-            if 0.0 <= v[axis] <= 1.0:
-                centre = u[n] + sign * step * slope[axis]
-                width = max(c.window, abs(step * slope[axis]) / 2)
-                polls.append({"axis": axis, "sign": sign, "at": v, "centre": centre,
+            v[axis] = min(max(u[axis] + sign * step, 0.0), 1.0)
+            delta = v[axis] - u[axis]
+            if delta != 0.0:
+                centre = u[n] + delta * slope[axis]
+                width = max(c.window, abs(delta * slope[axis]) / 2)
+                polls.append({"axis": axis, "delta": delta, "at": v, "centre": centre,
                               "width": width, "f": math.inf, "u": v})  # fmt: skip
     return polls
 
