@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from theodolite_common import isolation
-from theodolite_common.processes import Processes, wait_until
+from theodolite_common.processes import Processes
 
 sys.path.insert(0, str(Path(__file__).parent))
 
@@ -36,36 +36,10 @@ def own_ros_domain(monkeypatch):
         isolation.release_domain(domain)
 
 
-class Graph:
-    """A probe node that looks at the ROS graph of this test run's domain."""
-
-    def __init__(self):
-        import rclpy
-
-        self._context = rclpy.Context()
-        rclpy.init(context=self._context)
-        self.node = rclpy.create_node("graph_probe", context=self._context)
-
-    def node_names(self) -> set[str]:
-        return set(self.node.get_node_names())
-
-    def wait_for_node(self, name: str, timeout: float) -> bool:
-        return wait_until(lambda: name in self.node_names(), timeout, period=0.2)
-
-    @staticmethod
-    def stop(proc, *args, **kw):
-        return proc.stop(*args, **kw)
-
-    def close(self):
-        import rclpy
-
-        self.node.destroy_node()
-        rclpy.shutdown(context=self._context)
-        self._context.destroy()  # the DDS participant too (rosutil.ros_context says why)
-
-
 @pytest.fixture
 def ros_graph():
+    from rosutil import Graph  # rclpy: not imported by runs that start no node
+
     graph = Graph()
     try:
         yield graph

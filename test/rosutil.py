@@ -276,3 +276,27 @@ def tune_online(
             raise TimeoutError(f"the tuner has no result within {timeout:g} s")
         tuner.shutdown()
     return tuner
+
+
+class Graph:
+    """A probe node that looks at the ROS graph of this test's domain (or ``domain_id``)."""
+
+    def __init__(self, domain_id: int | None = None):
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, domain_id=domain_id)  # None: ROS_DOMAIN_ID
+        self.node = rclpy.create_node("graph_probe", context=self._context)
+
+    def node_names(self) -> set[str]:
+        return set(self.node.get_node_names())
+
+    def wait_for_node(self, name: str, timeout: float) -> bool:
+        return wait_for(lambda: name in self.node_names(), timeout, period=0.2)
+
+    @staticmethod
+    def stop(proc, *args, **kw):
+        return proc.stop(*args, **kw)
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self._context)
+        self._context.destroy()  # the DDS participant too (ros_context says why)

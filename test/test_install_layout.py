@@ -18,6 +18,9 @@ from pathlib import Path
 
 import procutil
 import pytest
+from rosutil import Graph
+
+from theodolite_common import isolation
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {
@@ -97,20 +100,48 @@ def _site_packages(prefix: Path) -> str:
     return str(prefix / rel)
 
 
-@pytest.mark.parametrize("pkg,exe", [(p, e) for p, es in PACKAGES.items() for e in es])
-def test_executable_starts_node(prefix, pkg, exe, ros_graph, tmp_path):
-    name = f"layout_probe_{exe}_{os.getpid()}"
+@pytest.fixture(scope="module")
+def started(prefix, tmp_path_factory) -> dict[str, tuple[bool, str]]:
+    """Every executable of the prefix started at once (as a user's terminals would),
+    each until it is in the ROS graph or has exited, then all stopped: exe -> (up and
+    running when seen, its output). A ROS domain of the fixture's own: the module's
+    tests each have one of theirs (conftest.py)."""
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=_site_packages(prefix))
-    proc = procutil.start(
-        [str(prefix / "lib" / pkg / exe), "--ros-args", "-r", f"__node:={name}"]
-        + NODE_ARGS.get(exe, []),
-        env=env,
-        cwd=tmp_path,  # the tuner starts its default bag (bags/tune-DATE) where it runs
-    )
+    domain = isolation.claim_domain(env)
+    cwd = tmp_path_factory.mktemp("started")  # the tuner starts its bag where it runs
+    names = {exe: f"layout_probe_{exe}_{os.getpid()}" for es in PACKAGES.values() for exe in es}
+    pkg_of = {exe: pkg for pkg, es in PACKAGES.items() for exe in es}
     try:
-        up = procutil.wait_until(
-            lambda: proc.poll() is not None or name in ros_graph.node_names(), 60.0, 0.2
-        )
-        assert up and proc.poll() is None, procutil.output(proc)
+        with procutil.ProcessGroup() as group:
+            graph = Graph(domain_id=domain)
+            try:
+                procs = {
+                    exe: group.start(
+                        [str(prefix / "lib" / pkg_of[exe] / exe), "--ros-args", "-r"]
+                        + [f"__node:={name}", *NODE_ARGS.get(exe, [])],
+                        env=env,
+                        cwd=cwd,
+                    )
+                    for exe, name in names.items()
+                }
+
+                def settled():
+                    seen = graph.node_names()
+                    return all(p.poll() is not None or names[e] in seen for e, p in procs.items())
+
+                procutil.wait_until(settled, 60.0, 0.2)
+                seen = graph.node_names()
+                return {
+                    exe: (p.poll() is None and names[exe] in seen, procutil.output(p))
+                    for exe, p in procs.items()
+                }
+            finally:
+                graph.close()
     finally:
-        ros_graph.stop(proc)
+        isolation.release_domain(domain)
+
+
+@pytest.mark.parametrize("pkg,exe", [(p, e) for p, es in PACKAGES.items() for e in es])
+def test_executable_starts_node(started, pkg, exe):
+    up, output = started[exe]
+    assert up, f"{pkg}/{exe}:\n{output}"

@@ -36,6 +36,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from .dds import use_loop_profile
+from .jit_start import skip_blas_probe
 from .ros_params import params_file_warnings, unknown_overrides
 from .scheduling import set_fifo
 from .schema import ParameterError
@@ -151,6 +152,7 @@ def run(node_factory, args=None, executor_factory=SingleThreadedExecutor) -> int
     STOP.clear()
     _signalled = False
     use_loop_profile()  # before the first participant, which reads it
+    skip_blas_probe()  # before the node's first kernel call: 0.4 s less start-up
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = executor = None
