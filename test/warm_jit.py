@@ -13,10 +13,12 @@ types of the kernels' call sites (a signature of other types would compile again
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from adrc_controller.config import ControllerConfig
-from adrc_controller.controller import Controller
+from adrc_controller.controller import N_STATE, Controller, controller_step_batch
 from pso_tuner import scenario, sim
 from pso_tuner.identify_corpus import fine_sample, plant_vector
 from pso_tuner.robust import _itae_and_excess
@@ -41,6 +43,14 @@ def warm() -> None:
         sc.simulate(duration=0.01)
         for delay in (0, 1):
             sim.run_itae(sc.batch(0.01, input_delay=delay))
+    # a reference of one's own is writable where a scenario's is read-only: another
+    # signature (robust tuning's variations, the tuner's episodes)
+    own = dataclasses.replace(scenario.load("S4").batch(0.01), V=np.zeros((1, 10)))
+    sim.run_itae(own)
+    sim.run_traces(own)
+    # a batch of controllers on writable inputs (the controller's batch test)
+    S, out = np.zeros((1, N_STATE)), np.zeros(1)
+    controller_step_batch(S, ControllerConfig().gains()[None, :], np.zeros(1), np.zeros(1), out)
     # robust tuning's ITAE with the voltage excess (robust.score_rows)
     tr = sim.run_traces(scenario.load("S4").batch(0.01))
     w, e = np.empty(tr.y.shape[0]), np.empty(tr.y.shape[0])
