@@ -12,6 +12,11 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/bootstrap.sh"
 venv="${THEODOLITE_VENV:-$root/.venv}"
 cd "$root"
+# Bytecode caches (Python's default) even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE=1 on these machines): the suite starts some 250 Python
+# processes, and each compiled every workspace module it imported from source again
+# (pytest's collection of the whole suite: 7.0 s of CPU without, 4.1 s with).
+unset PYTHONDONTWRITEBYTECODE
 hog=0
 quick=()
 while [ "$#" -gt 0 ]; do
