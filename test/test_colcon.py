@@ -162,12 +162,11 @@ class Workspace:
         self.env["COLCON_HOME"] = str(root / "colcon_home")  # no user defaults
         self.env["PATH"] = f"{venv / 'bin'}{os.pathsep}{self.env.get('PATH', '')}"
 
-    def colcon_cmd(self, verb: str, *rest: str, log: str = "log") -> list[str]:
-        base = ["--base-paths", str(SRC), "--build-base", "build", "--install-base", "install"]
-        return [str(self.venv / "bin/colcon"), "--log-base", log, verb, *base, *rest]
-
     def colcon(self, *args, timeout=900):
-        return _run(self.colcon_cmd(*args), self.env, self.root, timeout)
+        base = ["--base-paths", str(SRC), "--build-base", "build", "--install-base", "install"]
+        verb, *rest = args
+        cmd = [str(self.venv / "bin/colcon"), "--log-base", "log", verb, *base, *rest]
+        return _run(cmd, self.env, self.root, timeout)
 
     def sourced_env(self) -> dict[str, str]:
         """The environment after `source install/setup.bash`, as a user has it."""
@@ -304,32 +303,13 @@ def _failures(suite) -> list[str]:
     ]
 
 
-RESULTS = ("--test-result-base", "results")
-BESIDE = ("pso_tuner", "theodolite_foxglove")
-TEST_CHAINS = (list(BESIDE), [pkg for pkg in NODES if pkg not in BESIDE])
-
-
 def test_colcon_test_runs_every_package_tests(symlink_ws, src_tests):
     """`colcon test` runs each package's pytest suite (test extra in setup.py, test
     dependencies in package.xml): every test this run collected from src/<package>/test
     runs there, in the colcon install, and passes. In a run that includes this test
     they run nowhere else (../conftest.py)."""
     ws = symlink_ws
-    # `colcon test` tests a package after its dependencies, a chain of all seven on one
-    # core: pso_tuner's (half of the time) and foxglove's run beside the chain of the
-    # others' instead (measured alone: 51 s and 67 s, where the one chain took 143 s)
-    with procutil.ProcessGroup() as group:
-        runs = [
-            group.start(
-                ws.colcon_cmd("test", "--packages-select", *pkgs, *RESULTS, log=f"log-{i}"),
-                env=_in_this_tests_domain(ws.env),
-                cwd=ws.root,
-            )
-            for i, pkgs in enumerate(TEST_CHAINS)
-        ]
-        procutil.wait_until(lambda: all(run.poll() is not None for run in runs), 1200, 0.5)
-        for run in runs:
-            assert run.poll() == 0, f"{run.args}:\n{run.output(6000)}"
+    ws.colcon("test", "--test-result-base", "results", timeout=1200)
     problems = []
     for pkg in NODES:
         xml = ws.root / "results" / pkg / "pytest.xml"
