@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 PROBE = """
-import json, sys, resource
+import json, sys
 import numpy as np
 skip = sys.argv[1] == "skip"
 if skip:
@@ -21,8 +21,8 @@ from adrc_controller.controller import Controller
 from adrc_controller.config import ControllerConfig
 plant, ctl = Plant(PlantConfig()), Controller(ControllerConfig())
 y, u = [], 0.0
-for _ in range(300):  # S4's 0.4 deg step, as the nodes run it
-    angle, speed = plant.measure_one()
+for _ in range(300):  # a 0.4 deg step on the default plant and controller
+    angle, _ = plant.measure_one()
     u = float(ctl.update(angle, np.radians(0.4))[0])
     plant.step_one(u)
     y.append(angle)
